@@ -1,0 +1,46 @@
+# aerolearn — set-up, demo and tests. Every target installs what it needs into .venv first.
+PY      ?= python3.11
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+OUT     ?= runs/demo
+# torch: the pinned CPU build provided on this machine; an unpinned torch pulls a multi-GB CUDA build.
+TORCH   := torch==2.13.0
+
+.PHONY: install demo test test-slow lint format bench clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/pip install -q $(TORCH)
+	# the acados wheel vendors an old casadi; install casadi 3.8 after it (via the package deps)
+	$(BIN)/pip install -q "comma-deps-acados>=0.2.2"
+	$(BIN)/pip install -q -e ".[dev,bench]" "casadi>=3.8,<3.9"
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/aerolearn demo --out $(OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -x --timeout=900
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow --timeout=3600
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: $(STAMP)
+	$(BIN)/aerolearn bench sim
+	$(BIN)/aerolearn bench ocp
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

@@ -1,0 +1,35 @@
+"""Exception hierarchy of aerolearn.
+
+Every error raised on bad user input is an :class:`AerolearnError`; the message names the offending
+field so that a user can fix a configuration without reading the source.
+"""
+
+from __future__ import annotations
+
+
+class AerolearnError(Exception):
+    """Base class of every error raised by aerolearn."""
+
+
+class ConfigError(AerolearnError, ValueError):
+    """A configuration (TOML file, dataclass field, CLI option) is unknown, malformed or out of range."""
+
+
+class ParameterError(ConfigError):
+    """A physical parameter set is not physical (e.g. non-positive mass, indefinite inertia)."""
+
+
+class ShapeError(AerolearnError, ValueError):
+    """An array has the wrong shape or contains non-finite values."""
+
+
+class SolverError(AerolearnError, RuntimeError):
+    """A solver could not be built or failed in a way that cannot be recovered by a fallback."""
+
+
+class BackendUnavailableError(SolverError):
+    """An optional backend (acados, do-mpc) is not installed or cannot be loaded."""
+
+
+class UnknownExperimentError(AerolearnError, KeyError):
+    """No experiment is registered under the requested name."""

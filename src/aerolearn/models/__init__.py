@@ -1,0 +1,49 @@
+"""Vehicle parameter sets and the symbolic (CasADi) models every other part derives from."""
+
+from aerolearn.models.allocation import Allocator, allocation_matrix, cascade_allocation
+from aerolearn.models.dynamics import (
+    RB_PARAM_NAMES,
+    STATE_NAMES,
+    TRANS_INPUT_NAMES,
+    TRANS_PARAM_NAMES,
+    TRANS_STATE_NAMES,
+    nominal_params,
+    rigid_body_ode,
+    rk4,
+    rotation_zyx,
+    to_translational,
+    translational_ode,
+    wrench_function,
+)
+from aerolearn.models.params import (
+    GRAVITY,
+    VehicleKind,
+    VehicleParams,
+    available_vehicles,
+    load_vehicle,
+    vehicle_from_toml,
+)
+
+__all__ = [
+    "GRAVITY",
+    "RB_PARAM_NAMES",
+    "STATE_NAMES",
+    "TRANS_INPUT_NAMES",
+    "TRANS_PARAM_NAMES",
+    "TRANS_STATE_NAMES",
+    "Allocator",
+    "VehicleKind",
+    "VehicleParams",
+    "allocation_matrix",
+    "available_vehicles",
+    "cascade_allocation",
+    "load_vehicle",
+    "nominal_params",
+    "rigid_body_ode",
+    "rk4",
+    "rotation_zyx",
+    "to_translational",
+    "translational_ode",
+    "vehicle_from_toml",
+    "wrench_function",
+]

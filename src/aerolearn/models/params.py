@@ -1,0 +1,176 @@
+"""Vehicle parameter sets: frozen, validated dataclasses loaded from TOML.
+
+Shipped sets live in ``aerolearn/models/vehicles/*.toml``:
+
+* ``tricopter-3dp`` — Table 3.1 (3D-printed tilt-rotor tricopter, thesis §3.4.1 and §4.5), with the
+  documented correction of I_xz (0.029763 -> 0.0029763 kg m^2, a dropped zero: the table's value
+  makes the inertia tensor indefinite, I_xx I_zz < I_xz^2, which no rigid body has);
+* ``tricopter-talon`` — Table 3.3 (cascade study, §3.4.2). Positive definite but its principal
+  moments break the triangle inequality; kept as the thesis's simulation model, with a warning;
+* ``quad-m100`` — DJI Matrice 100 (§5.2), m = 3.8 kg, other values chosen and documented in the file;
+* ``quad-micro`` — the ch. 6 micro quadrotor, m = 0.89 kg, l1 = 0.073 m, l2 = 0.098 m.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import warnings
+from dataclasses import dataclass, replace
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import from_mapping, load_toml
+from aerolearn.errors import ConfigError, ParameterError
+
+#: gravitational acceleration used throughout, m/s^2
+GRAVITY = 9.81
+
+
+class VehicleKind(enum.Enum):
+    """Airframe type; selects the wrench map (2.31) or (2.32)."""
+
+    QUADROTOR = "quadrotor"
+    TRICOPTER = "tricopter"
+
+
+class InertiaWarning(UserWarning):
+    """A parameter set is accepted but physically questionable (e.g. triangle inequality)."""
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Intrinsic parameters of a multirotor.
+
+    Attributes
+    ----------
+    name : identifier of the set
+    kind : airframe type
+    mass : kg
+    l1, l2, l3 : moment arms, m. Quadrotor: l1 = x-arm (pitch), l2 = y-arm (roll), l3 unused.
+        Tricopter: rotor 1 at (+l3, -l2), rotor 2 at (+l3, +l2), rotor 3 at (-l1, 0).
+    Ixx, Iyy, Izz, Ixz : entries of the inertia tensor [[Ixx,0,Ixz],[0,Iyy,0],[Ixz,0,Izz]], kg m^2
+    Jp : propeller inertia, kg m^2 (documented; not used by the rigid-body model)
+    KF : rotor force coefficient, N s^2 (F_i = KF * Omega_i^2)
+    Ktau : rotor drag-moment coefficient, N m s^2 (tau_i = Ktau * Omega_i^2)
+    rotor_radius : m (ground-effect model)
+    omega_max : maximum rotor speed, rad/s
+    mu_max : maximum tilt of the tricopter's back rotor, rad
+    rotor_time_constant : first-order rotor lag, s (0 = ideal rotors)
+    max_torque : torque authority used to scale the Pixhawk rate-loop gains, [x, y, z] N m
+    note : free text (provenance of the values)
+    """
+
+    name: str
+    kind: VehicleKind
+    mass: float
+    l1: float
+    l2: float
+    l3: float
+    Ixx: float
+    Iyy: float
+    Izz: float
+    Ixz: float
+    Jp: float
+    KF: float
+    Ktau: float
+    rotor_radius: float
+    omega_max: float
+    mu_max: float = math.radians(30.0)
+    rotor_time_constant: float = 0.0
+    max_torque: tuple[float, float, float] = (1.0, 1.0, 0.3)
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        positive = ("mass", "l1", "l2", "Ixx", "Iyy", "Izz", "KF", "Ktau", "rotor_radius", "omega_max")
+        for f in positive:
+            v = getattr(self, f)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"{self.name}: {f} must be a finite positive number, got {v!r}")
+        for f in ("l3", "Jp", "mu_max", "rotor_time_constant", "Ixz"):
+            v = getattr(self, f)
+            if not math.isfinite(v):
+                raise ParameterError(f"{self.name}: {f} must be finite, got {v!r}")
+        for f in ("l3", "Jp", "mu_max", "rotor_time_constant"):
+            if getattr(self, f) < 0:
+                raise ParameterError(f"{self.name}: {f} must be >= 0, got {getattr(self, f)!r}")
+        if self.kind is VehicleKind.TRICOPTER and self.l3 <= 0:
+            raise ParameterError(f"{self.name}: l3 must be > 0 for a tricopter, got {self.l3!r}")
+        if len(self.max_torque) != 3 or any(not (t > 0 and math.isfinite(t)) for t in self.max_torque):
+            raise ParameterError(f"{self.name}: max_torque must be three positive numbers")
+        eig = np.linalg.eigvalsh(self.inertia)
+        if eig[0] <= 0:
+            raise ParameterError(
+                f"{self.name}: inertia tensor is not positive definite (Ixx*Izz - Ixz^2 = "
+                f"{self.Ixx * self.Izz - self.Ixz**2:.3e} kg^2 m^4, eigenvalues {eig}); "
+                "check Ixz (Table 3.1 prints 0.029763, the corrected value is 0.0029763)"
+            )
+        a, b, c = sorted(eig)
+        if a + b < c * (1 - 1e-9):
+            warnings.warn(
+                f"{self.name}: principal moments {eig.round(5)} violate the triangle inequality "
+                "I1 + I2 >= I3 that every rigid body obeys (kept as given)",
+                InertiaWarning,
+                stacklevel=3,
+            )
+        if self.hover_omega() > self.omega_max:
+            raise ParameterError(
+                f"{self.name}: omega_max = {self.omega_max} rad/s is below the hover speed "
+                f"{self.hover_omega():.1f} rad/s"
+            )
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Inertia tensor (3, 3), kg m^2."""
+        return np.array(
+            [[self.Ixx, 0.0, self.Ixz], [0.0, self.Iyy, 0.0], [self.Ixz, 0.0, self.Izz]], dtype=float
+        )
+
+    @property
+    def n_rotors(self) -> int:
+        """Number of rotors (4 for a quadrotor, 3 for a tricopter)."""
+        return 4 if self.kind is VehicleKind.QUADROTOR else 3
+
+    @property
+    def hover_thrust(self) -> float:
+        """Total thrust at hover, N."""
+        return self.mass * GRAVITY
+
+    def hover_omega(self) -> float:
+        """Rotor speed at hover with equal rotor thrusts, rad/s."""
+        return math.sqrt(self.hover_thrust / (self.n_rotors * self.KF))
+
+    def with_(self, **changes: Any) -> VehicleParams:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+def available_vehicles() -> list[str]:
+    """Names of the shipped parameter sets."""
+    root = resources.files("aerolearn.models") / "vehicles"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_vehicle(name: str, **overrides: Any) -> VehicleParams:
+    """Load a shipped vehicle parameter set by name (see :func:`available_vehicles`).
+
+    ``overrides`` replace fields before validation; an unknown field raises :class:`ConfigError`.
+    """
+    names = available_vehicles()
+    if name not in names:
+        raise ConfigError(f"unknown vehicle {name!r}; available: {', '.join(names)}")
+    path = resources.files("aerolearn.models") / "vehicles" / f"{name}.toml"
+    with resources.as_file(path) as p:
+        data = load_toml(p)
+    data = {**data, **overrides}
+    data.setdefault("name", name)
+    return from_mapping(VehicleParams, data, where=name)
+
+
+def vehicle_from_toml(path: str) -> VehicleParams:
+    """Load a user's vehicle parameter set from a TOML file."""
+    data = load_toml(path)
+    data.setdefault("name", str(path))
+    return from_mapping(VehicleParams, data, where=str(path))

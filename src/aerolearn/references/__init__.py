@@ -1,0 +1,1 @@
+"""Reference trajectories (position, velocity, acceleration, yaw) and horizon windows."""

@@ -1,0 +1,1 @@
+"""Plant simulator: integrator, low-level attitude loop, sensors, disturbances, runner and log."""
