@@ -1,1 +1,1 @@
-"""aerolearn.control."""
+"""Controllers: cascaded PID (baseline), NMPC (incl. cascade), FLC / FLC-I / SL-FLC."""

@@ -15,6 +15,7 @@ from aerolearn.models.dynamics import (
     translational_ode,
     wrench_function,
 )
+from aerolearn.models.trim import Trim, hover_trim
 from aerolearn.models.params import (
     GRAVITY,
     VehicleKind,
@@ -44,6 +45,8 @@ __all__ = [
     "rotation_zyx",
     "to_translational",
     "translational_ode",
+    "Trim",
+    "hover_trim",
     "vehicle_from_toml",
     "wrench_function",
 ]

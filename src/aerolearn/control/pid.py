@@ -1,0 +1,124 @@
+"""Cascaded PID position controller — the baseline a PX4 user flies.
+
+Position P -> velocity setpoint (plus the reference velocity), velocity PI -> acceleration
+setpoint (plus the reference acceleration), then the thrust vector ``m (a + g e_z)`` is turned into
+roll, pitch and collective thrust for the low-level attitude loop, with the reference yaw. Outputs
+``[phi, theta, psi, F_z]`` (rad, N), clipped to the configured bounds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.params import GRAVITY
+from aerolearn.references.base import Reference
+from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Gains and limits of the cascaded PID (PX4-like defaults).
+
+    Attributes
+    ----------
+    kp_pos : position gain per axis, 1/s
+    kp_vel, ki_vel : velocity PI gains per axis (1/s, 1/s^2)
+    max_tilt_deg : roll/pitch limit, deg
+    thrust_min_g, thrust_max_g : thrust limits in units of the nominal weight m g
+    integrator_limit : clamp of the velocity integrators, m/s
+    rate_hz : controller rate, Hz
+    mass : mass the controller assumes, kg
+    """
+
+    kp_pos: tuple[float, float, float] = (1.8, 1.8, 2.2)
+    kp_vel: tuple[float, float, float] = (3.0, 3.0, 4.0)
+    ki_vel: tuple[float, float, float] = (0.8, 0.8, 1.5)
+    max_tilt_deg: float = 20.0
+    thrust_min_g: float = 0.5
+    thrust_max_g: float = 1.7
+    integrator_limit: float = 2.0
+    rate_hz: float = 50.0
+    mass: float = 1.442
+
+    def __post_init__(self) -> None:
+        for f in ("kp_pos", "kp_vel", "ki_vel"):
+            require(len(getattr(self, f)) == 3 and min(getattr(self, f)) >= 0, f"pid.{f}", "needs 3 gains >= 0")
+        require(0 < self.max_tilt_deg < 90, "pid.max_tilt_deg", "must be in (0, 90)")
+        require(0 <= self.thrust_min_g < self.thrust_max_g, "pid.thrust_min_g", "must be < thrust_max_g")
+        require(self.rate_hz > 0, "pid.rate_hz", "must be positive")
+        require(self.mass > 0, "pid.mass", "must be positive")
+
+    def bounds(self) -> tuple[list[float], list[float]]:
+        """(lower, upper) of the command ``[phi, theta, psi, F_z]``."""
+        tilt = math.radians(self.max_tilt_deg)
+        mg = self.mass * GRAVITY
+        return [-tilt, -tilt, -math.pi, self.thrust_min_g * mg], [tilt, tilt, math.pi, self.thrust_max_g * mg]
+
+
+def thrust_vector_to_attitude(a_world: np.ndarray, yaw: float, mass: float) -> tuple[float, float, float]:
+    """Roll, pitch (rad) and thrust (N) producing the world acceleration ``a_world + g e_z``."""
+    f = mass * (np.asarray(a_world) + np.array([0.0, 0.0, GRAVITY]))
+    c, s = math.cos(yaw), math.sin(yaw)
+    bx = c * f[0] + s * f[1]
+    by = -s * f[0] + c * f[1]
+    bz = f[2]
+    norm = math.sqrt(bx * bx + by * by + bz * bz)
+    if norm < 1e-9:
+        return 0.0, 0.0, 0.0
+    phi = math.asin(max(-1.0, min(1.0, -by / norm)))
+    theta = math.atan2(bx, bz)
+    return phi, theta, norm
+
+
+class PidController:
+    """Cascaded PID position controller (satisfies :class:`aerolearn.sim.interfaces.Controller`)."""
+
+    def __init__(self, cfg: PidConfig | None = None, name: str = "pid"):
+        self.cfg = cfg or PidConfig()
+        self.name = name
+        self.rate_hz = self.cfg.rate_hz
+        self._lo, self._hi = (np.array(b) for b in self.cfg.bounds())
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the integrators."""
+        self._integ = np.zeros(3)
+        self._last = np.array([0.0, 0.0, 0.0, self.cfg.mass * GRAVITY])
+
+    def step(
+        self, t: float, measurement: np.ndarray, reference: Reference, estimate: EstimateOutput | None
+    ) -> ControlOutput:
+        """Command ``[phi, theta, psi, F_z]`` at time ``t`` (s) for the 12-state ``measurement``."""
+        t0 = time.perf_counter()
+        c = self.cfg
+        x = np.asarray(measurement, dtype=float)
+        if x.shape != (12,) or not np.all(np.isfinite(x)):
+            # no usable measurement: hold the previous command (bounded, finite)
+            return ControlOutput(self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0))
+        ref = reference.evaluate(t)
+        pos, vel = x[0:3], rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
+        e_pos = ref.pos[0] - pos
+        v_sp = np.asarray(c.kp_pos) * e_pos + ref.vel[0]
+        e_vel = v_sp - vel
+        dt = 1.0 / self.rate_hz
+        self._integ = np.clip(self._integ + e_vel * dt, -c.integrator_limit, c.integrator_limit)
+        a = np.asarray(c.kp_vel) * e_vel + np.asarray(c.ki_vel) * self._integ + ref.acc[0]
+        phi, theta, thrust = thrust_vector_to_attitude(a, float(ref.yaw[0]), c.mass)
+        cmd = np.clip(np.array([phi, theta, float(ref.yaw[0]), thrust]), self._lo, self._hi)
+        self._last = cmd
+        return ControlOutput(cmd, CommandKind.ATTITUDE_THRUST, self._info(t0, 0.0))
+
+    def _info(self, t0: float, held: float) -> dict[str, float]:
+        return {
+            "solve_time_ms": (time.perf_counter() - t0) * 1e3,
+            "held": held,
+            "int_x": float(self._integ[0]),
+            "int_y": float(self._integ[1]),
+            "int_z": float(self._integ[2]),
+        }

@@ -1,0 +1,143 @@
+"""Pieces shared by the aerial experiments: flight settings, controller factory, one seeded flight.
+
+Every aerial experiment accepts a list of run labels (``controllers`` in its config, or
+``--controllers`` on the command line) so that any controller can be compared with any other on the
+identical scenario and seed. Known labels: ``pid`` (cascaded PID baseline), ``flc`` and ``sl-flc``
+(feedback linearization without/with simple learning), ``nmpc`` and ``nmpc-nmhe`` (NMPC without/with
+online NMHE learning).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.errors import ConfigError
+from aerolearn.models.params import VehicleParams, load_vehicle
+from aerolearn.references.base import Reference
+from aerolearn.sim.disturbances import Disturbance
+from aerolearn.sim.log import Log
+from aerolearn.sim.lowlevel import LowLevelConfig
+from aerolearn.sim.plant import PlantConfig
+from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.sensors import SensorConfig
+
+KNOWN_LABELS = ("pid", "flc", "sl-flc", "nmpc", "nmpc-nmhe")
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Vehicle, sensors and plant settings of an aerial experiment.
+
+    Attributes
+    ----------
+    vehicle : name of a shipped parameter set (``aerolearn.models.available_vehicles()``)
+    noise_std : measurement noise per state channel (12,), state units
+    sensor_delay_s : measurement delay, s
+    dropout : measurement dropout probability
+    plant_dt : plant step, s
+    low_level_rate_hz : attitude-loop rate, Hz
+    """
+
+    vehicle: str = "tricopter-3dp"
+    noise_std: tuple[float, ...] = (0.002,) * 3 + (0.01,) * 3 + (0.002,) * 3 + (0.01,) * 3
+    sensor_delay_s: float = 0.0
+    dropout: float = 0.0
+    plant_dt: float = 0.001
+    low_level_rate_hz: float = 500.0
+
+    def runner_config(self) -> RunnerConfig:
+        """The runner settings these fields describe."""
+        return RunnerConfig(
+            plant=PlantConfig(dt=self.plant_dt, low_level=LowLevelConfig(rate_hz=self.low_level_rate_hz)),
+            sensors=SensorConfig(noise_std=self.noise_std, delay_s=self.sensor_delay_s, dropout=self.dropout),
+        )
+
+    def load_vehicle(self) -> VehicleParams:
+        """The true vehicle."""
+        return load_vehicle(self.vehicle)
+
+
+@dataclass(frozen=True)
+class Built:
+    """A controller (and estimator) ready to fly, with the bounds metrics check."""
+
+    controller: Any
+    estimator: Any = None
+    command_bounds: tuple[list[float], list[float]] | None = None
+    estimate_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+
+def check_labels(labels: Sequence[str], allowed: Sequence[str] = KNOWN_LABELS) -> tuple[str, ...]:
+    """Validate a list of run labels; unknown ones raise a :class:`ConfigError` naming them."""
+    bad = [lab for lab in labels if lab not in allowed]
+    require(not bad, "controllers", f"unknown run label(s) {bad}; known: {', '.join(allowed)}")
+    require(len(labels) > 0, "controllers", "needs at least one run label")
+    require(len(set(labels)) == len(labels), "controllers", "labels must be unique")
+    return tuple(labels)
+
+
+def _optional(module: str, label: str) -> Any:
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ConfigError(
+            f"controller {label!r} is not available in this build of aerolearn ({module}: {exc})"
+        ) from None
+
+
+def build_controller(label: str, vehicle: VehicleParams, options: dict[str, Any] | None = None) -> Built:
+    """Build the controller (and estimator) of run label ``label`` for ``vehicle``.
+
+    ``options`` are label-specific overrides (e.g. the NMPC's u_ref or the NMHE's parameter set).
+    """
+    options = options or {}
+    if label == "pid":
+        from aerolearn.control.pid import PidConfig, PidController
+
+        cfg = PidConfig(mass=vehicle.mass)
+        return Built(PidController(cfg, name="pid"), command_bounds=cfg.bounds())
+    if label in ("flc", "sl-flc"):
+        mod = _optional("aerolearn.control.flc_aerial", label)
+        return mod.build_for_experiment(label, vehicle, options)
+    if label in ("nmpc", "nmpc-nmhe"):
+        mod = _optional("aerolearn.control.nmpc", label)
+        return mod.build_for_experiment(label, vehicle, options)
+    raise ConfigError(f"controllers: unknown run label {label!r}; known: {', '.join(KNOWN_LABELS)}")
+
+
+def fly(
+    label: str,
+    flight: FlightConfig,
+    reference: Reference,
+    duration: float,
+    disturbances: Sequence[Disturbance],
+    seed: int,
+    x0: np.ndarray | None = None,
+    options: dict[str, Any] | None = None,
+    meta: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> Log:
+    """One seeded flight of run label ``label`` (fresh controller and disturbance realisation)."""
+    vehicle = flight.load_vehicle()
+    built = build_controller(label, vehicle, options)
+    return simulate(
+        vehicle,
+        built.controller,
+        reference,
+        duration,
+        x0=x0,
+        estimator=built.estimator,
+        disturbances=disturbances,
+        config=flight.runner_config(),
+        seed=seed,
+        command_bounds=built.command_bounds,
+        estimate_bounds=built.estimate_bounds,
+        meta={"label": label, **(meta or {})},
+        progress=progress,
+    )

@@ -1,0 +1,68 @@
+"""Baseline experiments with the cascaded PID controller (usable before any optimizer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.experiments import metrics
+from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register
+from aerolearn.experiments.flight import FlightConfig, check_labels, fly
+from aerolearn.parallel import derive_seed
+from aerolearn.references import Circle
+from aerolearn.sim.runner import initial_state
+
+
+@dataclass(frozen=True)
+class PidCircleConfig:
+    """Circle tracking (r = 1.5 m, 1 m/s, z = 1.5 m) with the PID baseline.
+
+    Attributes
+    ----------
+    flight : vehicle, sensors, plant
+    controllers : run labels to fly on the identical scenario and seed
+    radius, speed, z : circle, m, m/s, m
+    laps : number of laps flown
+    """
+
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    controllers: tuple[str, ...] = ("pid",)
+    radius: float = 1.5
+    speed: float = 1.0
+    z: float = 1.5
+    laps: float = 3.0
+
+    def __post_init__(self) -> None:
+        check_labels(self.controllers)
+        require(self.radius > 0 and self.speed > 0 and self.laps > 0, "laps", "circle values must be positive")
+
+
+@register
+class PidCircle(Experiment):
+    """``pid/circle``: the simulator, runner and report exercised with the PID baseline."""
+
+    name = "pid/circle"
+    description = "Cascaded PID on the 3D-printed tricopter tracking a 1.5 m circle at 1 m/s (no disturbance)."
+    config_cls = PidCircleConfig
+
+    def quick_config(self, cfg: PidCircleConfig) -> PidCircleConfig:
+        return replace(cfg, laps=min(cfg.laps, 0.5))
+
+    def run(self, cfg: PidCircleConfig, ctx: RunContext) -> ExperimentResult:
+        ref = Circle(radius=cfg.radius, speed=cfg.speed, z=cfg.z, laps=cfg.laps, center=(-cfg.radius, 0.0))
+        x0 = initial_state(ref.evaluate(0.0).pos[0])
+        seed = derive_seed(ctx.seed, "flight")
+        logs, runs = {}, {}
+        for label in cfg.controllers:
+            log = fly(label, cfg.flight, ref, ref.duration, (), seed, x0=x0,
+                      meta={"experiment": self.name}, progress=ctx.progress)
+            logs[label] = log
+            runs[label] = metrics.summary(log, reference=ref)
+        return ExperimentResult(
+            runs=runs,
+            logs=logs,
+            extra={"reference_duration_s": ref.duration, "max_speed_m_s": float(np.max(np.linalg.norm(logs[cfg.controllers[0]].ref_vel, axis=1)))},
+            notes=["No thesis counterpart: a baseline for the simulator and the report."],
+        )

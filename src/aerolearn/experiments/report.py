@@ -1,0 +1,197 @@
+"""Run a named experiment and write its report: ``metrics.json``, PNG figures, ``report.md``, logs.
+
+``metrics.json`` has ``experiment``, ``seed``, ``quick``, ``repeats``, ``config`` (the full
+configuration used), ``runs`` (run label -> metrics; with repeats, label -> aggregated metrics with
+per-repeat values, mean and spread), ``extra`` (experiment-specific), ``thesis`` (the thesis's
+numbers beside ours) and ``notes``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import from_mapping, load_toml, merge, to_mapping
+from aerolearn.errors import ConfigError
+from aerolearn.experiments import metrics, plots
+from aerolearn.experiments.base import ExperimentResult, RunContext, get
+from aerolearn.parallel import derive_seed, pmap
+
+#: metric keys shown in the report's main table
+_TABLE = (
+    ("euclidean_error_mean_m", "Euclidean [cm]", 100.0),
+    ("path_error_mean_m", "path [cm]", 100.0),
+    ("z_error_mean_m", "z [cm]", 100.0),
+)
+
+
+def resolve_config(name: str, config_file: str | Path | None = None, quick: bool = False) -> Any:
+    """The configuration of experiment ``name``: defaults, overlaid by ``config_file``, then quick."""
+    exp = get(name)
+    cfg = exp.default_config()
+    if config_file is not None:
+        data = merge(to_mapping(cfg), load_toml(config_file))
+        cfg = from_mapping(type(cfg), data, where=str(config_file))
+    if quick:
+        cfg = exp.quick_config(cfg)
+    return cfg
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _one_repeat(job: tuple[str, dict, int, bool]) -> ExperimentResult:
+    name, cfg_map, seed, quick = job
+    exp = get(name)
+    cfg = from_mapping(exp.config_cls, cfg_map)
+    res = exp.run(cfg, RunContext(seed=seed, quick=quick, progress=False))
+    res.figures = {}
+    return res
+
+
+def run_experiment(
+    name: str,
+    config_file: str | Path | None = None,
+    seed: int = 0,
+    quick: bool = False,
+    repeats: int = 1,
+    out: str | Path | None = None,
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> Path:
+    """Run experiment ``name`` and write its report into ``out``; returns the report's path."""
+    if repeats < 1:
+        raise ConfigError(f"repeats must be >= 1, got {repeats}")
+    exp = get(name)
+    cfg = resolve_config(name, config_file, quick)
+    out_dir = Path(out) if out else Path("runs") / name.replace("/", "-")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ctx = RunContext(seed=seed, quick=quick, out_dir=out_dir, workers=workers, address=address, progress=progress)
+    result = exp.run(cfg, ctx)
+    per_repeat: list[ExperimentResult] = [result]
+    if repeats > 1:
+        jobs = [(name, to_mapping(cfg), derive_seed(seed, "repeat", i), quick) for i in range(1, repeats)]
+        per_repeat += pmap(_one_repeat, jobs, workers=workers, address=address, desc="repeats", progress=progress)
+        labels = list(result.runs)
+        agg = {lab: metrics.aggregate([r.runs[lab] for r in per_repeat]) for lab in labels}
+        values = {
+            lab: [r.runs[lab]["euclidean_error_mean_m"] for r in per_repeat] for lab in labels
+        }
+        result.figures["repeats_boxplot"] = plots.boxplot(
+            {name: values}, ylabel="mean Euclidean error [m]", title=f"{name}: {repeats} repeats"
+        )
+        result = replace(result, runs=agg)
+    write_report(name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats)
+    return out_dir / "report.md"
+
+
+def _standard_figures(result: ExperimentResult) -> dict[str, Any]:
+    logs = result.logs
+    if not logs:
+        return {}
+    figs = {"trajectory": plots.trajectory(logs), "errors": plots.errors(logs), "commands": plots.commands(logs)}
+    if any(lg.estimate.shape[1] for lg in logs.values()):
+        figs["estimates"] = plots.estimates(logs)
+    if any(("kkt" in lg.ctrl or "solve_time_ms" in lg.ctrl) for lg in logs.values()):
+        figs["solver"] = plots.solver_stats(logs)
+    return figs
+
+
+def _fmt(v: Any, scale: float = 1.0) -> str:
+    if isinstance(v, dict) and "mean" in v:
+        m, s = v.get("mean"), v.get("std")
+        return "–" if m is None else f"{m * scale:.2f} ± {(s or 0) * scale:.2f}"
+    if isinstance(v, int | float) and not isinstance(v, bool):
+        return f"{v * scale:.2f}"
+    return "–" if v is None else str(v)
+
+
+def _metric(run: dict[str, Any], key: str) -> Any:
+    if "metrics" in run:  # aggregated over repeats
+        return run["metrics"].get(key)
+    return run.get(key)
+
+
+def write_report(
+    name: str,
+    description: str,
+    cfg: Any,
+    result: ExperimentResult,
+    out_dir: Path,
+    seed: int,
+    quick: bool,
+    repeats: int = 1,
+) -> None:
+    """Write ``metrics.json``, figures, logs and ``report.md`` for ``result`` into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figures = {**_standard_figures(result), **result.figures}
+    fig_files = []
+    for stem, fig in figures.items():
+        fig_files.append(plots.save(fig, out_dir / f"{stem}.png").name)
+    for label, lg in result.logs.items():
+        lg.save(out_dir / "logs" / f"{label}.npz")
+    doc = {
+        "experiment": name,
+        "seed": seed,
+        "quick": quick,
+        "repeats": repeats,
+        "config": to_mapping(cfg),
+        "runs": result.runs,
+        "extra": result.extra,
+        "thesis": [{"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours} for r in result.thesis],
+        "notes": result.notes,
+    }
+    (out_dir / "metrics.json").write_text(json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n")
+
+    lines = [f"# {name}", "", description, ""]
+    cmd = " ".join(shlex.quote(a) for a in sys.argv) if sys.argv and "aerolearn" in sys.argv[0] else ""
+    if cmd:
+        lines += [f"Command: `{cmd}`", ""]
+    lines += [f"Seed {seed}, quick mode {'on' if quick else 'off'}, repeats {repeats}.", ""]
+    lines += ["## Results", ""]
+    head = ["run", *[h for _, h, _ in _TABLE], "exit", "solve median [ms]", "solve p99 [ms]", "failures"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, run in result.runs.items():
+        row = [label, *[_fmt(_metric(run, k), s) for k, _, s in _TABLE]]
+        status = _metric(run, "exit_status")
+        row.append(status if isinstance(status, str) else json.dumps((status or {}).get("counts", status)))
+        st = run.get("solve_time_ms") if "metrics" not in run else None
+        if st:
+            row += [f"{st['median']:.3f}", f"{st['p99']:.3f}"]
+        elif "metrics" in run and run["metrics"].get("solve_time_ms.median"):
+            row += [_fmt(run["metrics"]["solve_time_ms.median"]), _fmt(run["metrics"]["solve_time_ms.p99"])]
+        else:
+            row += ["–", "–"]
+        row.append(_fmt(_metric(run, "solver_failures")))
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    if result.thesis:
+        lines += ["## The thesis beside ours", "", "| quantity | thesis | ours |", "|---|---|---|"]
+        lines += [f"| {r.quantity} | {r.thesis} | {r.ours} |" for r in result.thesis]
+        lines.append("")
+    if result.extra:
+        lines += ["## Experiment-specific metrics", "", "```json", json.dumps(_jsonable(result.extra), indent=2), "```", ""]
+    if result.notes:
+        lines += ["## Notes", ""] + [f"- {n}" for n in result.notes] + [""]
+    if fig_files:
+        lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in fig_files] + [""]
+    (out_dir / "report.md").write_text("\n".join(lines))

@@ -1,0 +1,343 @@
+"""Composable, seeded disturbances of the plant (SPEC §2).
+
+Each disturbance is a frozen dataclass. The plant calls :meth:`Disturbance.reset` once per run with
+its own random generator (spawned from the run's seed, so adding a disturbance does not change the
+random stream of another), reads the static effects (ground effect, command delay, motor lag) once,
+and calls :meth:`Disturbance.apply` at the disturbance rate (default 200 Hz) to accumulate the
+time-varying effects into an :class:`Effect`: the true mass, the true rotor coefficients, and an
+extra world-frame force and body-frame torque. Effects are held constant between two updates.
+
+Disturbances never see the controller; they see the time and the true 12-state.
+"""
+
+from __future__ import annotations
+
+import abc
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.models.dynamics import rotation_zyx
+
+#: air density, kg/m^3
+AIR_DENSITY = 1.225
+
+
+@dataclass
+class Effect:
+    """Accumulated time-varying effects at one update (mutable scratch object)."""
+
+    mass: float
+    KF: float
+    Ktau: float
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    torque: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True)
+class StaticEffect:
+    """Effects fixed for a whole run (merged over all disturbances)."""
+
+    ground_effect: bool = False
+    command_delay_s: float = 0.0
+    motor_time_constant_s: float = 0.0
+
+
+class Disturbance(abc.ABC):
+    """Base class of every disturbance."""
+
+    def reset(self, rng: np.random.Generator, duration: float) -> None:  # noqa: B027
+        """Draw this run's random realisation (``duration`` s is the run's length)."""
+
+    def static(self) -> StaticEffect:
+        """Effects fixed for the whole run."""
+        return StaticEffect()
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:  # noqa: B027
+        """Add this disturbance's effect at time ``t`` (s) and true state ``x`` (12,) to ``eff``."""
+
+
+# --------------------------------------------------------------------------- mass
+@dataclass(frozen=True)
+class PayloadDrop(Disturbance):
+    """Mass steps: at ``times[i]`` (s) the vehicle loses ``drops[i]`` (kg).
+
+    Thesis §3.4.1.3 case 1: take-off at 1.442 kg, then 86 -> 114 -> 114 -> 143 g after one lap.
+    """
+
+    times: tuple[float, ...]
+    drops: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        require(len(self.times) == len(self.drops), "PayloadDrop.times", "needs one time per drop")
+        require(all(d > 0 for d in self.drops), "PayloadDrop.drops", "drops must be positive (kg)")
+        require(list(self.times) == sorted(self.times), "PayloadDrop.times", "must be increasing")
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
+        for ti, d in zip(self.times, self.drops, strict=True):
+            if t >= ti:
+                eff.mass -= d
+
+
+# --------------------------------------------------------------------------- ground effect
+class GroundEffectModel(enum.Enum):
+    """Published in-ground-effect thrust models."""
+
+    #: Cheeseman & Bennett (1955): T_IGE / T_OGE = 1 / (1 - (R / 4z)^2)
+    CHEESEMAN_BENNETT = "cheeseman-bennett"
+
+
+def ground_effect_ratio(z: float | np.ndarray, radius: float, z_min_ratio: float = 0.5):
+    """Cheeseman–Bennett thrust ratio at height ``z`` (m) for rotor radius ``radius`` (m).
+
+    The model is singular at z = R/4; heights below ``z_min_ratio * R`` are clamped to it (ratio
+    1.333 at the default), the plateau seen in multirotor measurements.
+    """
+    zc = np.maximum(z, z_min_ratio * radius)
+    return 1.0 / (1.0 - (radius / (4.0 * zc)) ** 2)
+
+
+@dataclass(frozen=True)
+class GroundEffect(Disturbance):
+    """Rotor thrust raised near the ground (applied inside the plant's integrator, per step)."""
+
+    model: GroundEffectModel = GroundEffectModel.CHEESEMAN_BENNETT
+    z_min_ratio: float = 0.5
+
+    def __post_init__(self) -> None:
+        require(self.z_min_ratio > 0.25, "GroundEffect.z_min_ratio", "must exceed 0.25 (singularity)")
+
+    def static(self) -> StaticEffect:
+        return StaticEffect(ground_effect=True)
+
+
+# --------------------------------------------------------------------------- fans
+class WindLevel(enum.Enum):
+    """The thesis's three fan speed levels (m/s at the hover point)."""
+
+    LEVEL_1 = 1
+    LEVEL_2 = 2
+    LEVEL_3 = 3
+
+    @property
+    def speed_range(self) -> tuple[float, float]:
+        """(min, max) wind speed, m/s (thesis Fig. 3.11e)."""
+        return {1: (2.4, 3.0), 2: (3.3, 3.7), 3: (3.8, 4.2)}[self.value]
+
+
+@dataclass(frozen=True)
+class Fan:
+    """An industrial fan at ``position`` (m) blowing along the unit vector ``direction``."""
+
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float]
+
+
+def thesis_fans(distance: float = 2.5, chapter: int = 3) -> tuple[Fan, ...]:
+    """The two fans of ch. 3 (2.5 m away, blowing along +x and -y) or ch. 4 (2.2 m, -x and +y)."""
+    s = 1.0 if chapter == 3 else -1.0
+    return (
+        Fan(position=(-s * distance, 0.0, 1.0), direction=(s, 0.0, 0.0)),
+        Fan(position=(0.0, s * distance, 1.0), direction=(0.0, -s, 0.0)),
+    )
+
+
+@dataclass(frozen=True)
+class FanGust(Disturbance):
+    """Wind from fans: drag ``F = 1/2 rho CdA |v_rel| v_rel`` with ``v_rel = v_wind - v_vehicle``.
+
+    The wind speed of each fan is drawn once per run uniformly in the level's range (the speed at the
+    hover point, ``reference_distance`` from the fan), decays as ``reference_distance / d`` along the
+    axis (d >= 0.5 m) and as ``exp(-(r/jet_radius)^2)`` across it, and carries turbulence: a seeded
+    Ornstein–Uhlenbeck process of relative intensity ``turbulence`` and time constant ``gust_tau``.
+    ``speed_range`` (m/s) overrides the level's range (ch. 4 used 4.2–4.8 m/s).
+    ``cda`` (m^2) is calibrated so that level 2 (3.5 m/s) gives ~1.5 N per fan at the hover point,
+    inside the NMHE's +-4 N bounds (3.7).
+    """
+
+    fans: tuple[Fan, ...] = thesis_fans()
+    level: WindLevel = WindLevel.LEVEL_2
+    cda: float = 0.2
+    jet_radius: float = 1.2
+    reference_distance: float = 2.5
+    turbulence: float = 0.1
+    gust_tau: float = 0.5
+    t_start: float = 0.0
+    speed_range: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        require(self.cda > 0, "FanGust.cda", "must be positive (m^2)")
+        if self.speed_range is not None:
+            lo, hi = self.speed_range
+            require(0 <= lo <= hi, "FanGust.speed_range", "must be (min, max) with 0 <= min <= max (m/s)")
+        require(self.jet_radius > 0, "FanGust.jet_radius", "must be positive (m)")
+        require(0 <= self.turbulence < 1, "FanGust.turbulence", "must be in [0, 1)")
+        require(self.gust_tau > 0, "FanGust.gust_tau", "must be positive (s)")
+
+    def reset(self, rng: np.random.Generator, duration: float) -> None:
+        lo, hi = self.speed_range if self.speed_range is not None else self.level.speed_range
+        n = len(self.fans)
+        speeds = rng.uniform(lo, hi, size=n)
+        # OU turbulence sampled at 100 Hz over the run, interpolated at apply time
+        dt = 0.01
+        steps = int(duration / dt) + 2
+        a = math.exp(-dt / self.gust_tau)
+        noise = rng.standard_normal((steps, n)) * math.sqrt(1 - a * a)
+        g = np.zeros((steps, n))
+        for k in range(1, steps):
+            g[k] = a * g[k - 1] + noise[k]
+        object.__setattr__(self, "_speeds", speeds)
+        object.__setattr__(self, "_gust", 1.0 + self.turbulence * g)
+        object.__setattr__(self, "_gust_dt", dt)
+        pos = np.array([f.position for f in self.fans], dtype=float)
+        d = np.array([f.direction for f in self.fans], dtype=float)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        object.__setattr__(self, "_pos", pos)
+        object.__setattr__(self, "_dir", d)
+
+    def wind_velocity(self, t: float, p: np.ndarray) -> np.ndarray:
+        """World wind velocity (3,) at time ``t`` (s) and position ``p`` (m)."""
+        if t < self.t_start:
+            return np.zeros(3)
+        k = min(int(t / self._gust_dt), self._gust.shape[0] - 1)
+        rel = p[None, :] - self._pos
+        axial = np.einsum("ij,ij->i", rel, self._dir)
+        radial = np.linalg.norm(rel - axial[:, None] * self._dir, axis=1)
+        speed = self._speeds * self._gust[k] * self.reference_distance / np.maximum(axial, 0.5)
+        speed *= np.exp(-((radial / self.jet_radius) ** 2)) * (axial > 0)
+        return (speed[:, None] * self._dir).sum(axis=0)
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
+        v_world = rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
+        v_rel = self.wind_velocity(t, x[0:3]) - v_world
+        eff.force += 0.5 * AIR_DENSITY * self.cda * np.linalg.norm(v_rel) * v_rel
+
+
+# --------------------------------------------------------------------------- outdoor wind
+@dataclass(frozen=True)
+class OutdoorWind(Disturbance):
+    """Outdoor wind force of thesis (5.22)::
+
+        F(t) = delta * { f_m (0.5 sin^4(4 pi t/T) + cos^3(pi t/T) + sin^2(2 pi t/T) + sin(2 pi t/T)) + w }
+
+    with w ~ N(0, sigma_w^2) white noise (drawn per 0.01 s). Thesis Fig. 5.4: delta = [0.5, 0.5, 0],
+    f_m = 3 N, T = 10 s, sigma_w = 0.3; sweep f_m in 1-5 N, T in 2-20 s.
+    """
+
+    delta: tuple[float, float, float] = (0.5, 0.5, 0.0)
+    f_m: float = 3.0
+    period: float = 10.0
+    sigma_w: float = 0.3
+
+    def __post_init__(self) -> None:
+        require(self.period > 0, "OutdoorWind.period", "must be positive (s)")
+        require(self.sigma_w >= 0, "OutdoorWind.sigma_w", "must be >= 0")
+
+    def reset(self, rng: np.random.Generator, duration: float) -> None:
+        object.__setattr__(self, "_noise", rng.standard_normal(int(duration / 0.01) + 2) * self.sigma_w)
+
+    def force(self, t: float) -> np.ndarray:
+        """The force (3,) at time ``t`` (s), N."""
+        T = self.period
+        shape = (
+            0.5 * math.sin(4 * math.pi * t / T) ** 4
+            + math.cos(math.pi * t / T) ** 3
+            + math.sin(2 * math.pi * t / T) ** 2
+            + math.sin(2 * math.pi * t / T)
+        )
+        w = self._noise[min(int(t / 0.01), len(self._noise) - 1)]
+        return np.asarray(self.delta) * (self.f_m * shape + w)
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
+        eff.force += self.force(t)
+
+
+# --------------------------------------------------------------------------- coefficients
+@dataclass(frozen=True)
+class CoefficientDrift(Disturbance):
+    """K_F and K_tau square waves of relative amplitude ``amplitude`` (thesis §3.4.2.3: +-20 %)."""
+
+    amplitude_kf: float = 0.2
+    amplitude_ktau: float = 0.2
+    period: float = 8.0
+    phase_ktau: float = 0.25
+    t_start: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(0 <= self.amplitude_kf < 1, "CoefficientDrift.amplitude_kf", "must be in [0, 1)")
+        require(0 <= self.amplitude_ktau < 1, "CoefficientDrift.amplitude_ktau", "must be in [0, 1)")
+        require(self.period > 0, "CoefficientDrift.period", "must be positive (s)")
+
+    def square(self, t: float, phase: float) -> float:
+        """+1 or -1: the square wave at ``t`` (0 before ``t_start``)."""
+        if t < self.t_start:
+            return 0.0
+        return 1.0 if ((t - self.t_start) / self.period + phase) % 1.0 < 0.5 else -1.0
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
+        eff.KF *= 1.0 + self.amplitude_kf * self.square(t, 0.0)
+        eff.Ktau *= 1.0 + self.amplitude_ktau * self.square(t, self.phase_ktau)
+
+
+@dataclass(frozen=True)
+class BatterySag(Disturbance):
+    """Thrust lost as the battery drains: K_F falls linearly by ``loss`` over ``duration`` s."""
+
+    loss: float = 0.1
+    duration: float = 300.0
+
+    def __post_init__(self) -> None:
+        require(0 <= self.loss < 1, "BatterySag.loss", "must be in [0, 1)")
+        require(self.duration > 0, "BatterySag.duration", "must be positive (s)")
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
+        eff.KF *= 1.0 - self.loss * min(t / self.duration, 1.0)
+
+
+@dataclass(frozen=True)
+class CommandDelay(Disturbance):
+    """Transport delay (s) between the controller and the vehicle."""
+
+    delay_s: float = 0.02
+
+    def __post_init__(self) -> None:
+        require(0 <= self.delay_s <= 1.0, "CommandDelay.delay_s", "must be in [0, 1] s")
+
+    def static(self) -> StaticEffect:
+        return StaticEffect(command_delay_s=self.delay_s)
+
+
+@dataclass(frozen=True)
+class MotorLag(Disturbance):
+    """First-order rotor speed lag with time constant ``time_constant_s`` (s)."""
+
+    time_constant_s: float = 0.03
+
+    def __post_init__(self) -> None:
+        require(0 <= self.time_constant_s <= 1.0, "MotorLag.time_constant_s", "must be in [0, 1] s")
+
+    def static(self) -> StaticEffect:
+        return StaticEffect(motor_time_constant_s=self.time_constant_s)
+
+
+@dataclass(frozen=True)
+class ConstantForce(Disturbance):
+    """A constant world-frame force (N) from ``t_start`` (s) on (tests, simple scenarios)."""
+
+    force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    t_start: float = 0.0
+
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
+        if t >= self.t_start:
+            eff.force += np.asarray(self.force)
+
+
+def merge_static(disturbances: tuple[Disturbance, ...]) -> StaticEffect:
+    """Combine the static effects of several disturbances (delays add, lags take the largest)."""
+    ge = any(d.static().ground_effect for d in disturbances)
+    delay = sum(d.static().command_delay_s for d in disturbances)
+    lag = max((d.static().motor_time_constant_s for d in disturbances), default=0.0)
+    return StaticEffect(ground_effect=ge, command_delay_s=delay, motor_time_constant_s=lag)

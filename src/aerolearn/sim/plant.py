@@ -1,0 +1,258 @@
+"""The plant: the 12-state rigid body, rotor dynamics and the low-level loop, compiled from CasADi.
+
+The plant's state is the 12-state rigid body plus the low-level loop's memory and the rotors'
+actual speeds (the *extended state*, :data:`EXT_SIZE` entries)::
+
+    [ x(12) | rate integrators(3) | previous rate errors(3) | actuators(4) | max impact speed(1) ]
+
+One *tick* is one low-level period: the attitude P + rate PID (or a direct actuator command) is
+evaluated once, then ``substeps`` plant steps of ``dt`` are integrated with RK4 on
+:func:`aerolearn.models.rigid_body_ode` — the same symbolic model the controllers use. Rotor speeds
+follow their commands through a first-order lag, ground effect (Cheeseman–Bennett) scales K_F by
+the height, and the ground is a floor: touching it zeroes the velocities and records the impact
+speed. The tick functions are generated to C with a small loop over ticks and compiled with gcc once
+(< 1 s; cached by a hash of the generated source under ``$AEROLEARN_CACHE`` or
+``~/.cache/aerolearn``), so a whole chunk between two controller events is one call; without a
+compiler the CasADi virtual machine evaluates them tick by tick.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.models.allocation import allocation_matrix
+from aerolearn.models.dynamics import NX, rigid_body_ode
+from aerolearn.models.params import VehicleKind, VehicleParams
+from aerolearn.sim.lowlevel import LowLevelConfig, attitude_pid_expr
+
+#: size of the plant's extended state
+EXT_SIZE = NX + 3 + 3 + 4 + 1
+#: size of the per-chunk effect vector [m, KF, Ktau, fx, fy, fz, tx, ty, tz]
+EFFECT_SIZE = 9
+
+
+def cache_dir() -> Path:
+    """Directory for compiled artefacts (``$AEROLEARN_CACHE`` or ``~/.cache/aerolearn``)."""
+    root = os.environ.get("AEROLEARN_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "aerolearn")
+    return Path(root)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Integration settings of the plant.
+
+    Attributes
+    ----------
+    dt : plant integration step, s (default 1 ms)
+    low_level : the attitude loop (its rate must divide the plant rate)
+    compile : compile the step functions to C (falls back to CasADi's VM when gcc is missing)
+    ground_effect_z_min_ratio : ground-effect clamp height as a fraction of the rotor radius
+    """
+
+    dt: float = 0.001
+    low_level: LowLevelConfig = field(default_factory=LowLevelConfig)
+    compile: bool = True
+    ground_effect_z_min_ratio: float = 0.5
+
+    def __post_init__(self) -> None:
+        require(0 < self.dt <= 0.01, "plant.dt", "must be in (0, 0.01] s")
+        sub = 1.0 / (self.low_level.rate_hz * self.dt)
+        require(
+            abs(sub - round(sub)) < 1e-9 and round(sub) >= 1,
+            "plant.low_level.rate_hz",
+            f"the plant rate {1 / self.dt:g} Hz must be a multiple of the low-level rate",
+        )
+
+    @property
+    def substeps(self) -> int:
+        """Plant steps per low-level tick."""
+        return round(1.0 / (self.low_level.rate_hz * self.dt))
+
+    @property
+    def tick(self) -> float:
+        """Duration of one tick, s."""
+        return self.substeps * self.dt
+
+
+def _allocation_expr(vehicle: VehicleParams, fz, tau):
+    inv = ca.DM(np.linalg.inv(allocation_matrix(vehicle)))
+    s = inv @ ca.vertcat(fz, tau)
+    wmax2 = vehicle.omega_max**2
+    if vehicle.kind is VehicleKind.QUADROTOR:
+        return ca.sqrt(ca.fmin(ca.fmax(s, 0), wmax2))
+    o12 = ca.sqrt(ca.fmin(ca.fmax(s[0:2], 0), wmax2))
+    o3 = ca.sqrt(ca.fmin(ca.sqrt(s[2] ** 2 + s[3] ** 2), wmax2))
+    mu = ca.fmin(ca.fmax(ca.atan2(s[3], s[2]), -vehicle.mu_max), vehicle.mu_max)
+    return ca.vertcat(o12, o3, mu)
+
+
+def _clip_actuators(vehicle: VehicleParams, u):
+    if vehicle.kind is VehicleKind.QUADROTOR:
+        return ca.fmin(ca.fmax(u, 0), vehicle.omega_max)
+    return ca.vertcat(
+        ca.fmin(ca.fmax(u[0:3], 0), vehicle.omega_max), ca.fmin(ca.fmax(u[3], -vehicle.mu_max), vehicle.mu_max)
+    )
+
+
+def build_tick_functions(
+    vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float
+) -> tuple[ca.Function, ca.Function]:
+    """Symbolic one-tick functions ``(attitude_mode, actuator_mode)``: ``(z, cmd, eff) -> z+``."""
+    f = rigid_body_ode(vehicle)
+    z = ca.SX.sym("z", EXT_SIZE)
+    cmd = ca.SX.sym("cmd", 4)
+    eff = ca.SX.sym("eff", EFFECT_SIZE)
+    x, integ, prev, act, impact = z[0:12], z[12:15], z[15:18], z[18:22], z[22]
+    dt_ll = cfg.tick
+    inertia_diag = np.diag(vehicle.inertia)
+    torque, integ_new, err = attitude_pid_expr(
+        cfg.low_level, inertia_diag, vehicle.max_torque, x[6:9], x[9:12], cmd[0:3], integ, prev, dt_ll
+    )
+    u_att = _allocation_expr(vehicle, cmd[3], torque)
+    u_act = _clip_actuators(vehicle, cmd)
+    alpha = 1.0 if motor_tau <= 0 else 1.0 - math.exp(-cfg.dt / motor_tau)
+    h = cfg.dt
+
+    def integrate(u_cmd, integ_out, err_out):
+        xk, ak, imp = x, act, impact
+        for _ in range(cfg.substeps):
+            ak = ak + alpha * (u_cmd - ak)
+            kf = eff[1]
+            if ground_effect:
+                zc = ca.fmax(xk[2], cfg.ground_effect_z_min_ratio * vehicle.rotor_radius)
+                kf = kf / (1 - (vehicle.rotor_radius / (4 * zc)) ** 2)
+            p = ca.vertcat(eff[0], kf, eff[2], eff[3:9])
+            k1 = f(xk, ak, p)
+            k2 = f(xk + h / 2 * k1, ak, p)
+            k3 = f(xk + h / 2 * k2, ak, p)
+            k4 = f(xk + h * k3, ak, p)
+            xn = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            below = xn[2] < 0
+            speed = ca.norm_2(xn[3:6])
+            imp = ca.if_else(below, ca.fmax(imp, speed), imp)
+            floor = ca.vertcat(xn[0:2], 0, ca.DM.zeros(3), xn[6:9], ca.DM.zeros(3))
+            xk = ca.if_else(below, floor, xn)
+        return ca.vertcat(xk, integ_out, err_out, ak, imp)
+
+    att = ca.Function("tick_att", [z, cmd, eff], [integrate(u_att, integ_new, err)])
+    act_f = ca.Function("tick_act", [z, cmd, eff], [integrate(u_act, integ, prev)])
+    return att, act_f
+
+
+_WRAPPER = r"""
+#include <string.h>
+#include "aerolearn_plant.c"
+#define AEROLEARN_EXT %(ext)d
+static casadi_real aerolearn_w[%(sz_w)d];
+static casadi_int aerolearn_iw[%(sz_iw)d + 1];
+int aerolearn_advance(casadi_real* z, const casadi_real* cmd, const casadi_real* eff, int ticks, int mode) {
+  casadi_real zn[AEROLEARN_EXT];
+  const casadi_real* arg[8];
+  casadi_real* res[4];
+  int k, flag = 0;
+  for (k = 0; k < ticks; ++k) {
+    arg[0] = z; arg[1] = cmd; arg[2] = eff; res[0] = zn;
+    flag = mode ? tick_att(arg, res, aerolearn_iw, aerolearn_w, 0)
+                : tick_act(arg, res, aerolearn_iw, aerolearn_w, 0);
+    if (flag) return flag;
+    memcpy(z, zn, sizeof(zn));
+  }
+  return 0;
+}
+"""
+
+
+def _compile(att: ca.Function, act: ca.Function):
+    """Compile both tick functions and a C loop over ticks; returns the ctypes function or None."""
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    cg = ca.CodeGenerator("aerolearn_plant.c", {"with_header": False})
+    cg.add(att)
+    cg.add(act)
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = Path(cg.generate(tmp + os.sep))
+        sizes = {
+            "ext": EXT_SIZE,
+            "sz_w": max(att.sz_w(), act.sz_w()) + 1,
+            "sz_iw": max(att.sz_iw(), act.sz_iw()),
+        }
+        wrapper = Path(tmp) / "aerolearn_advance.c"
+        wrapper.write_text(_WRAPPER % sizes)
+        digest = hashlib.sha256(gen.read_bytes() + wrapper.read_bytes() + ca.__version__.encode())
+        out_dir = cache_dir() / "plant"
+        so = out_dir / f"plant_{digest.hexdigest()[:20]}.so"
+        if not so.exists():
+            out_dir.mkdir(parents=True, exist_ok=True)
+            tmp_so = out_dir / f".{so.name}.{os.getpid()}"
+            try:
+                subprocess.run(
+                    [cc, "-O2", "-fPIC", "-shared", "-I", tmp, str(wrapper), "-o", str(tmp_so), "-lm"],
+                    check=True,
+                    capture_output=True,
+                    timeout=300,
+                )
+            except (subprocess.SubprocessError, OSError) as exc:
+                warnings.warn(f"plant compilation failed ({exc}); using CasADi's VM", stacklevel=3)
+                return None
+            os.replace(tmp_so, so)
+    lib = ctypes.CDLL(str(so))
+    fn = lib.aerolearn_advance
+    dp = ctypes.POINTER(ctypes.c_double)
+    fn.argtypes = [dp, dp, dp, ctypes.c_int, ctypes.c_int]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+class PlantModel:
+    """Compiled tick functions of one vehicle and plant configuration (reusable across runs)."""
+
+    _memo: dict[tuple, PlantModel] = {}
+
+    def __init__(self, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float):
+        self.vehicle, self.cfg = vehicle, cfg
+        self._att, self._act = build_tick_functions(vehicle, cfg, ground_effect, motor_tau)
+        self._c = _compile(self._att, self._act) if cfg.compile else None
+        self.compiled = self._c is not None
+
+    @classmethod
+    def get(cls, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float) -> PlantModel:
+        """Memoised constructor (one compile per process and configuration)."""
+        key = (vehicle, cfg, ground_effect, float(motor_tau))
+        if key not in cls._memo:
+            cls._memo[key] = cls(vehicle, cfg, ground_effect, motor_tau)
+        return cls._memo[key]
+
+    def advance(self, z: np.ndarray, cmd: np.ndarray, eff: np.ndarray, ticks: int, attitude_mode: bool) -> np.ndarray:
+        """Advance the extended state by ``ticks`` ticks with a constant command and effect.
+
+        Returns a new array; inputs are not modified.
+        """
+        z = np.array(z, dtype=float)
+        if ticks <= 0:
+            return z
+        if self._c is not None:
+            c = np.ascontiguousarray(cmd, dtype=float)
+            e = np.ascontiguousarray(eff, dtype=float)
+            dp = ctypes.POINTER(ctypes.c_double)
+            flag = self._c(z.ctypes.data_as(dp), c.ctypes.data_as(dp), e.ctypes.data_as(dp), int(ticks), int(attitude_mode))
+            if flag:
+                z[:] = np.nan
+            return z
+        fn = self._att if attitude_mode else self._act
+        for _ in range(ticks):
+            z = fn(z, cmd, eff).full().ravel()
+        return z
