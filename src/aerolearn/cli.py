@@ -79,8 +79,14 @@ def _print_headline(metrics_path: Path) -> None:
         e = e["mean"] if isinstance(e, dict) else e
         z = z["mean"] if isinstance(z, dict) else z
         status = m.get("exit_status")
-        status = status if isinstance(status, str) else json.dumps(status.get("counts") if status else None)
-        print(f"{label:14s} {100 * (e or float('nan')):15.2f} {100 * (z or float('nan')):8.2f} {status:>10s}")
+        status = (
+            status
+            if isinstance(status, str)
+            else json.dumps(status.get("counts") if status else None)
+        )
+        print(
+            f"{label:14s} {100 * (e or float('nan')):15.2f} {100 * (z or float('nan')):8.2f} {status:>10s}"
+        )
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -134,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output directory (default runs/<name>)")
     r.add_argument("--workers", type=int, default=1, help="Ray workers (1 = in-process, no Ray)")
     r.add_argument("--address", help="address of an existing Ray cluster")
-    r.add_argument("--controllers", help="comma-separated run labels, e.g. flc,sl-flc,nmpc,nmpc-nmhe")
+    r.add_argument(
+        "--controllers", help="comma-separated run labels, e.g. flc,sl-flc,nmpc,nmpc-nmhe"
+    )
     r.add_argument("--no-progress", action="store_true", help="hide progress bars")
     r.set_defaults(fn=_cmd_run)
     d = sub.add_parser("demo", help="run the main experiment and print where the report is")

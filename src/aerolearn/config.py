@@ -63,7 +63,10 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
         if args and len(args) != len(value):
             raise ConfigError(f"{where}: expected {len(args)} entries, got {len(value)}")
-        return tuple(_convert(v, a, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+        return tuple(
+            _convert(v, a, f"{where}[{i}]")
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
@@ -96,7 +99,9 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
     prefix = f"{where}." if where else ""
     if unknown:
         names = ", ".join(prefix + k for k in unknown)
-        raise ConfigError(f"unknown key(s) {names} for {cls.__name__}; allowed: {', '.join(fields)}")
+        raise ConfigError(
+            f"unknown key(s) {names} for {cls.__name__}; allowed: {', '.join(fields)}"
+        )
     kwargs = {k: _convert(v, hints[k], prefix + k) for k, v in data.items()}
     try:
         return cls(**kwargs)
@@ -109,6 +114,8 @@ def to_mapping(obj: Any) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         out = {}
         for f in dataclasses.fields(obj):
+            if not f.init:
+                continue
             v = to_mapping(getattr(obj, f.name))
             if v is not None:
                 out[f.name] = v

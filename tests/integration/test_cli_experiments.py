@@ -38,14 +38,18 @@ def test_list_and_show(capsys):
 
 def test_pid_circle_quick_is_reproducible(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
-    assert main(["run", "pid/circle", "--quick", "--seed", "3", "--out", str(a), "--no-progress"]) == 0
-    assert main(["run", "pid/circle", "--quick", "--seed", "3", "--out", str(b), "--no-progress"]) == 0
+    assert (
+        main(["run", "pid/circle", "--quick", "--seed", "3", "--out", str(a), "--no-progress"]) == 0
+    )
+    assert (
+        main(["run", "pid/circle", "--quick", "--seed", "3", "--out", str(b), "--no-progress"]) == 0
+    )
     ma = json.loads((a / "metrics.json").read_text())
     mb = json.loads((b / "metrics.json").read_text())
     assert _strip_timings(ma) == _strip_timings(mb)
     assert ma["experiment"] == "pid/circle" and ma["seed"] == 3 and ma["quick"] is True
     run = ma["runs"]["pid"]
-    assert REQUIRED_RUN_KEYS <= set(run)
+    assert set(run) >= REQUIRED_RUN_KEYS
     assert run["exit_status"] == "ok"
     assert 0 < run["path_error_mean_m"] <= run["euclidean_error_mean_m"] < 0.3
     for png in ("trajectory.png", "errors.png", "commands.png"):
@@ -68,19 +72,25 @@ def test_config_file_overrides_and_unknown_keys(tmp_path):
         run_experiment("pid/circle", config_file=bad, out=tmp_path / "x", progress=False)
     nested = tmp_path / "nested.toml"
     nested.write_text("[flight]\nvehicel = 'x'\n")
-    with pytest.raises(ConfigError, match="flight.vehicel"):
+    with pytest.raises(ConfigError, match=r"flight\.vehicel"):
         run_experiment("pid/circle", config_file=nested, out=tmp_path / "y", progress=False)
 
 
 def test_controllers_option_names_unknown_labels(tmp_path, capsys):
-    code = main(["run", "pid/circle", "--quick", "--controllers", "pid,warp-drive", "--out", str(tmp_path)])
+    code = main(
+        ["run", "pid/circle", "--quick", "--controllers", "pid,warp-drive", "--out", str(tmp_path)]
+    )
     assert code == 2
     assert "warp-drive" in capsys.readouterr().err
 
 
 def test_repeats_aggregate_and_do_not_depend_on_workers(tmp_path):
-    r1 = run_experiment("pid/circle", quick=True, repeats=3, out=tmp_path / "w1", workers=1, progress=False, seed=1)
-    r2 = run_experiment("pid/circle", quick=True, repeats=3, out=tmp_path / "w2", workers=2, progress=False, seed=1)
+    r1 = run_experiment(
+        "pid/circle", quick=True, repeats=3, out=tmp_path / "w1", workers=1, progress=False, seed=1
+    )
+    r2 = run_experiment(
+        "pid/circle", quick=True, repeats=3, out=tmp_path / "w2", workers=2, progress=False, seed=1
+    )
     d1 = json.loads((r1.parent / "metrics.json").read_text())
     d2 = json.loads((r2.parent / "metrics.json").read_text())
     e1 = d1["runs"]["pid"]["metrics"]["euclidean_error_mean_m"]

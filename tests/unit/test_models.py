@@ -64,9 +64,19 @@ def thesis_rhs(v, x, u):
     dw = q * uu - p * vv - g * math.cos(phi) * math.cos(th) + Fz / m
     Ixx, Iyy, Izz, Ixz = v.Ixx, v.Iyy, v.Izz, v.Ixz
     den = Ixx * Izz - Ixz**2
-    dp = ((-p * q * Ixz + q * r * (Iyy - Izz)) * Izz - (q * r * Ixz + p * q * (Ixx - Iyy)) * Ixz + tx * Izz - tz * Ixz) / den
+    dp = (
+        (-p * q * Ixz + q * r * (Iyy - Izz)) * Izz
+        - (q * r * Ixz + p * q * (Ixx - Iyy)) * Ixz
+        + tx * Izz
+        - tz * Ixz
+    ) / den
     dq = p * r * (Izz - Ixx) / Iyy - (r**2 - p**2) * Ixz / Iyy + ty / Iyy
-    dr = ((q * r * Ixz + p * q * (Ixx - Iyy)) * Ixx - (-p * q * Ixz + q * r * (Iyy - Izz)) * Ixz + tz * Ixx - tx * Ixz) / den
+    dr = (
+        (q * r * Ixz + p * q * (Ixx - Iyy)) * Ixx
+        - (-p * q * Ixz + q * r * (Iyy - Izz)) * Ixz
+        + tz * Ixx
+        - tx * Ixz
+    ) / den
     return np.concatenate([R @ [uu, vv, ww], [du, dv, dw], T @ [p, q, r], [dp, dq, dr]])
 
 
@@ -114,7 +124,9 @@ def test_allocation_inverts_wrench_map(name):
         target = np.array([v.hover_thrust * rng.uniform(0.8, 1.3), *rng.uniform(-0.05, 0.05, 3)])
         u = alloc(target, clip=False)
         F, tau = wrench(u, v.KF, v.Ktau)
-        np.testing.assert_allclose(np.concatenate([[float(F[2])], np.asarray(tau).ravel()]), target, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(
+            np.concatenate([[float(F[2])], np.asarray(tau).ravel()]), target, rtol=1e-9, atol=1e-9
+        )
 
 
 def test_jacobians_match_finite_differences():
@@ -190,7 +202,13 @@ def test_talon_warns_about_triangle_inequality():
 
 @pytest.mark.parametrize(
     ("field", "value", "match"),
-    [("mass", 0.0, "mass"), ("mass", -1.0, "mass"), ("KF", -1e-5, "KF"), ("Ixx", float("nan"), "Ixx"), ("omega_max", 10.0, "omega_max")],
+    [
+        ("mass", 0.0, "mass"),
+        ("mass", -1.0, "mass"),
+        ("KF", -1e-5, "KF"),
+        ("Ixx", float("nan"), "Ixx"),
+        ("omega_max", 10.0, "omega_max"),
+    ],
 )
 def test_bad_parameters_name_the_field(field, value, match):
     with pytest.raises(ParameterError, match=match):
@@ -214,5 +232,5 @@ def test_shipped_sets_load():
 def test_toml_config_errors_name_file(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text("a = [")
-    with pytest.raises(ConfigError, match="bad.toml"):
+    with pytest.raises(ConfigError, match=r"bad\.toml"):
         load_toml(p)

@@ -46,7 +46,11 @@ class Const:
         pass
 
     def step(self, t, measurement, reference, estimate):
-        return ControlOutput(np.array(self.command, dtype=float), self.kind, {"seen_nan": float(np.isnan(measurement).any())})
+        return ControlOutput(
+            np.array(self.command, dtype=float),
+            self.kind,
+            {"seen_nan": float(np.isnan(measurement).any())},
+        )
 
 
 def hover_cmd(v=V, scale=1.0):
@@ -58,8 +62,16 @@ def hover_cmd(v=V, scale=1.0):
 def fly(dist=(), duration=2.0, z0=1.0, cmd=None, vehicle=V, cfg=None, seed=0, ctrl=None):
     x0 = hover_trim(vehicle).state((0.0, 0.0, z0))
     ctrl = ctrl or Const(hover_cmd(vehicle) if cmd is None else cmd)
-    return simulate(vehicle, ctrl, Hover(point=(0, 0, z0), duration=duration), duration, x0=x0,
-                    disturbances=dist, seed=seed, config=cfg or RunnerConfig(fly_away_m=100.0))
+    return simulate(
+        vehicle,
+        ctrl,
+        Hover(point=(0, 0, z0), duration=duration),
+        duration,
+        x0=x0,
+        disturbances=dist,
+        seed=seed,
+        config=cfg or RunnerConfig(fly_away_m=100.0),
+    )
 
 
 def test_compiled_plant_matches_symbolic_tick_and_model():
@@ -125,13 +137,18 @@ def test_fans_push_along_their_axes():
 
 
 def test_outdoor_wind_follows_its_direction():
-    log = fly((OutdoorWind(delta=(0.5, 0.0, 0.0), f_m=3.0, period=10.0, sigma_w=0.0),), duration=1.5)
+    log = fly(
+        (OutdoorWind(delta=(0.5, 0.0, 0.0), f_m=3.0, period=10.0, sigma_w=0.0),), duration=1.5
+    )
     assert log.state[-1, 0] > 0.2 and abs(log.state[-1, 1]) < 0.05
 
 
 def test_constant_force_and_coefficient_changes():
     assert fly((ConstantForce(force=(0.0, 0.0, 2.0)),)).state[-1, 2] > 1.3
-    assert fly((CoefficientDrift(amplitude_kf=0.2, amplitude_ktau=0.0, period=100.0),)).state[-1, 2] > 1.5
+    assert (
+        fly((CoefficientDrift(amplitude_kf=0.2, amplitude_ktau=0.0, period=100.0),)).state[-1, 2]
+        > 1.5
+    )
     assert fly((BatterySag(loss=0.3, duration=1.0),)).state[-1, 2] < 0.5
 
 
@@ -164,7 +181,9 @@ def test_sensors_noise_delay_dropout():
     log = fly(cfg=RunnerConfig(sensors=drop, fly_away_m=100.0), duration=2.0)
     assert 0.3 < np.mean(log.ctrl["seen_nan"]) < 0.7
     delayed = SensorConfig(delay_s=0.1)
-    log = fly(cmd=hover_cmd(scale=1.2), cfg=RunnerConfig(sensors=delayed, fly_away_m=100.0), duration=1.0)
+    log = fly(
+        cmd=hover_cmd(scale=1.2), cfg=RunnerConfig(sensors=delayed, fly_away_m=100.0), duration=1.0
+    )
     k = 30  # 0.6 s at 50 Hz; the measurement is the state of 0.1 s (5 samples) earlier
     np.testing.assert_allclose(log.meas[k], log.state[k - 5], atol=1e-12)
 
@@ -188,7 +207,12 @@ def test_bad_inputs_raise_named_errors():
     with pytest.raises(ConfigError, match="noise_std"):
         SensorConfig(noise_std=(0.1,) * 3)
     with pytest.raises(ConfigError, match="low_level"):
-        PlantConfig(dt=0.001, low_level=__import__("aerolearn.sim.lowlevel", fromlist=["x"]).LowLevelConfig(rate_hz=300.0))
+        PlantConfig(
+            dt=0.001,
+            low_level=__import__("aerolearn.sim.lowlevel", fromlist=["x"]).LowLevelConfig(
+                rate_hz=300.0
+            ),
+        )
     with pytest.raises(ShapeError):
         fly(ctrl=Const(np.zeros(3)))
     with pytest.raises(ConfigError, match="duration"):

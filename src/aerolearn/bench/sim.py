@@ -40,7 +40,11 @@ def run_sim_benchmark(quick: bool = False, vehicle: str = "tricopter-3dp") -> di
     ref = Hover(point=(0.0, 0.0, 1.0), duration=duration)
     ctrl = _Constant(np.array([0.0, 0.0, 0.0, v.hover_thrust]))
     cfg = RunnerConfig(plant=PlantConfig(dt=0.001), fly_away_m=1e6)
-    out: dict = {"vehicle": vehicle, "plant_dt_s": 0.001, "low_level_rate_hz": cfg.plant.low_level.rate_hz}
+    out: dict = {
+        "vehicle": vehicle,
+        "plant_dt_s": 0.001,
+        "low_level_rate_hz": cfg.plant.low_level.rate_hz,
+    }
     cases = {
         "no disturbance": (),
         "payload + ground effect + fans": (PayloadDrop((1.0,), (0.05,)), GroundEffect(), FanGust()),
@@ -67,5 +71,7 @@ def format_table(d: dict) -> str:
     ]
     for k, v in d.items():
         if isinstance(v, dict):
-            lines.append(f"{k:34s} {v['simulated_s']:8.1f} {v['wall_s']:9.3f} {v['real_time_factor']:16.0f}x")
+            lines.append(
+                f"{k:34s} {v['simulated_s']:8.1f} {v['wall_s']:9.3f} {v['real_time_factor']:16.0f}x"
+            )
     return "\n".join(lines)

@@ -48,9 +48,15 @@ class PidConfig:
 
     def __post_init__(self) -> None:
         for f in ("kp_pos", "kp_vel", "ki_vel"):
-            require(len(getattr(self, f)) == 3 and min(getattr(self, f)) >= 0, f"pid.{f}", "needs 3 gains >= 0")
+            require(
+                len(getattr(self, f)) == 3 and min(getattr(self, f)) >= 0,
+                f"pid.{f}",
+                "needs 3 gains >= 0",
+            )
         require(0 < self.max_tilt_deg < 90, "pid.max_tilt_deg", "must be in (0, 90)")
-        require(0 <= self.thrust_min_g < self.thrust_max_g, "pid.thrust_min_g", "must be < thrust_max_g")
+        require(
+            0 <= self.thrust_min_g < self.thrust_max_g, "pid.thrust_min_g", "must be < thrust_max_g"
+        )
         require(self.rate_hz > 0, "pid.rate_hz", "must be positive")
         require(self.mass > 0, "pid.mass", "must be positive")
 
@@ -58,10 +64,17 @@ class PidConfig:
         """(lower, upper) of the command ``[phi, theta, psi, F_z]``."""
         tilt = math.radians(self.max_tilt_deg)
         mg = self.mass * GRAVITY
-        return [-tilt, -tilt, -math.pi, self.thrust_min_g * mg], [tilt, tilt, math.pi, self.thrust_max_g * mg]
+        return [-tilt, -tilt, -math.pi, self.thrust_min_g * mg], [
+            tilt,
+            tilt,
+            math.pi,
+            self.thrust_max_g * mg,
+        ]
 
 
-def thrust_vector_to_attitude(a_world: np.ndarray, yaw: float, mass: float) -> tuple[float, float, float]:
+def thrust_vector_to_attitude(
+    a_world: np.ndarray, yaw: float, mass: float
+) -> tuple[float, float, float]:
     """Roll, pitch (rad) and thrust (N) producing the world acceleration ``a_world + g e_z``."""
     f = mass * (np.asarray(a_world) + np.array([0.0, 0.0, GRAVITY]))
     c, s = math.cos(yaw), math.sin(yaw)
@@ -92,7 +105,11 @@ class PidController:
         self._last = np.array([0.0, 0.0, 0.0, self.cfg.mass * GRAVITY])
 
     def step(
-        self, t: float, measurement: np.ndarray, reference: Reference, estimate: EstimateOutput | None
+        self,
+        t: float,
+        measurement: np.ndarray,
+        reference: Reference,
+        estimate: EstimateOutput | None,
     ) -> ControlOutput:
         """Command ``[phi, theta, psi, F_z]`` at time ``t`` (s) for the 12-state ``measurement``."""
         t0 = time.perf_counter()
@@ -100,7 +117,9 @@ class PidController:
         x = np.asarray(measurement, dtype=float)
         if x.shape != (12,) or not np.all(np.isfinite(x)):
             # no usable measurement: hold the previous command (bounded, finite)
-            return ControlOutput(self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0))
+            return ControlOutput(
+                self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0)
+            )
         ref = reference.evaluate(t)
         pos, vel = x[0:3], rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
         e_pos = ref.pos[0] - pos

@@ -121,7 +121,9 @@ def get(name: str) -> Experiment:
     """An instance of the experiment registered as ``name``."""
     _load_all()
     if name not in _REGISTRY:
-        raise UnknownExperimentError(f"no experiment {name!r}; available: {', '.join(sorted(_REGISTRY))}")
+        raise UnknownExperimentError(
+            f"no experiment {name!r}; available: {', '.join(sorted(_REGISTRY))}"
+        )
     return _REGISTRY[name]()
 
 

@@ -5,7 +5,11 @@ from __future__ import annotations
 import importlib
 import warnings
 
-_MODULES = ("aerolearn.experiments.pid", "aerolearn.experiments.slflc", "aerolearn.experiments.nmhe")
+_MODULES = (
+    "aerolearn.experiments.pid",
+    "aerolearn.experiments.slflc",
+    "aerolearn.experiments.nmhe",
+)
 
 for _m in _MODULES:
     try:

@@ -54,8 +54,12 @@ class FlightConfig:
     def runner_config(self) -> RunnerConfig:
         """The runner settings these fields describe."""
         return RunnerConfig(
-            plant=PlantConfig(dt=self.plant_dt, low_level=LowLevelConfig(rate_hz=self.low_level_rate_hz)),
-            sensors=SensorConfig(noise_std=self.noise_std, delay_s=self.sensor_delay_s, dropout=self.dropout),
+            plant=PlantConfig(
+                dt=self.plant_dt, low_level=LowLevelConfig(rate_hz=self.low_level_rate_hz)
+            ),
+            sensors=SensorConfig(
+                noise_std=self.noise_std, delay_s=self.sensor_delay_s, dropout=self.dropout
+            ),
         )
 
     def load_vehicle(self) -> VehicleParams:
@@ -91,7 +95,9 @@ def _optional(module: str, label: str) -> Any:
         ) from None
 
 
-def build_controller(label: str, vehicle: VehicleParams, options: dict[str, Any] | None = None) -> Built:
+def build_controller(
+    label: str, vehicle: VehicleParams, options: dict[str, Any] | None = None
+) -> Built:
     """Build the controller (and estimator) of run label ``label`` for ``vehicle``.
 
     ``options`` are label-specific overrides (e.g. the NMPC's u_ref or the NMHE's parameter set).
@@ -106,8 +112,7 @@ def build_controller(label: str, vehicle: VehicleParams, options: dict[str, Any]
         mod = _optional("aerolearn.control.flc_aerial", label)
         return mod.build_for_experiment(label, vehicle, options)
     if label in ("nmpc", "nmpc-nmhe"):
-        mod = _optional("aerolearn.control.nmpc", label)
-        return mod.build_for_experiment(label, vehicle, options)
+        return _build_nmpc(label, vehicle, options)
     raise ConfigError(f"controllers: unknown run label {label!r}; known: {', '.join(KNOWN_LABELS)}")
 
 
@@ -141,3 +146,44 @@ def fly(
         meta={"label": label, **(meta or {})},
         progress=progress,
     )
+
+
+def _build_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> Built:
+    """The §3.4.1.2 NMPC (and, for ``nmpc-nmhe``, the NMHE feeding it) for ``vehicle``.
+
+    Options: ``backend`` (an :class:`aerolearn.ocp.Backend` value), ``nmpc_rate_hz`` (thesis 50),
+    ``nmhe_rate_hz`` (thesis 30), ``nmhe_params`` (``"m,Fx,Fy"`` or ``"m"``), ``mass_bounds``
+    (kg), ``force_bound`` (N), ``phi_ref`` (rad; default: the vehicle's hover-trim roll — the
+    thesis's -0.0414 plays the same role for its tricopter).
+    """
+    nmpc_mod = _optional("aerolearn.control.nmpc", label)
+    from aerolearn.models.trim import hover_trim
+
+    backend = options.get("backend", "casadi-rti")
+    phi_ref = options.get("phi_ref")
+    if phi_ref is None:
+        phi_ref = hover_trim(vehicle).phi
+    cfg = nmpc_mod.PositionNmpcConfig(backend=backend, mass=vehicle.mass, phi_ref=float(phi_ref))
+    ctrl = nmpc_mod.PositionNmpc(cfg, name=label)
+    ctrl.rate_hz = float(options.get("nmpc_rate_hz", 50.0))
+    bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
+    bounds[0][2], bounds[1][2] = -np.pi, np.pi
+    if label == "nmpc":
+        return Built(ctrl, command_bounds=bounds)
+    est, est_bounds = _build_nmhe(label, vehicle, options)
+    return Built(ctrl, estimator=est, command_bounds=bounds, estimate_bounds=est_bounds)
+
+
+def _build_nmhe(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> tuple[Any, dict]:
+    """The §3.4.1.2 NMHE with the experiment's options (see :func:`_build_nmpc`)."""
+    nmhe_mod = _optional("aerolearn.estimation.nmhe", label)
+    names = tuple(options.get("nmhe_params", "m,Fx,Fy").split(","))
+    cfg = nmhe_mod.NmheConfig(
+        backend=options.get("backend", "casadi-rti"),
+        rate_hz=float(options.get("nmhe_rate_hz", 30.0)),
+        estimate=names,
+        mass_bounds=tuple(options.get("mass_bounds", (1.35, 2.0))),
+        force_bound=float(options.get("force_bound", 4.0)),
+    )
+    est = nmhe_mod.Nmhe(cfg, name="nmhe")
+    return est, {n: tuple(float(b) for b in est.bounds[n]) for n in names}

@@ -36,7 +36,11 @@ class PidCircleConfig:
 
     def __post_init__(self) -> None:
         check_labels(self.controllers)
-        require(self.radius > 0 and self.speed > 0 and self.laps > 0, "laps", "circle values must be positive")
+        require(
+            self.radius > 0 and self.speed > 0 and self.laps > 0,
+            "laps",
+            "circle values must be positive",
+        )
 
 
 @register
@@ -51,18 +55,34 @@ class PidCircle(Experiment):
         return replace(cfg, laps=min(cfg.laps, 0.5))
 
     def run(self, cfg: PidCircleConfig, ctx: RunContext) -> ExperimentResult:
-        ref = Circle(radius=cfg.radius, speed=cfg.speed, z=cfg.z, laps=cfg.laps, center=(-cfg.radius, 0.0))
+        ref = Circle(
+            radius=cfg.radius, speed=cfg.speed, z=cfg.z, laps=cfg.laps, center=(-cfg.radius, 0.0)
+        )
         x0 = initial_state(ref.evaluate(0.0).pos[0])
         seed = derive_seed(ctx.seed, "flight")
         logs, runs = {}, {}
         for label in cfg.controllers:
-            log = fly(label, cfg.flight, ref, ref.duration, (), seed, x0=x0,
-                      meta={"experiment": self.name}, progress=ctx.progress)
+            log = fly(
+                label,
+                cfg.flight,
+                ref,
+                ref.duration,
+                (),
+                seed,
+                x0=x0,
+                meta={"experiment": self.name},
+                progress=ctx.progress,
+            )
             logs[label] = log
             runs[label] = metrics.summary(log, reference=ref)
         return ExperimentResult(
             runs=runs,
             logs=logs,
-            extra={"reference_duration_s": ref.duration, "max_speed_m_s": float(np.max(np.linalg.norm(logs[cfg.controllers[0]].ref_vel, axis=1)))},
+            extra={
+                "reference_duration_s": ref.duration,
+                "max_speed_m_s": float(
+                    np.max(np.linalg.norm(logs[cfg.controllers[0]].ref_vel, axis=1))
+                ),
+            },
             notes=["No thesis counterpart: a baseline for the simulator and the report."],
         )

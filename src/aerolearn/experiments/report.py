@@ -85,12 +85,19 @@ def run_experiment(
     cfg = resolve_config(name, config_file, quick)
     out_dir = Path(out) if out else Path("runs") / name.replace("/", "-")
     out_dir.mkdir(parents=True, exist_ok=True)
-    ctx = RunContext(seed=seed, quick=quick, out_dir=out_dir, workers=workers, address=address, progress=progress)
+    ctx = RunContext(
+        seed=seed, quick=quick, out_dir=out_dir, workers=workers, address=address, progress=progress
+    )
     result = exp.run(cfg, ctx)
     per_repeat: list[ExperimentResult] = [result]
     if repeats > 1:
-        jobs = [(name, to_mapping(cfg), derive_seed(seed, "repeat", i), quick) for i in range(1, repeats)]
-        per_repeat += pmap(_one_repeat, jobs, workers=workers, address=address, desc="repeats", progress=progress)
+        jobs = [
+            (name, to_mapping(cfg), derive_seed(seed, "repeat", i), quick)
+            for i in range(1, repeats)
+        ]
+        per_repeat += pmap(
+            _one_repeat, jobs, workers=workers, address=address, desc="repeats", progress=progress
+        )
         labels = list(result.runs)
         agg = {lab: metrics.aggregate([r.runs[lab] for r in per_repeat]) for lab in labels}
         values = {
@@ -100,7 +107,9 @@ def run_experiment(
             {name: values}, ylabel="mean Euclidean error [m]", title=f"{name}: {repeats} repeats"
         )
         result = replace(result, runs=agg)
-    write_report(name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats)
+    write_report(
+        name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats
+    )
     return out_dir / "report.md"
 
 
@@ -108,7 +117,11 @@ def _standard_figures(result: ExperimentResult) -> dict[str, Any]:
     logs = result.logs
     if not logs:
         return {}
-    figs = {"trajectory": plots.trajectory(logs), "errors": plots.errors(logs), "commands": plots.commands(logs)}
+    figs = {
+        "trajectory": plots.trajectory(logs),
+        "errors": plots.errors(logs),
+        "commands": plots.commands(logs),
+    }
     if any(lg.estimate.shape[1] for lg in logs.values()):
         figs["estimates"] = plots.estimates(logs)
     if any(("kkt" in lg.ctrl or "solve_time_ms" in lg.ctrl) for lg in logs.values()):
@@ -157,28 +170,48 @@ def write_report(
         "config": to_mapping(cfg),
         "runs": result.runs,
         "extra": result.extra,
-        "thesis": [{"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours} for r in result.thesis],
+        "thesis": [
+            {"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours} for r in result.thesis
+        ],
         "notes": result.notes,
     }
-    (out_dir / "metrics.json").write_text(json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n")
+    (out_dir / "metrics.json").write_text(
+        json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n"
+    )
 
     lines = [f"# {name}", "", description, ""]
-    cmd = " ".join(shlex.quote(a) for a in sys.argv) if sys.argv and "aerolearn" in sys.argv[0] else ""
+    cmd = (
+        " ".join(shlex.quote(a) for a in sys.argv)
+        if sys.argv and "aerolearn" in sys.argv[0]
+        else ""
+    )
     if cmd:
         lines += [f"Command: `{cmd}`", ""]
     lines += [f"Seed {seed}, quick mode {'on' if quick else 'off'}, repeats {repeats}.", ""]
     lines += ["## Results", ""]
-    head = ["run", *[h for _, h, _ in _TABLE], "exit", "solve median [ms]", "solve p99 [ms]", "failures"]
+    head = [
+        "run",
+        *[h for _, h, _ in _TABLE],
+        "exit",
+        "solve median [ms]",
+        "solve p99 [ms]",
+        "failures",
+    ]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, run in result.runs.items():
         row = [label, *[_fmt(_metric(run, k), s) for k, _, s in _TABLE]]
         status = _metric(run, "exit_status")
-        row.append(status if isinstance(status, str) else json.dumps((status or {}).get("counts", status)))
+        row.append(
+            status if isinstance(status, str) else json.dumps((status or {}).get("counts", status))
+        )
         st = run.get("solve_time_ms") if "metrics" not in run else None
         if st:
             row += [f"{st['median']:.3f}", f"{st['p99']:.3f}"]
         elif "metrics" in run and run["metrics"].get("solve_time_ms.median"):
-            row += [_fmt(run["metrics"]["solve_time_ms.median"]), _fmt(run["metrics"]["solve_time_ms.p99"])]
+            row += [
+                _fmt(run["metrics"]["solve_time_ms.median"]),
+                _fmt(run["metrics"]["solve_time_ms.p99"]),
+            ]
         else:
             row += ["–", "–"]
         row.append(_fmt(_metric(run, "solver_failures")))
@@ -189,7 +222,14 @@ def write_report(
         lines += [f"| {r.quantity} | {r.thesis} | {r.ours} |" for r in result.thesis]
         lines.append("")
     if result.extra:
-        lines += ["## Experiment-specific metrics", "", "```json", json.dumps(_jsonable(result.extra), indent=2), "```", ""]
+        lines += [
+            "## Experiment-specific metrics",
+            "",
+            "```json",
+            json.dumps(_jsonable(result.extra), indent=2),
+            "```",
+            "",
+        ]
     if result.notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in result.notes] + [""]
     if fig_files:

@@ -15,7 +15,6 @@ from aerolearn.models.dynamics import (
     translational_ode,
     wrench_function,
 )
-from aerolearn.models.trim import Trim, hover_trim
 from aerolearn.models.params import (
     GRAVITY,
     VehicleKind,
@@ -24,6 +23,7 @@ from aerolearn.models.params import (
     load_vehicle,
     vehicle_from_toml,
 )
+from aerolearn.models.trim import Trim, hover_trim
 
 __all__ = [
     "GRAVITY",
@@ -33,11 +33,13 @@ __all__ = [
     "TRANS_PARAM_NAMES",
     "TRANS_STATE_NAMES",
     "Allocator",
+    "Trim",
     "VehicleKind",
     "VehicleParams",
     "allocation_matrix",
     "available_vehicles",
     "cascade_allocation",
+    "hover_trim",
     "load_vehicle",
     "nominal_params",
     "rigid_body_ode",
@@ -45,8 +47,6 @@ __all__ = [
     "rotation_zyx",
     "to_translational",
     "translational_ode",
-    "Trim",
-    "hover_trim",
     "vehicle_from_toml",
     "wrench_function",
 ]

@@ -15,7 +15,9 @@ import numpy as np
 from aerolearn.models.params import VehicleKind, VehicleParams
 
 
-def allocation_matrix(vehicle: VehicleParams, KF: float | None = None, Ktau: float | None = None) -> np.ndarray:
+def allocation_matrix(
+    vehicle: VehicleParams, KF: float | None = None, Ktau: float | None = None
+) -> np.ndarray:
     """Matrix A with ``[F_z, tau_x, tau_y, tau_z] = A @ s`` (s: squared speeds or (3.5)'s unknowns)."""
     kf = vehicle.KF if KF is None else KF
     kt = vehicle.Ktau if Ktau is None else Ktau
@@ -67,10 +69,14 @@ class Allocator:
             o12 = np.clip(o12, 0.0, self._omega_max2)
             o3sq = min(o3sq, self._omega_max2)
             mu = min(max(mu, -self._mu_max), self._mu_max)
-        return np.array([math.sqrt(max(o12[0], 0.0)), math.sqrt(max(o12[1], 0.0)), math.sqrt(o3sq), mu])
+        return np.array(
+            [math.sqrt(max(o12[0], 0.0)), math.sqrt(max(o12[1], 0.0)), math.sqrt(o3sq), mu]
+        )
 
 
-def cascade_allocation(vehicle: VehicleParams, Fz: float, mu: float, KF: float | None = None) -> np.ndarray:
+def cascade_allocation(
+    vehicle: VehicleParams, Fz: float, mu: float, KF: float | None = None
+) -> np.ndarray:
     """(3.10): rotor speeds (3,) for a climb/descent thrust ``Fz`` (N) at the current tilt ``mu`` (rad)."""
     kf = vehicle.KF if KF is None else KF
     f = max(Fz, 0.0) / (3.0 * kf)

@@ -154,7 +154,9 @@ def translational_ode() -> ca.Function:
     x = ca.SX.sym("x", NX_TRANS)
     u = ca.SX.sym("u", NU)
     p = ca.SX.sym("p", len(TRANS_PARAM_NAMES))
-    return ca.Function("translational", [x, u, p], [translational_expr(x, u, p)], ["x", "u", "p"], ["xdot"])
+    return ca.Function(
+        "translational", [x, u, p], [translational_expr(x, u, p)], ["x", "u", "p"], ["xdot"]
+    )
 
 
 def rk4(f: ca.Function, dt: float, steps: int = 1, name: str = "rk4") -> ca.Function:

@@ -84,11 +84,24 @@ class VehicleParams:
     note: str = ""
 
     def __post_init__(self) -> None:
-        positive = ("mass", "l1", "l2", "Ixx", "Iyy", "Izz", "KF", "Ktau", "rotor_radius", "omega_max")
+        positive = (
+            "mass",
+            "l1",
+            "l2",
+            "Ixx",
+            "Iyy",
+            "Izz",
+            "KF",
+            "Ktau",
+            "rotor_radius",
+            "omega_max",
+        )
         for f in positive:
             v = getattr(self, f)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ParameterError(f"{self.name}: {f} must be a finite positive number, got {v!r}")
+                raise ParameterError(
+                    f"{self.name}: {f} must be a finite positive number, got {v!r}"
+                )
         for f in ("l3", "Jp", "mu_max", "rotor_time_constant", "Ixz"):
             v = getattr(self, f)
             if not math.isfinite(v):
@@ -98,7 +111,9 @@ class VehicleParams:
                 raise ParameterError(f"{self.name}: {f} must be >= 0, got {getattr(self, f)!r}")
         if self.kind is VehicleKind.TRICOPTER and self.l3 <= 0:
             raise ParameterError(f"{self.name}: l3 must be > 0 for a tricopter, got {self.l3!r}")
-        if len(self.max_torque) != 3 or any(not (t > 0 and math.isfinite(t)) for t in self.max_torque):
+        if len(self.max_torque) != 3 or any(
+            not (t > 0 and math.isfinite(t)) for t in self.max_torque
+        ):
             raise ParameterError(f"{self.name}: max_torque must be three positive numbers")
         eig = np.linalg.eigvalsh(self.inertia)
         if eig[0] <= 0:
@@ -125,7 +140,8 @@ class VehicleParams:
     def inertia(self) -> np.ndarray:
         """Inertia tensor (3, 3), kg m^2."""
         return np.array(
-            [[self.Ixx, 0.0, self.Ixz], [0.0, self.Iyy, 0.0], [self.Ixz, 0.0, self.Izz]], dtype=float
+            [[self.Ixx, 0.0, self.Ixz], [0.0, self.Iyy, 0.0], [self.Ixz, 0.0, self.Izz]],
+            dtype=float,
         )
 
     @property

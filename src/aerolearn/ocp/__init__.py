@@ -1,1 +1,73 @@
-"""aerolearn.ocp."""
+"""Real-time optimal control core: one least-squares OCP description, three backends.
+
+>>> from aerolearn.ocp import Backend, build_solver, tracking_ocp   # doctest: +SKIP
+>>> solver = build_solver(desc, Backend.CASADI_RTI)                   # doctest: +SKIP
+>>> solver.prepare(); info = solver.feedback(x0)                      # doctest: +SKIP
+
+See ``docs/ocp.md``.
+"""
+
+from __future__ import annotations
+
+from aerolearn.ocp.builders import covariance_weight, mhe_ocp, tracking_ocp
+from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
+from aerolearn.ocp.info import INFO_KEYS, SolveInfo, SolveStatus
+from aerolearn.ocp.ipopt import IpoptOptions, IpoptSolver
+from aerolearn.ocp.problem import Backend, InitialState, OcpDescription
+from aerolearn.ocp.solver import OcpSolver
+
+__all__ = [
+    "INFO_KEYS",
+    "Backend",
+    "CasadiRtiOptions",
+    "CasadiRtiSolver",
+    "InitialState",
+    "IpoptOptions",
+    "IpoptSolver",
+    "OcpDescription",
+    "OcpSolver",
+    "QpSolver",
+    "SolveInfo",
+    "SolveStatus",
+    "acados_available",
+    "build_solver",
+    "covariance_weight",
+    "mhe_ocp",
+    "tracking_ocp",
+]
+
+
+def acados_available() -> tuple[bool, str]:
+    """Whether the acados backend can be used, and why not."""
+    from aerolearn.errors import BackendUnavailableError
+    from aerolearn.ocp.acados import load_acados
+
+    try:
+        load_acados()
+    except BackendUnavailableError as exc:
+        return False, str(exc)
+    return True, ""
+
+
+def build_solver(desc: OcpDescription, backend: Backend | str = Backend.CASADI_RTI) -> OcpSolver:
+    """Build a ready solver of ``desc`` with ``backend`` (default options).
+
+    Raises
+    ------
+    BackendUnavailableError
+        if the backend (acados) cannot be loaded.
+    """
+    from aerolearn.errors import ConfigError
+
+    try:
+        backend = Backend(backend)
+    except ValueError:
+        allowed = ", ".join(b.value for b in Backend)
+        raise ConfigError(f"backend: {backend!r} is not one of {allowed}") from None
+    if backend is Backend.CASADI_RTI:
+        return CasadiRtiSolver(desc)
+    if backend is Backend.IPOPT:
+        return IpoptSolver(desc)
+    from aerolearn.ocp.acados import AcadosSolver
+
+    return AcadosSolver(desc)

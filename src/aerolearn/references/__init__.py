@@ -1,1 +1,48 @@
-"""Reference trajectories (position, velocity, acceleration, yaw) and horizon windows."""
+"""Reference trajectories (position, velocity, acceleration, yaw) and horizon windows.
+
+Every reference implements :class:`Reference` (``duration``, ``evaluate(t)``,
+``window(t0, dt, n)``); see :mod:`aerolearn.references.trajectories` and
+:mod:`aerolearn.references.paths` for the thesis scenarios and :func:`reference_from_config` to pick
+one from a configuration table.
+"""
+
+from __future__ import annotations
+
+from aerolearn.references.base import Reference, RefSample
+from aerolearn.references.factory import REFERENCE_CLASSES, ReferenceKind, reference_from_config
+from aerolearn.references.filters import FilteredVelocity, filtered_velocity
+from aerolearn.references.paths import Square, WallSurvey
+from aerolearn.references.trajectories import (
+    Circle,
+    FigureEight,
+    HeightSection,
+    Hover,
+    MoveToSetpoint,
+    SequentialSetpoints,
+    SinusoidalHover,
+    SlantedCircle,
+    TwoHeightCircle,
+    random_setpoints,
+)
+
+__all__ = [
+    "REFERENCE_CLASSES",
+    "Circle",
+    "FigureEight",
+    "FilteredVelocity",
+    "HeightSection",
+    "Hover",
+    "MoveToSetpoint",
+    "RefSample",
+    "Reference",
+    "ReferenceKind",
+    "SequentialSetpoints",
+    "SinusoidalHover",
+    "SlantedCircle",
+    "Square",
+    "TwoHeightCircle",
+    "WallSurvey",
+    "filtered_velocity",
+    "random_setpoints",
+    "reference_from_config",
+]

@@ -12,7 +12,6 @@ Disturbances never see the controller; they see the time and the true 12-state.
 
 from __future__ import annotations
 
-import abc
 import enum
 import math
 from dataclasses import dataclass, field
@@ -46,17 +45,17 @@ class StaticEffect:
     motor_time_constant_s: float = 0.0
 
 
-class Disturbance(abc.ABC):
-    """Base class of every disturbance."""
+class Disturbance:
+    """Base class of every disturbance (override what applies: reset, static, apply)."""
 
-    def reset(self, rng: np.random.Generator, duration: float) -> None:  # noqa: B027
+    def reset(self, rng: np.random.Generator, duration: float) -> None:
         """Draw this run's random realisation (``duration`` s is the run's length)."""
 
     def static(self) -> StaticEffect:
         """Effects fixed for the whole run."""
         return StaticEffect()
 
-    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:  # noqa: B027
+    def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         """Add this disturbance's effect at time ``t`` (s) and true state ``x`` (12,) to ``eff``."""
 
 
@@ -108,7 +107,9 @@ class GroundEffect(Disturbance):
     z_min_ratio: float = 0.5
 
     def __post_init__(self) -> None:
-        require(self.z_min_ratio > 0.25, "GroundEffect.z_min_ratio", "must exceed 0.25 (singularity)")
+        require(
+            self.z_min_ratio > 0.25, "GroundEffect.z_min_ratio", "must exceed 0.25 (singularity)"
+        )
 
     def static(self) -> StaticEffect:
         return StaticEffect(ground_effect=True)
@@ -172,7 +173,11 @@ class FanGust(Disturbance):
         require(self.cda > 0, "FanGust.cda", "must be positive (m^2)")
         if self.speed_range is not None:
             lo, hi = self.speed_range
-            require(0 <= lo <= hi, "FanGust.speed_range", "must be (min, max) with 0 <= min <= max (m/s)")
+            require(
+                0 <= lo <= hi,
+                "FanGust.speed_range",
+                "must be (min, max) with 0 <= min <= max (m/s)",
+            )
         require(self.jet_radius > 0, "FanGust.jet_radius", "must be positive (m)")
         require(0 <= self.turbulence < 1, "FanGust.turbulence", "must be in [0, 1)")
         require(self.gust_tau > 0, "FanGust.gust_tau", "must be positive (s)")
@@ -237,7 +242,9 @@ class OutdoorWind(Disturbance):
         require(self.sigma_w >= 0, "OutdoorWind.sigma_w", "must be >= 0")
 
     def reset(self, rng: np.random.Generator, duration: float) -> None:
-        object.__setattr__(self, "_noise", rng.standard_normal(int(duration / 0.01) + 2) * self.sigma_w)
+        object.__setattr__(
+            self, "_noise", rng.standard_normal(int(duration / 0.01) + 2) * self.sigma_w
+        )
 
     def force(self, t: float) -> np.ndarray:
         """The force (3,) at time ``t`` (s), N."""
@@ -268,7 +275,9 @@ class CoefficientDrift(Disturbance):
 
     def __post_init__(self) -> None:
         require(0 <= self.amplitude_kf < 1, "CoefficientDrift.amplitude_kf", "must be in [0, 1)")
-        require(0 <= self.amplitude_ktau < 1, "CoefficientDrift.amplitude_ktau", "must be in [0, 1)")
+        require(
+            0 <= self.amplitude_ktau < 1, "CoefficientDrift.amplitude_ktau", "must be in [0, 1)"
+        )
         require(self.period > 0, "CoefficientDrift.period", "must be positive (s)")
 
     def square(self, t: float, phase: float) -> float:

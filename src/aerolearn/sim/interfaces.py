@@ -82,7 +82,5 @@ class Estimator(Protocol):
     def reset(self) -> None:
         """Forget all internal state."""
 
-    def update(
-        self, t: float, measurement: np.ndarray, command: np.ndarray
-    ) -> EstimateOutput:
+    def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
         """Fold in the measurement at ``t`` and the last command applied; return the estimate."""

@@ -40,7 +40,18 @@ from aerolearn.errors import ShapeError
 
 TRUTH_NAMES = ("m", "Fx", "Fy", "Fz", "KF", "Ktau")
 
-_CORE = ("t", "state", "meas", "ref_pos", "ref_vel", "ref_yaw", "command", "actuators", "truth", "estimate")
+_CORE = (
+    "t",
+    "state",
+    "meas",
+    "ref_pos",
+    "ref_vel",
+    "ref_yaw",
+    "command",
+    "actuators",
+    "truth",
+    "estimate",
+)
 
 
 @dataclass

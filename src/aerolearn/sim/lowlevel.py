@@ -63,10 +63,22 @@ class LowLevelConfig:
     def gain_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_att, p_rate, i_rate, d_rate), each (3,)."""
         ax = (self.roll, self.pitch, self.yaw)
-        return tuple(np.array([getattr(g, f) for g in ax]) for f in ("p_att", "p_rate", "i_rate", "d_rate"))
+        return tuple(
+            np.array([getattr(g, f) for g in ax]) for f in ("p_att", "p_rate", "i_rate", "d_rate")
+        )
 
 
-def attitude_pid_expr(cfg: LowLevelConfig, inertia_diag: np.ndarray, max_torque, att, rates, att_des, integ, prev_err, dt):
+def attitude_pid_expr(
+    cfg: LowLevelConfig,
+    inertia_diag: np.ndarray,
+    max_torque,
+    att,
+    rates,
+    att_des,
+    integ,
+    prev_err,
+    dt,
+):
     """One low-level update (CasADi). Returns ``(torque (3,), integ_new (3,), err (3,))``."""
     p_att, p_rate, i_rate, d_rate = cfg.gain_arrays()
     e = att_des - att

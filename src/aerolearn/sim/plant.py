@@ -28,6 +28,7 @@ import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
@@ -46,7 +47,9 @@ EFFECT_SIZE = 9
 
 def cache_dir() -> Path:
     """Directory for compiled artefacts (``$AEROLEARN_CACHE`` or ``~/.cache/aerolearn``)."""
-    root = os.environ.get("AEROLEARN_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "aerolearn")
+    root = os.environ.get("AEROLEARN_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "aerolearn"
+    )
     return Path(root)
 
 
@@ -103,7 +106,8 @@ def _clip_actuators(vehicle: VehicleParams, u):
     if vehicle.kind is VehicleKind.QUADROTOR:
         return ca.fmin(ca.fmax(u, 0), vehicle.omega_max)
     return ca.vertcat(
-        ca.fmin(ca.fmax(u[0:3], 0), vehicle.omega_max), ca.fmin(ca.fmax(u[3], -vehicle.mu_max), vehicle.mu_max)
+        ca.fmin(ca.fmax(u[0:3], 0), vehicle.omega_max),
+        ca.fmin(ca.fmax(u[3], -vehicle.mu_max), vehicle.mu_max),
     )
 
 
@@ -119,7 +123,15 @@ def build_tick_functions(
     dt_ll = cfg.tick
     inertia_diag = np.diag(vehicle.inertia)
     torque, integ_new, err = attitude_pid_expr(
-        cfg.low_level, inertia_diag, vehicle.max_torque, x[6:9], x[9:12], cmd[0:3], integ, prev, dt_ll
+        cfg.low_level,
+        inertia_diag,
+        vehicle.max_torque,
+        x[6:9],
+        x[9:12],
+        cmd[0:3],
+        integ,
+        prev,
+        dt_ll,
     )
     u_att = _allocation_expr(vehicle, cmd[3], torque)
     u_act = _clip_actuators(vehicle, cmd)
@@ -200,7 +212,18 @@ def _compile(att: ca.Function, act: ca.Function):
             tmp_so = out_dir / f".{so.name}.{os.getpid()}"
             try:
                 subprocess.run(
-                    [cc, "-O2", "-fPIC", "-shared", "-I", tmp, str(wrapper), "-o", str(tmp_so), "-lm"],
+                    [
+                        cc,
+                        "-O2",
+                        "-fPIC",
+                        "-shared",
+                        "-I",
+                        tmp,
+                        str(wrapper),
+                        "-o",
+                        str(tmp_so),
+                        "-lm",
+                    ],
                     check=True,
                     capture_output=True,
                     timeout=300,
@@ -220,23 +243,29 @@ def _compile(att: ca.Function, act: ca.Function):
 class PlantModel:
     """Compiled tick functions of one vehicle and plant configuration (reusable across runs)."""
 
-    _memo: dict[tuple, PlantModel] = {}
+    _memo: ClassVar[dict[tuple, PlantModel]] = {}
 
-    def __init__(self, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float):
+    def __init__(
+        self, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float
+    ):
         self.vehicle, self.cfg = vehicle, cfg
         self._att, self._act = build_tick_functions(vehicle, cfg, ground_effect, motor_tau)
         self._c = _compile(self._att, self._act) if cfg.compile else None
         self.compiled = self._c is not None
 
     @classmethod
-    def get(cls, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float) -> PlantModel:
+    def get(
+        cls, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float
+    ) -> PlantModel:
         """Memoised constructor (one compile per process and configuration)."""
         key = (vehicle, cfg, ground_effect, float(motor_tau))
         if key not in cls._memo:
             cls._memo[key] = cls(vehicle, cfg, ground_effect, motor_tau)
         return cls._memo[key]
 
-    def advance(self, z: np.ndarray, cmd: np.ndarray, eff: np.ndarray, ticks: int, attitude_mode: bool) -> np.ndarray:
+    def advance(
+        self, z: np.ndarray, cmd: np.ndarray, eff: np.ndarray, ticks: int, attitude_mode: bool
+    ) -> np.ndarray:
         """Advance the extended state by ``ticks`` ticks with a constant command and effect.
 
         Returns a new array; inputs are not modified.
@@ -248,7 +277,13 @@ class PlantModel:
             c = np.ascontiguousarray(cmd, dtype=float)
             e = np.ascontiguousarray(eff, dtype=float)
             dp = ctypes.POINTER(ctypes.c_double)
-            flag = self._c(z.ctypes.data_as(dp), c.ctypes.data_as(dp), e.ctypes.data_as(dp), int(ticks), int(attitude_mode))
+            flag = self._c(
+                z.ctypes.data_as(dp),
+                c.ctypes.data_as(dp),
+                e.ctypes.data_as(dp),
+                int(ticks),
+                int(attitude_mode),
+            )
             if flag:
                 z[:] = np.nan
             return z

@@ -127,7 +127,9 @@ def simulate(
     progress : show a progress bar over simulated time
     """
     cfg = config or RunnerConfig()
-    require(duration > 0 and math.isfinite(duration), "duration", "must be a positive number of seconds")
+    require(
+        duration > 0 and math.isfinite(duration), "duration", "must be a positive number of seconds"
+    )
     require(controller.rate_hz > 0, "controller.rate_hz", "must be positive")
     disturbances = tuple(disturbances)
     for d in disturbances:
@@ -193,7 +195,9 @@ def simulate(
         eff_vec[:] = (eff.mass, eff.KF, eff.Ktau, *eff.force, *eff.torque)
 
     update_effect(0.0, x)
-    bar = tqdm(total=round(duration), unit="s", desc=controller.name, disable=not progress, leave=False)
+    bar = tqdm(
+        total=round(duration), unit="s", desc=controller.name, disable=not progress, leave=False
+    )
     while True:
         if progress and int(k * tick) > bar.n:
             bar.update(int(k * tick) - bar.n)
@@ -203,7 +207,9 @@ def simulate(
         if not np.all(np.isfinite(z)):
             status, exit_time = ExitStatus.NON_FINITE, t
             break
-        if z[22] > cfg.max_impact_speed or max(abs(x[6]), abs(x[7])) > math.radians(cfg.max_tilt_deg):
+        if z[22] > cfg.max_impact_speed or max(abs(x[6]), abs(x[7])) > math.radians(
+            cfg.max_tilt_deg
+        ):
             status, exit_time = ExitStatus.CRASH, t
             break
         if k % every_d == 0:
@@ -224,7 +230,9 @@ def simulate(
             out = controller.step(t, meas, reference, estimate)
             cmd = np.asarray(out.command, dtype=float)
             if cmd.shape != (4,):
-                raise ShapeError(f"controller {controller.name} returned a command of shape {cmd.shape}")
+                raise ShapeError(
+                    f"controller {controller.name} returned a command of shape {cmd.shape}"
+                )
             pending.append((k + delay_ticks, cmd, out.kind))
             rows["t"][i_log] = t
             rows["state"][i_log] = x
@@ -280,7 +288,9 @@ def simulate(
         "command_upper": [float(v) for v in upper],
         "truth_names": list(TRUTH_NAMES),
         "estimate_names": list(est_names),
-        "estimate_bounds": {k_: [float(a), float(b)] for k_, (a, b) in (estimate_bounds or {}).items()},
+        "estimate_bounds": {
+            k_: [float(a), float(b)] for k_, (a, b) in (estimate_bounds or {}).items()
+        },
         "exit_status": status.value,
         "exit_time": float(exit_time),
         "plant_compiled": model.compiled,
@@ -306,4 +316,3 @@ def simulate(
     )
     log.meta["wall_time_s"] = time.perf_counter() - wall0
     return log
-

@@ -1,0 +1,248 @@
+"""High-level position NMPC of thesis §3.4.1.2 (weights and bounds (3.6)) as a Controller.
+
+The OCP is (3.1) on aerolearn's 6-state translational model (world-frame velocities, see
+:mod:`aerolearn.models.dynamics`) with inputs ``[phi, theta, psi, F_z]`` and online parameters
+``[m, F_x, F_y, F_z,dist]``; an estimator's ``m, Fx, Fy`` (if given) replace the nominal ones
+and the thrust reference becomes ``m g``. Faults (SPEC §9): a non-finite state, reference or
+failed solve is reported in the info record (``status``, ``fallback``) and the controller applies
+the shifted previous plan for at most ``max_fallback_steps`` samples, then a hover command, and
+resets the solver memory; every command is finite and inside the input bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from aerolearn.config import from_mapping, load_toml, require
+from aerolearn.errors import ShapeError
+from aerolearn.models import GRAVITY, to_translational, translational_ode
+from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
+from aerolearn.references.base import Reference
+from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+
+
+@dataclass(frozen=True)
+class PositionNmpcConfig:
+    """Configuration of :class:`PositionNmpc` (defaults: thesis (3.6); TOML-loadable).
+
+    Attributes
+    ----------
+    backend : OCP backend
+    N : prediction horizon (intervals); Ts : sample interval, s; rk4_steps : RK4 steps per interval
+    W_x, W_u, W_N : diagonal weights of state, input and terminal state (3.6)
+    phi_ref : roll reference of ``u^r``, rad (thesis: -0.0414; 0 for the symmetric benchmark)
+    mass : nominal model mass, kg (until an estimate arrives)
+    bound_mass : mass in the thrust bounds, kg (thesis: maximum take-off mass 1.9 kg)
+    fz_min, fz_max : thrust bounds as multiples of ``bound_mass * g``
+    tilt_max_deg : bound of ``|phi|, |theta|``, deg
+    mass_range : admissible model mass, kg (estimates are clipped into it)
+    max_fallback_steps : samples of shifted previous plan before the hover command
+    yaw_from_reference : track the reference yaw with ``psi`` (else ``psi^r = 0``)
+    """
+
+    backend: Backend = Backend.CASADI_RTI
+    N: int = 30
+    Ts: float = 0.01
+    rk4_steps: int = 2
+    W_x: tuple[float, ...] = (22.0, 25.0, 20.0, 1.3, 1.3, 2.0)
+    W_u: tuple[float, ...] = (23.0, 24.0, 80.0, 0.012)
+    W_N: tuple[float, ...] = (40.0, 40.0, 40.0, 2.0, 2.0, 2.0)
+    phi_ref: float = 0.0
+    mass: float = 1.442
+    bound_mass: float = 1.9
+    fz_min: float = 0.5
+    fz_max: float = 1.7
+    tilt_max_deg: float = 20.0
+    mass_range: tuple[float, float] = (0.3, 5.0)
+    max_fallback_steps: int = 10
+    yaw_from_reference: bool = True
+
+    def __post_init__(self) -> None:
+        require(self.N >= 1, "N", "must be >= 1")
+        require(self.Ts > 0, "Ts", "must be positive (s)")
+        require(self.rk4_steps >= 1, "rk4_steps", "must be >= 1")
+        require(len(self.W_x) == 6 and min(self.W_x) >= 0, "W_x", "6 non-negative weights")
+        require(len(self.W_u) == 4 and min(self.W_u) >= 0, "W_u", "4 non-negative weights")
+        require(len(self.W_N) == 6 and min(self.W_N) >= 0, "W_N", "6 non-negative weights")
+        require(self.mass > 0 and self.bound_mass > 0, "mass", "masses must be positive (kg)")
+        require(0 <= self.fz_min < self.fz_max, "fz_min", "need 0 <= fz_min < fz_max")
+        require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
+        require(
+            0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
+            "mass_range",
+            "must contain mass",
+        )
+        require(self.max_fallback_steps >= 0, "max_fallback_steps", "must be >= 0")
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> PositionNmpcConfig:
+        """Load from a TOML file (unknown keys raise :class:`~aerolearn.errors.ConfigError`)."""
+        return from_mapping(cls, load_toml(path), where=str(path))
+
+
+class PositionNmpc:
+    """Position NMPC (thesis §3.4.1.2) implementing :class:`aerolearn.sim.interfaces.Controller`."""
+
+    #: extra info keys beyond :data:`aerolearn.ocp.INFO_KEYS`
+    EXTRA_KEYS = ("param_rejected", "fallback_count")
+
+    def __init__(self, config: PositionNmpcConfig | None = None, name: str = "nmpc") -> None:
+        self.config = c = config or PositionNmpcConfig()
+        self.name = name
+        self.rate_hz = 1.0 / c.Ts
+        tilt = math.radians(c.tilt_max_deg)
+        fz = c.bound_mass * GRAVITY
+        self.lbu = np.array([-tilt, -tilt, -np.inf, c.fz_min * fz])
+        self.ubu = np.array([tilt, tilt, np.inf, c.fz_max * fz])
+        lbp = np.array([c.mass_range[0], -np.inf, -np.inf, -np.inf])
+        ubp = np.array([c.mass_range[1], np.inf, np.inf, np.inf])
+        desc = tracking_ocp(
+            "position_nmpc",
+            translational_ode(),
+            c.N,
+            c.Ts,
+            c.W_x,
+            c.W_u,
+            c.W_N,
+            (None, None, self.lbu, self.ubu),
+            p0=np.array([c.mass, 0, 0, 0]),
+            rk4_steps=c.rk4_steps,
+            u_guess=np.array([0, 0, 0, c.mass * GRAVITY]),
+            p_bounds=(lbp, ubp),
+        )
+        self.desc = desc
+        self.solver: OcpSolver = build_solver(desc, c.backend)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget warm starts, the fallback plan and the parameter estimate."""
+        c = self.config
+        self.solver.reset()
+        self.params = np.array([c.mass, 0.0, 0.0, 0.0])
+        self.solver.set_parameters(self.params)
+        self._plan: np.ndarray | None = None
+        self._fallback = 0
+        self._last_psi = 0.0
+        self._cold = True
+
+    def set_weights(self, W_x=None, W_u=None, W_N=None) -> None:
+        """Change the weights at run time (diagonal vectors); no rebuild."""
+        c = self.config
+        wx = np.asarray(c.W_x if W_x is None else W_x, float)
+        wu = np.asarray(c.W_u if W_u is None else W_u, float)
+        self.solver.set_weights(
+            W=np.concatenate([wx, wu]), W_e=None if W_N is None else np.asarray(W_N, float)
+        )
+
+    def _update_params(self, estimate: EstimateOutput | None) -> bool:
+        if estimate is None:
+            return False
+        names = tuple(estimate.names)
+        vals = np.asarray(estimate.params, dtype=float).reshape(-1)
+        p = self.params.copy()
+        for i, key in enumerate(("m", "Fx", "Fy")):
+            if key in names and names.index(key) < vals.size:
+                p[i] = vals[names.index(key)]
+        if not np.all(np.isfinite(p)):
+            return True
+        p[0] = float(np.clip(p[0], *self.config.mass_range))
+        try:
+            self.solver.set_parameters(p)
+        except ShapeError:
+            return True
+        self.params = p
+        return False
+
+    def _set_reference(self, t: float, reference: Reference) -> bool:
+        c = self.config
+        ref = reference.window(t, c.Ts, c.N + 1)
+        pos, vel = np.asarray(ref.pos, float), np.asarray(ref.vel, float)
+        yaw = np.asarray(ref.yaw, float) if c.yaw_from_reference else np.zeros(c.N + 1)
+        if pos.shape != (c.N + 1, 3) or vel.shape != (c.N + 1, 3) or yaw.shape != (c.N + 1,):
+            raise ShapeError(
+                f"reference.window: expected ({c.N + 1}, 3) pos/vel and ({c.N + 1},) yaw"
+            )
+        n = c.N
+        u_ref = np.column_stack(
+            [np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, self.params[0] * GRAVITY)]
+        )
+        yref = np.hstack([pos[:n], vel[:n], u_ref])
+        try:
+            self.solver.set_reference(yref, np.concatenate([pos[n], vel[n]]))
+        except ShapeError:
+            return False
+        return True
+
+    def hover_command(self, psi: float) -> np.ndarray:
+        """Level hover at the model mass, inside the bounds."""
+        u = np.array([0.0, 0.0, psi if math.isfinite(psi) else 0.0, self.params[0] * GRAVITY])
+        return np.clip(u, self.lbu, self.ubu)
+
+    def step(
+        self,
+        t: float,
+        measurement: np.ndarray,
+        reference: Reference,
+        estimate: EstimateOutput | None,
+    ) -> ControlOutput:
+        """One control step; see the module docstring for the fault behaviour."""
+        meas = np.asarray(measurement, dtype=float)
+        if meas.shape != (12,):
+            raise ShapeError(f"measurement: expected shape (12,), got {meas.shape}")
+        rejected = self._update_params(estimate)
+        info = SolveInfo(SolveStatus.INVALID_INPUT)
+        if np.all(np.isfinite(meas)) and self._set_reference(t, reference):
+            self._last_psi = float(meas[8])
+            x6 = to_translational(meas)
+            if self._cold:
+                # cold start (first step, after reset or failure): the state and hover as guess
+                c = self.config
+                self.solver.set_initial_guess(
+                    np.tile(x6, (c.N + 1, 1)), np.tile(self.hover_command(0.0), (c.N, 1))
+                )
+                self._cold = False
+            info = self.solver.solve(x6)
+        if info.ok:
+            plan = self.solver.inputs()
+            if np.all(np.isfinite(plan)):
+                self._plan = np.clip(plan, self.lbu, self.ubu)
+                self._fallback = 0
+                self.solver.shift()
+                return self._output(self._plan[0], info, rejected)
+            info = SolveInfo(
+                SolveStatus.NAN_DETECTED,
+                time_prep_ms=info.time_prep_ms,
+                time_feedback_ms=info.time_feedback_ms,
+            )
+        # fallback: shifted previous plan for a bounded number of steps, then hover
+        self._fallback += 1
+        self.solver.reset()
+        self._cold = True
+        if self._plan is not None and self._fallback <= min(
+            self.config.max_fallback_steps, self.config.N - 1
+        ):
+            u = self._plan[self._fallback]
+        else:
+            u = self.hover_command(self._last_psi)
+        info = SolveInfo(
+            info.status,
+            info.kkt,
+            info.time_prep_ms,
+            info.time_feedback_ms,
+            info.cost,
+            info.iterations,
+            fallback=True,
+        )
+        return self._output(u, info, rejected)
+
+    def _output(self, u: np.ndarray, info: SolveInfo, rejected: bool) -> ControlOutput:
+        record = info.as_dict()
+        record["param_rejected"] = 1.0 if rejected else 0.0
+        record["fallback_count"] = float(self._fallback)
+        return ControlOutput(
+            command=np.array(u, dtype=float), kind=CommandKind.ATTITUDE_THRUST, info=record
+        )

@@ -1,0 +1,196 @@
+"""NMHE of thesis §3.4.1.2: moving-horizon estimation of mass and disturbance forces (3.2), (3.7).
+
+Equivalent formulation on aerolearn's world-frame model: the thesis estimates body velocities
+``u, v, w`` with ``p, q, r`` fed as data; here the states are the world-frame velocities
+``[vx, vy, vz]`` (the same Newton equation, rotated, needs no body rates), the measured inputs are
+``[phi, theta, psi, F_z]`` (measured attitude, commanded thrust) and the parameters are ``[m, Fx,
+Fy]`` (or ``m`` alone). The OCP is built by :func:`aerolearn.ocp.mhe_ocp` (parameters as augmented
+states with a random-walk process noise, see there); weights come from covariances by (3.3),
+``W = Sigma^{-1/2}``, with the thesis's numbers as defaults (``psi`` gets the weight of ``phi``). The thesis prints
+``W_nu = diag(22.36^2, ...)^(-1/2)``; read literally (``W = diag(1/22.36, ...)``) the measurements
+would weigh ~500x less than the arrival cost and the estimator would hardly learn, so the listed
+numbers are taken as the inverse standard deviations: ``W_nu = diag(22.36, ...)``, ``W_omega =
+diag(0.633, ..., 0.316, ...)``, ``P_L = diag(0.1, 0.1, 0.1, 0.0316, 0.1, 0.1)``; use
+:func:`aerolearn.ocp.covariance_weight` to derive weights from covariances instead.
+The arrival cost ``(xbar_L, pbar_L)`` starts at ``(0, [1.85, 0.1, 0.1])`` and is updated with
+the estimate of the second window node after each solve. Until ``M`` samples have arrived the
+prior is returned. Non-finite samples are skipped; the estimate stays finite and inside (3.7).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from aerolearn.config import from_mapping, load_toml, require
+from aerolearn.errors import ShapeError
+from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
+from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
+from aerolearn.sim.interfaces import EstimateOutput
+
+_PRIOR = {"m": 1.85, "Fx": 0.1, "Fy": 0.1}
+_W_ARRIVAL = {"m": 0.0316, "Fx": 0.1, "Fy": 0.1}
+
+
+@dataclass(frozen=True)
+class NmheConfig:
+    """Configuration of :class:`Nmhe` (defaults: thesis §3.4.1.2; TOML-loadable).
+
+    Attributes
+    ----------
+    backend : OCP backend
+    M : window length (measurements); rate_hz : estimator rate, Hz (OCP interval ``1/rate_hz``)
+    rk4_steps : RK4 steps per interval
+    estimate : estimated parameters, ``("m", "Fx", "Fy")`` or ``("m",)``
+    W_meas : diagonal measurement weight ``W_nu`` of ``[vx, vy, vz, phi, theta, psi, Fz]``
+    W_process : diagonal process-noise weight ``W_omega`` of ``[vx, vy, vz, params...]``
+    P_arrival_x : diagonal arrival-cost weight of the velocities (the parameters' are
+        0.0316 for ``m`` and 0.1 for ``Fx, Fy``)
+    prior_x : ``xbar_L``, m/s
+    mass_bounds : bounds of ``m``, kg (3.7: 1.35-2.0)
+    force_bound : bound of ``|Fx|, |Fy|``, N (3.7: 4)
+    """
+
+    backend: Backend = Backend.CASADI_RTI
+    M: int = 40
+    rate_hz: float = 30.0
+    rk4_steps: int = 2
+    estimate: tuple[str, ...] = ("m", "Fx", "Fy")
+    W_meas: tuple[float, ...] = (22.36,) * 3 + (31.62,) * 3 + (14.14,)
+    W_process: tuple[float, ...] = (0.633,) * 3 + (0.316,) * 3
+    P_arrival_x: tuple[float, ...] = (0.1,) * 3
+    prior_x: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass_bounds: tuple[float, float] = (1.35, 2.0)
+    force_bound: float = 4.0
+
+    def __post_init__(self) -> None:
+        require(
+            0 < self.mass_bounds[0] < self.mass_bounds[1], "mass_bounds", "need 0 < lo < hi (kg)"
+        )
+        require(self.force_bound > 0, "force_bound", "must be positive (N)")
+        require(self.M >= 2, "M", "must be >= 2")
+        require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
+        require(
+            self.estimate in (("m", "Fx", "Fy"), ("m",)),
+            "estimate",
+            'use ["m", "Fx", "Fy"] or ["m"]',
+        )
+        require(len(self.W_meas) == 7 and min(self.W_meas) > 0, "W_meas", "7 positive values")
+        require(len(self.W_process) in (6, 3 + len(self.estimate)), "W_process", "3 + n_est values")
+        require(min(self.W_process) > 0, "W_process", "positive values")
+        require(len(self.P_arrival_x) == 3 and min(self.P_arrival_x) > 0, "P_arrival_x", "3 values")
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> NmheConfig:
+        """Load from a TOML file (unknown keys raise :class:`~aerolearn.errors.ConfigError`)."""
+        return from_mapping(cls, load_toml(path), where=str(path))
+
+
+def velocity_ode() -> ca.Function:
+    """``f(v[3], u[4], p[4]) -> vdot``: the velocity part of the translational model."""
+    v, u, p = ca.SX.sym("v", 3), ca.SX.sym("u", 4), ca.SX.sym("p", 4)
+    xdot = translational_ode()(ca.vertcat(ca.SX.zeros(3), v), u, p)
+    return ca.Function("velocity", [v, u, p], [xdot[3:6]], ["x", "u", "p"], ["xdot"])
+
+
+class Nmhe:
+    """NMHE (thesis §3.4.1.2) implementing :class:`aerolearn.sim.interfaces.Estimator`."""
+
+    def __init__(self, config: NmheConfig | None = None, name: str = "nmhe") -> None:
+        self.config = c = config or NmheConfig()
+        self.name = name
+        self.rate_hz = c.rate_hz
+        self.names = c.estimate
+        ne = len(c.estimate)
+        est_idx = tuple(TRANS_PARAM_NAMES.index(n) for n in c.estimate)
+        self.bounds = {
+            "m": c.mass_bounds,
+            "Fx": (-c.force_bound, c.force_bound),
+            "Fy": (-c.force_bound, c.force_bound),
+        }
+        self.lbp = np.array([self.bounds[n][0] for n in c.estimate])
+        self.ubp = np.array([self.bounds[n][1] for n in c.estimate])
+        self.prior_p = np.clip([_PRIOR[n] for n in c.estimate], self.lbp, self.ubp)
+        W_nu = np.diag(c.W_meas)
+        W_om = np.diag(np.r_[c.W_process[:3], c.W_process[3 : 3 + ne]])
+        P_L = np.diag(np.r_[c.P_arrival_x, [_W_ARRIVAL[n] for n in c.estimate]])
+        nominal = np.array([_PRIOR["m"], 0.0, 0.0, 0.0])
+        self.desc = mhe_ocp(
+            f"nmhe{ne}",
+            velocity_ode(),
+            c.M,
+            1.0 / c.rate_hz,
+            est_idx,
+            W_nu,
+            W_om,
+            P_L,
+            (self.lbp, self.ubp),
+            nominal,
+            rk4_steps=c.rk4_steps,
+        )
+        self.solver = build_solver(self.desc, c.backend)
+        self.reset()
+
+    def reset(self) -> None:
+        """Empty the window and restart from the prior."""
+        self.solver.reset()
+        self._z: deque[np.ndarray] = deque(maxlen=self.config.M)
+        self._xbar = np.asarray(self.config.prior_x, dtype=float)
+        self._pbar = self.prior_p.copy()
+        self.estimate = self.prior_p.copy()
+        self._primed = False
+
+    def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
+        """Fold in the 12-state ``measurement`` at ``t`` (s) and the applied ``command`` (4,)."""
+        meas = np.asarray(measurement, dtype=float)
+        cmd = np.asarray(command, dtype=float)
+        if meas.shape != (12,) or cmd.shape != (4,):
+            raise ShapeError(
+                f"measurement/command: expected (12,) and (4,), got {meas.shape}, {cmd.shape}"
+            )
+        if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
+            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
+        v = to_translational(meas)[3:6]
+        self._z.append(np.concatenate([v, meas[6:9], cmd[3:4]]))
+        if len(self._z) < self.config.M:
+            return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
+        Z = np.array(self._z)
+        nx, ne = 3, len(self.names)
+        if not self._primed:
+            X = np.column_stack([Z[:, :3], np.tile(self._pbar, (len(Z), 1))])
+            U = np.column_stack([Z[:-1, 3:], np.zeros((len(Z) - 1, nx + ne))])
+            self.solver.set_initial_guess(X, U)
+            self._primed = True
+        n = len(Z) - 1
+        yref = np.column_stack([Z[:n], np.zeros((n, nx + ne))])
+        y0 = np.concatenate([yref[0], self._xbar, self._pbar])
+        self.solver.set_reference(yref, Z[n, :3], y0)
+        info = self.solver.solve(None)
+        X = self.solver.solution[0] if info.ok else None
+        if X is None or not np.all(np.isfinite(X)):
+            self.solver.reset()
+            self._primed = False
+            if info.ok:
+                info = SolveInfo(
+                    SolveStatus.NAN_DETECTED,
+                    time_prep_ms=info.time_prep_ms,
+                    time_feedback_ms=info.time_feedback_ms,
+                )
+            return self._output(info, skipped=False)
+        self.estimate = np.clip(X[-1, nx:], self.lbp, self.ubp)
+        self._xbar, self._pbar = X[1, :nx].copy(), np.clip(X[1, nx:], self.lbp, self.ubp)
+        self.solver.shift()
+        return self._output(info, skipped=False)
+
+    def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
+        record = info.as_dict()
+        record["skipped"] = 1.0 if skipped else 0.0
+        record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
+        est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
+        for i, n in enumerate(self.names):
+            record[f"est_{n}"] = float(est[i])
+        return EstimateOutput(params=est.copy(), names=self.names, info=record)

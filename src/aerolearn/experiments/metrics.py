@@ -1,0 +1,461 @@
+"""Run metrics (SPEC §10) as pure functions of a :class:`~aerolearn.sim.log.Log`.
+
+Every metric reads the *true* state (``log.state``), never the measurement (which may contain NaN
+dropouts), and takes an optional evaluation ``window = (t0, t1)`` in s selecting the rows with
+``t0 <= t < t1`` (``None``: the whole run). Results are plain Python floats, ints, lists and dicts,
+ready for JSON. A non-finite true state (a diverged run) propagates as NaN rather than being
+hidden.
+
+:func:`summary` gives the standard per-run dict, :func:`aggregate` combines repeats.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from aerolearn.errors import ConfigError
+from aerolearn.references.base import Reference
+from aerolearn.sim.log import Log
+
+Window = tuple[float, float] | None
+
+#: default tolerance of :func:`constraint_violations` (in the command's units)
+BOUND_TOL = 1e-6
+
+
+# ------------------------------------------------------------------------------------------ helpers
+def _select(log: Log, window: Window) -> Log:
+    if window is None:
+        sub = log
+    else:
+        try:
+            t0, t1 = (float(v) for v in window)
+        except (TypeError, ValueError):
+            raise ConfigError(f"window: expected (t0, t1) in s, got {window!r}") from None
+        if not t0 < t1:
+            raise ConfigError(f"window: need t0 < t1, got ({t0}, {t1})")
+        sub = log.window(t0, t1)
+    if len(sub) == 0:
+        raise ConfigError(f"window: no log samples in {window!r}")
+    return sub
+
+
+def _err(log: Log) -> np.ndarray:
+    return log.pos - log.ref_pos
+
+
+def _f(x: Any) -> float:
+    return float(x)
+
+
+# --------------------------------------------------------------------------------- tracking errors
+def euclidean_error_mean_m(log: Log, window: Window = None) -> float:
+    """Mean of ``||p(t) - p_ref(t)||`` over the window, m."""
+    sub = _select(log, window)
+    return _f(np.mean(np.linalg.norm(_err(sub), axis=1)))
+
+
+def euclidean_error(log: Log) -> np.ndarray:
+    """The Euclidean error ``||p(t) - p_ref(t)||`` per sample, (n,) m (for plots)."""
+    return np.linalg.norm(_err(log), axis=1)
+
+
+def z_error_mean_m(log: Log, window: Window = None) -> float:
+    """Mean of ``|z(t) - z_ref(t)|`` over the window, m."""
+    sub = _select(log, window)
+    return _f(np.mean(np.abs(_err(sub)[:, 2])))
+
+
+def abs_error_mean_m(log: Log, window: Window = None) -> list[float]:
+    """Per-axis mean absolute error ``[mean|e_x|, mean|e_y|, mean|e_z|]``, m."""
+    sub = _select(log, window)
+    return [_f(v) for v in np.mean(np.abs(_err(sub)), axis=0)]
+
+
+def _dedup(path: np.ndarray) -> np.ndarray:
+    path = path[np.all(np.isfinite(path), axis=1)]
+    if len(path) == 0:
+        raise ConfigError("reference path: no finite reference positions")
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.any(np.abs(np.diff(path, axis=0)) > 1e-12, axis=1)
+    return path[keep]
+
+
+def _segment_distance(Q: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Row-wise distance of points ``Q`` to segments ``[A, B]`` (all (k, 3)), m."""
+    AB = B - A
+    L2 = np.einsum("ij,ij->i", AB, AB)
+    s = np.clip(np.einsum("ij,ij->i", Q - A, AB) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(Q - A - s[:, None] * AB, axis=1)
+
+
+def distance_to_polyline(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance of each point to the polyline through ``path`` (exact, point-to-segment), m.
+
+    A k-d tree over the vertices prunes the segments: with ``d_v`` the distance to the nearest
+    vertex and ``l_max`` the longest segment, the closest segment has an endpoint within
+    ``d_v + l_max / 2``, so only segments adjacent to those vertices are measured. Long segments
+    are subdivided first (same geometry) to keep that radius small.
+
+    Parameters
+    ----------
+    points : (n, 3) query points, m
+    path : (m, 3) polyline vertices, m (a single vertex is a point)
+
+    Returns
+    -------
+    (n,) distances, m (NaN for non-finite points)
+    """
+    P = np.asarray(points, dtype=float)
+    V = _dedup(np.asarray(path, dtype=float))
+    out = np.full(len(P), np.nan)
+    ok = np.all(np.isfinite(P), axis=1)
+    if len(V) == 1:
+        out[ok] = np.linalg.norm(P[ok] - V[0], axis=1)
+        return out
+    if not np.any(ok):
+        return out
+    Q = P[ok]
+    seg = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    h = max(2.0 * float(np.median(seg)), float(np.sum(seg)) / 200_000)
+    pieces = np.maximum(1, np.ceil(seg / h).astype(int))
+    if np.any(pieces > 1):  # subdivide long segments (the polyline is unchanged)
+        frac = [np.arange(k) / k for k in pieces]
+        V = np.vstack(
+            [a + f[:, None] * (b - a) for a, b, f in zip(V[:-1], V[1:], frac, strict=True)]
+            + [V[-1:]]
+        )
+        seg = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    tree = cKDTree(V)
+    d_v, _ = tree.query(Q)
+    balls = tree.query_ball_point(Q, d_v + 0.5 * float(seg.max()) + 1e-12, return_sorted=False)
+    counts = np.fromiter((len(b) for b in balls), dtype=int, count=len(balls))
+    verts = np.fromiter(itertools.chain.from_iterable(balls), dtype=int, count=int(counts.sum()))
+    Qr = np.repeat(Q, counts, axis=0)  # grouped by query, each group non-empty
+    m = len(V) - 1  # segments j = [V_j, V_j+1]; vertex i touches segments i - 1 and i
+    before, after = np.clip(verts - 1, 0, m - 1), np.clip(verts, 0, m - 1)
+    d = np.minimum(
+        _segment_distance(Qr, V[before], V[before + 1]),
+        _segment_distance(Qr, V[after], V[after + 1]),
+    )
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    out[ok] = np.minimum(np.minimum.reduceat(d, starts), d_v)
+    return out
+
+
+def reference_path(log: Log, reference: Reference | None = None, dt: float = 0.01) -> np.ndarray:
+    """The reference path of the whole run as polyline vertices, (m, 3) m.
+
+    From ``reference`` sampled every ``dt`` s over ``[t_0, t_end]`` of the log when given,
+    otherwise the logged ``ref_pos`` of every row (the polyline interpolates between samples).
+    """
+    if reference is None:
+        return np.asarray(log.ref_pos, dtype=float)
+    if not dt > 0:
+        raise ConfigError(f"dt: must be > 0, got {dt!r}")
+    t0, t1 = float(log.t[0]), float(log.t[-1])
+    n = max(2, math.ceil((t1 - t0) / dt) + 1)
+    return reference.evaluate(np.linspace(t0, t1, n)).pos
+
+
+def path_error_mean_m(
+    log: Log, window: Window = None, reference: Reference | None = None, dt: float = 0.01
+) -> float:
+    """Mean distance to the closest point of the reference path, m (thesis Remark 8).
+
+    The path is the reference's positions over the *whole* run (not only the window), joined into a
+    polyline (see :func:`reference_path`); the mean is over the window's samples. Because the
+    current reference point is on the path, ``path_error_mean_m <= euclidean_error_mean_m``.
+    Consecutive samples are joined by straight segments, so a step reference (sequential
+    setpoints) counts the straight line between two setpoints as part of its path.
+
+    Parameters
+    ----------
+    log : the run
+    window : (t0, t1), s
+    reference : if given, the path is this reference sampled every ``dt`` s instead of the logged
+        ``ref_pos``
+    dt : sampling step of ``reference``, s
+    """
+    sub = _select(log, window)
+    d = distance_to_polyline(sub.pos, reference_path(log, reference, dt))
+    if reference is not None:  # the logged reference point is on the path too
+        d = np.minimum(d, np.linalg.norm(_err(sub), axis=1))
+    return _f(np.mean(d))
+
+
+# ----------------------------------------------------------------------------------- constraints
+def _bounds(log: Log, key: str, fill: float) -> np.ndarray:
+    m = log.command.shape[1]
+    raw = log.meta.get(key)
+    if raw is None:
+        return np.full(m, fill)
+    vals = np.array([fill if v is None else float(v) for v in raw], dtype=float)
+    if vals.shape != (m,):
+        raise ConfigError(f"meta.{key}: expected {m} bounds, got {len(vals)}")
+    return vals
+
+
+def constraint_violations(
+    log: Log, window: Window = None, tol: float = BOUND_TOL
+) -> dict[str, Any]:
+    """Commands outside ``[meta["command_lower"], meta["command_upper"]]``.
+
+    Parameters
+    ----------
+    log : the run (missing bounds, or ``None`` entries, mean unbounded)
+    window : (t0, t1), s
+    tol : tolerance in the command's units
+
+    Returns
+    -------
+    dict
+        ``count``: number of command entries (sample × channel) beyond a bound by more than
+        ``tol``; ``worst``: the largest excess over a bound (0.0 if none), in the command's units;
+        ``nonfinite``: number of NaN/inf command entries (not counted as violations).
+    """
+    sub = _select(log, window)
+    lo = _bounds(sub, "command_lower", -np.inf)
+    hi = _bounds(sub, "command_upper", np.inf)
+    u = np.asarray(sub.command, dtype=float)
+    finite = np.isfinite(u)
+    with np.errstate(invalid="ignore"):
+        excess = np.where(finite, np.maximum(lo - u, u - hi), -np.inf)
+    bad = excess > tol
+    worst = float(np.max(excess[bad])) if np.any(bad) else 0.0
+    return {"count": int(np.sum(bad)), "worst": worst, "nonfinite": int(np.sum(~finite))}
+
+
+# ---------------------------------------------------------------------------------------- solver
+def solve_time_ms(log: Log, window: Window = None) -> dict[str, float] | None:
+    """Median, 99th percentile and maximum of ``ctrl/solve_time_ms`` (ms); None if not logged.
+
+    Non-finite entries (steps without a solve) are ignored.
+    """
+    if "solve_time_ms" not in log.ctrl:
+        return None
+    x = np.asarray(_select(log, window).ctrl["solve_time_ms"], dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return None
+    return {
+        "median": _f(np.median(x)),
+        "p99": _f(np.percentile(x, 99.0)),
+        "max": _f(np.max(x)),
+    }
+
+
+def solver_failures(log: Log, window: Window = None) -> int | None:
+    """Number of steps with ``ctrl/status != 0`` (NaN counts as a failure); None if not logged."""
+    if "status" not in log.ctrl:
+        return None
+    s = np.asarray(_select(log, window).ctrl["status"], dtype=float)
+    return int(np.sum(~(s == 0)))
+
+
+# ------------------------------------------------------------------------------------ estimation
+def _estimate_names(log: Log) -> list[str]:
+    if log.estimate.ndim < 2 or log.estimate.shape[1] == 0:
+        return []
+    return list(log.meta.get("estimate_names", []))
+
+
+def _after_transient(log: Log, window: Window, transient_s: float) -> Log:
+    if not (isinstance(transient_s, int | float) and transient_s >= 0):
+        raise ConfigError(f"transient_s: must be >= 0, got {transient_s!r}")
+    sub = _select(log, window)
+    out = sub.window(float(sub.t[0]) + float(transient_s), np.inf)
+    if len(out) == 0:
+        raise ConfigError(f"transient_s: {transient_s} s leaves no samples in the window")
+    return out
+
+
+def estimation_error_mean(
+    log: Log, name: str, window: Window = None, transient_s: float = 0.0
+) -> float:
+    """Mean absolute error of ``log.estimate_of(name)`` vs ``log.truth_of(name)``.
+
+    Samples in the first ``transient_s`` s of the window are skipped, and so are samples where the
+    estimate is not finite (the estimator not yet running). Units of the parameter (kg, N, ...);
+    NaN if no sample remains.
+    """
+    if name not in _estimate_names(log):
+        raise ConfigError(f"name: {name!r} is not an estimate of this log ({_estimate_names(log)})")
+    if name not in list(log.meta.get("truth_names", [])):
+        raise ConfigError(f"name: {name!r} has no truth column in this log")
+    sub = _after_transient(log, window, transient_s)
+    e = sub.estimate_of(name) - sub.truth_of(name)
+    e = e[np.isfinite(e)]
+    return _f(np.mean(np.abs(e))) if e.size else math.nan
+
+
+def estimate_at_bound_fraction(
+    log: Log, name: str, window: Window = None, transient_s: float = 0.0, tol: float = BOUND_TOL
+) -> float | None:
+    """Fraction of (finite) samples where the estimate ``name`` sits at a bound.
+
+    Bounds come from ``log.meta["estimate_bounds"][name] = [lo, hi]``; an estimate is at a bound
+    when within ``tol * max(1, hi - lo)`` of it (or beyond). None if the log has no such bounds.
+    """
+    bounds = log.meta.get("estimate_bounds", {}) or {}
+    if name not in bounds:
+        return None
+    try:
+        lo_raw, hi_raw = bounds[name]
+    except (TypeError, ValueError):
+        raise ConfigError(f"meta.estimate_bounds.{name}: expected [lo, hi]") from None
+    lo = -math.inf if lo_raw is None else float(lo_raw)
+    hi = math.inf if hi_raw is None else float(hi_raw)
+    if name not in _estimate_names(log):
+        raise ConfigError(f"name: {name!r} is not an estimate of this log ({_estimate_names(log)})")
+    x = _after_transient(log, window, transient_s).estimate_of(name)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan
+    width = hi - lo if math.isfinite(hi - lo) else 1.0
+    eps = tol * max(1.0, width)
+    return _f(np.mean((x <= lo + eps) | (x >= hi - eps)))
+
+
+def estimation_summary(
+    log: Log, window: Window = None, transient_s: float = 0.0
+) -> dict[str, dict[str, float | None]]:
+    """Per estimated parameter: ``mae`` (None without a truth column) and ``at_bound_fraction``."""
+    out: dict[str, dict[str, float | None]] = {}
+    truths = set(log.meta.get("truth_names", []))
+    for name in _estimate_names(log):
+        out[name] = {
+            "mae": estimation_error_mean(log, name, window, transient_s)
+            if name in truths
+            else None,
+            "at_bound_fraction": estimate_at_bound_fraction(log, name, window, transient_s),
+        }
+    return out
+
+
+# --------------------------------------------------------------------------------------- summary
+def summary(
+    log: Log,
+    window: Window = None,
+    reference: Reference | None = None,
+    transient_s: float = 0.0,
+) -> dict[str, Any]:
+    """The standard per-run metrics dict (JSON-ready).
+
+    Keys: ``euclidean_error_mean_m``, ``path_error_mean_m``, ``z_error_mean_m``,
+    ``abs_error_mean_m`` ([x, y, z]), ``constraint_violations`` ({count, worst, nonfinite}),
+    ``exit_status`` (``log.meta["exit_status"]``, None if absent), ``n_samples``, ``window``
+    ([t0, t1] actually covered, s); where logged, ``solve_time_ms`` ({median, p99, max}) and
+    ``solver_failures``; where the log has estimates, ``estimation`` (see
+    :func:`estimation_summary`, after ``transient_s`` s).
+
+    Parameters
+    ----------
+    log : the run
+    window : (t0, t1), s
+    reference : optional reference for a densely sampled path (see :func:`path_error_mean_m`)
+    transient_s : estimation transient skipped at the start of the window, s
+    """
+    sub = _select(log, window)
+    out: dict[str, Any] = {
+        "euclidean_error_mean_m": euclidean_error_mean_m(log, window),
+        "path_error_mean_m": path_error_mean_m(log, window, reference),
+        "z_error_mean_m": z_error_mean_m(log, window),
+        "abs_error_mean_m": abs_error_mean_m(log, window),
+        "constraint_violations": constraint_violations(log, window),
+        "exit_status": log.meta.get("exit_status"),
+        "n_samples": len(sub),
+        "window": [float(sub.t[0]), float(sub.t[-1])],
+    }
+    st = solve_time_ms(log, window)
+    if st is not None:
+        out["solve_time_ms"] = st
+    fails = solver_failures(log, window)
+    if fails is not None:
+        out["solver_failures"] = fails
+    if _estimate_names(log):
+        out["estimation"] = estimation_summary(log, window, transient_s)
+    return out
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+def aggregate(summaries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Combine the :func:`summary` dicts of repeated runs.
+
+    Nested dicts are flattened with dots (``constraint_violations.count``,
+    ``solve_time_ms.p99``, ``estimation.m.mae``). For each numeric metric: ``values`` (per repeat,
+    None where a repeat lacks it), ``mean`` and ``std`` over the repeats that have it (sample
+    standard deviation, ddof = 1; 0.0 for a single value; None if no repeat has it). List metrics
+    (``abs_error_mean_m``) get element-wise mean and std. String metrics (``exit_status``) get
+    ``counts``. A NaN value (a diverged repeat) propagates into the mean and std.
+
+    Returns
+    -------
+    dict
+        ``{"n_repeats": int, "metrics": {name: {...}}}``
+    """
+    if isinstance(summaries, Mapping) or not isinstance(summaries, Sequence):
+        raise ConfigError("summaries: expected a list of summary dicts")
+    flat = [_flatten(s) for s in summaries]
+    keys: list[str] = []
+    for f in flat:
+        keys += [k for k in f if k not in keys]
+    metrics: dict[str, Any] = {}
+    for k in keys:
+        if k == "window":
+            continue
+        vals = [f.get(k) for f in flat]
+        present = [v for v in vals if v is not None]
+        if present and all(_is_num(v) for v in present):
+            arr = np.asarray(present, dtype=float)
+            metrics[k] = {
+                "values": [
+                    None if v is None else (int(v) if isinstance(v, int) else float(v))
+                    for v in vals
+                ],
+                "mean": _f(np.mean(arr)),
+                "std": _f(np.std(arr, ddof=1)) if arr.size > 1 else 0.0,
+            }
+        elif present and all(isinstance(v, list | tuple) for v in present):
+            try:
+                arr = np.asarray(present, dtype=float)
+            except ValueError:
+                continue
+            metrics[k] = {
+                "values": [None if v is None else [float(x) for x in v] for v in vals],
+                "mean": [float(x) for x in np.mean(arr, axis=0)],
+                "std": [
+                    float(x)
+                    for x in (
+                        np.std(arr, axis=0, ddof=1) if len(arr) > 1 else np.zeros(arr.shape[1:])
+                    )
+                ],
+            }
+        elif not present:
+            metrics[k] = {"values": vals, "mean": None, "std": None}
+        elif all(v is None or isinstance(v, str) for v in vals):
+            counts: dict[str, int] = {}
+            for v in vals:
+                counts[str(v)] = counts.get(str(v), 0) + 1
+            metrics[k] = {"values": vals, "counts": counts}
+    return {"n_repeats": len(flat), "metrics": metrics}

@@ -1,0 +1,627 @@
+"""Thesis chapter 3: adaptive NMPC-NMHE position control (run labels ``nmpc`` and ``nmpc-nmhe``).
+
+Each experiment flies the same seeded scenario with every run label in ``controllers`` (any of
+``pid``, ``flc``, ``sl-flc``, ``nmpc``, ``nmpc-nmhe``) and reports the thesis's Table 3.2 beside
+our numbers. The simulator is not the thesis's lab: the targets are the thesis's direction and
+most of its size.
+
+Deviation (documented): the thesis's NMHE bounds (3.7) allow 1.35 <= m <= 2.0 kg, but its own
+payload-drop case ends at 1.442 - 0.457 = 0.985 kg; aerolearn's payload experiments use
+0.8 <= m <= 2.0 kg so that the true mass stays inside the bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.experiments import metrics, plots
+from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
+from aerolearn.experiments.flight import FlightConfig, check_labels, fly
+from aerolearn.parallel import derive_seed, pmap
+from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
+from aerolearn.sim.disturbances import (
+    FanGust,
+    GroundEffect,
+    PayloadDrop,
+    WindLevel,
+    ground_effect_ratio,
+    thesis_fans,
+)
+from aerolearn.sim.log import Log
+from aerolearn.sim.runner import initial_state
+
+#: Table 3.2 (cm): case -> (Euclidean NMPC, Euclidean NMPC-NMHE, z NMPC, z NMPC-NMHE)
+TABLE_3_2 = {
+    "1": (17.72, 15.93, 5.61, 1.09),
+    "2": (18.52, 13.80, 10.91, 4.59),
+    "3a": (20.78, 15.15, None, None),
+    "3b": (17.70, 10.47, None, None),
+}
+PAYLOAD_DROPS = (0.086, 0.114, 0.114, 0.143)
+
+
+@dataclass(frozen=True)
+class LearningOptions:
+    """NMPC/NMHE settings shared by the chapter-3 experiments.
+
+    Attributes
+    ----------
+    backend : OCP backend of NMPC and NMHE (``casadi-rti``, ``acados``, ``ipopt``)
+    nmpc_rate_hz, nmhe_rate_hz : thesis: 50 and 30 Hz
+    nmhe_params : estimated parameters, ``"m,Fx,Fy"`` or ``"m"``
+    mass_bounds : NMHE mass bounds, kg (thesis (3.7): 1.35-2.0; see the module docstring)
+    force_bound : NMHE disturbance-force bound, N (thesis: 4)
+    """
+
+    backend: str = "casadi-rti"
+    nmpc_rate_hz: float = 50.0
+    nmhe_rate_hz: float = 30.0
+    nmhe_params: str = "m,Fx,Fy"
+    mass_bounds: tuple[float, float] = (1.35, 2.0)
+    force_bound: float = 4.0
+
+    def __post_init__(self) -> None:
+        require(
+            self.backend in ("casadi-rti", "acados", "ipopt"),
+            "learning.backend",
+            "casadi-rti, acados or ipopt",
+        )
+        require(self.nmhe_params in ("m,Fx,Fy", "m"), "learning.nmhe_params", "'m,Fx,Fy' or 'm'")
+        require(
+            0 < self.mass_bounds[0] < self.mass_bounds[1],
+            "learning.mass_bounds",
+            "0 < lo < hi (kg)",
+        )
+        require(self.force_bound > 0, "learning.force_bound", "must be positive (N)")
+        require(
+            self.nmpc_rate_hz > 0 and self.nmhe_rate_hz > 0,
+            "learning.nmpc_rate_hz",
+            "rates must be positive",
+        )
+
+    def options(self) -> dict[str, Any]:
+        """Options for :func:`aerolearn.experiments.flight.build_controller`."""
+        return {
+            "backend": self.backend,
+            "nmpc_rate_hz": self.nmpc_rate_hz,
+            "nmhe_rate_hz": self.nmhe_rate_hz,
+            "nmhe_params": self.nmhe_params,
+            "mass_bounds": self.mass_bounds,
+            "force_bound": self.force_bound,
+        }
+
+
+def _learning_metrics(log: Log, transient_s: float) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if log.estimate.shape[1]:
+        est = metrics.estimation_summary(log, None, transient_s)
+        out["estimation"] = est
+    if "solve_time_ms" in log.est:
+        st = log.est["solve_time_ms"][np.isfinite(log.est["solve_time_ms"])]
+        if st.size:
+            out["nmhe_solve_time_ms"] = {
+                "median": float(np.median(st)),
+                "p99": float(np.percentile(st, 99)),
+                "max": float(np.max(st)),
+            }
+    return out
+
+
+def _fly_all(
+    name: str,
+    labels: tuple[str, ...],
+    flight: FlightConfig,
+    ref: Any,
+    duration: float,
+    disturbances: tuple,
+    seed: int,
+    learning: LearningOptions,
+    x0: np.ndarray,
+    progress: bool,
+    transient_s: float = 3.0,
+    window: tuple[float, float] | None = None,
+) -> tuple[dict[str, Log], dict[str, dict[str, Any]]]:
+    logs, runs = {}, {}
+    for label in labels:
+        log = fly(
+            label,
+            flight,
+            ref,
+            duration,
+            disturbances,
+            seed,
+            x0=x0,
+            options=learning.options(),
+            meta={"experiment": name},
+            progress=progress,
+        )
+        logs[label] = log
+        runs[label] = metrics.summary(log, window=window, reference=ref) | _learning_metrics(
+            log, transient_s
+        )
+    return logs, runs
+
+
+def _improvement(
+    runs: dict[str, dict[str, Any]], key: str, a: str = "nmpc", b: str = "nmpc-nmhe"
+) -> float | None:
+    if a in runs and b in runs and runs[a].get(key):
+        return 100.0 * (1.0 - runs[b][key] / runs[a][key])
+    return None
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{x:.1f} %"
+
+
+def _cm(runs: dict[str, dict[str, Any]], label: str, key: str) -> str:
+    v = runs.get(label, {}).get(key)
+    return "–" if v is None else f"{100 * v:.2f}"
+
+
+def _table_rows(case: str, runs: dict[str, dict[str, Any]], z: bool = True) -> list[ThesisRow]:
+    e0, e1, z0, z1 = TABLE_3_2[case]
+    rows = [
+        ThesisRow(
+            f"case {case}: Euclidean error NMPC [cm]",
+            f"{e0}",
+            _cm(runs, "nmpc", "euclidean_error_mean_m"),
+        ),
+        ThesisRow(
+            f"case {case}: Euclidean error NMPC-NMHE [cm]",
+            f"{e1}",
+            _cm(runs, "nmpc-nmhe", "euclidean_error_mean_m"),
+        ),
+        ThesisRow(
+            f"case {case}: Euclidean improvement",
+            _pct(100 * (1 - e1 / e0)),
+            _pct(_improvement(runs, "euclidean_error_mean_m")),
+        ),
+    ]
+    if z and z0 is not None:
+        rows += [
+            ThesisRow(
+                f"case {case}: z error NMPC [cm]", f"{z0}", _cm(runs, "nmpc", "z_error_mean_m")
+            ),
+            ThesisRow(
+                f"case {case}: z error NMPC-NMHE [cm]",
+                f"{z1}",
+                _cm(runs, "nmpc-nmhe", "z_error_mean_m"),
+            ),
+            ThesisRow(
+                f"case {case}: z improvement",
+                _pct(100 * (1 - z1 / z0)),
+                _pct(_improvement(runs, "z_error_mean_m")),
+            ),
+        ]
+    return rows
+
+
+# ----------------------------------------------------------------------------- payload drop
+@dataclass(frozen=True)
+class PayloadDropConfig:
+    """Case 1 (§3.4.1.3, Fig. 3.8): circle r = 1.5 m at 1 m/s, one lap at 1.442 kg, then drops.
+
+    Attributes
+    ----------
+    flight : vehicle, sensors, plant
+    controllers : run labels
+    learning : NMPC/NMHE settings
+    radius, speed, z : the circle (m, m/s, m)
+    drops : payload masses dropped, kg (thesis: 86, 114, 114, 143 g)
+    first_drop_laps, laps_between_drops : drop schedule in laps
+    laps_after : laps flown after the last drop
+    """
+
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    controllers: tuple[str, ...] = ("nmpc", "nmpc-nmhe")
+    learning: LearningOptions = field(
+        default_factory=lambda: LearningOptions(mass_bounds=(0.8, 2.0))
+    )
+    radius: float = 1.5
+    speed: float = 1.0
+    z: float = 1.5
+    drops: tuple[float, ...] = PAYLOAD_DROPS
+    first_drop_laps: float = 1.0
+    laps_between_drops: float = 1.0
+    laps_after: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_labels(self.controllers)
+        require(all(d > 0 for d in self.drops), "drops", "must be positive (kg)")
+        require(
+            self.first_drop_laps > 0 and self.laps_between_drops > 0,
+            "first_drop_laps",
+            "must be positive",
+        )
+
+    def schedule(self) -> tuple[float, tuple[float, ...]]:
+        """(duration, drop times) in s."""
+        lap = 2 * math.pi * self.radius / self.speed
+        times = tuple(
+            lap * (self.first_drop_laps + i * self.laps_between_drops)
+            for i in range(len(self.drops))
+        )
+        return times[-1] + lap * self.laps_after, times
+
+
+@register
+class PayloadDropExperiment(Experiment):
+    """``nmhe/payload-drop``."""
+
+    name = "nmhe/payload-drop"
+    description = "NMPC vs NMPC-NMHE, circle with four payload drops (thesis §3.4.1.3 case 1, Fig. 3.8, Table 3.2)."
+    config_cls = PayloadDropConfig
+
+    def quick_config(self, cfg: PayloadDropConfig) -> PayloadDropConfig:
+        return replace(cfg, drops=cfg.drops[:1], first_drop_laps=0.5, laps_after=0.5)
+
+    def run(self, cfg: PayloadDropConfig, ctx: RunContext) -> ExperimentResult:
+        duration, times = cfg.schedule()
+        # the circle passes through the thesis's start x(0) = [0, 0, z]: centred at (-r, 0)
+        ref = Circle(
+            radius=cfg.radius,
+            speed=cfg.speed,
+            z=cfg.z,
+            duration=duration,
+            center=(-cfg.radius, 0.0),
+        )
+        x0 = initial_state((0.0, 0.0, cfg.z))
+        dist = (PayloadDrop(times=times, drops=cfg.drops),)
+        logs, runs = _fly_all(
+            self.name,
+            cfg.controllers,
+            cfg.flight,
+            ref,
+            duration,
+            dist,
+            derive_seed(ctx.seed, "flight"),
+            cfg.learning,
+            x0,
+            ctx.progress,
+        )
+        extra: dict[str, Any] = {"drop_times_s": list(times), "mass_after_drops_kg": []}
+        m = cfg.flight.load_vehicle().mass
+        for d in cfg.drops:
+            m -= d
+            extra["mass_after_drops_kg"].append(m)
+        notes = [
+            "The thesis's Table 3.2 and its text disagree for case 1 (text: 15.98 -> 9.62 cm Euclidean, "
+            "11.13 -> 1.59 cm z; table: 17.72 -> 15.93, 5.61 -> 1.09); the table is quoted below.",
+            "NMHE mass bounds are 0.8-2.0 kg here: the thesis's 1.35 kg lower bound is above its own "
+            "final mass of 0.985 kg.",
+        ]
+        for label, log in logs.items():
+            if "m" in log.meta.get("estimate_names", []):
+                checks = []
+                for ti in (3.0, *[t + 3.0 for t in times]):
+                    k = int(np.searchsorted(log.t, ti))
+                    if k < len(log):
+                        est, true = log.estimate_of("m")[k], log.truth_of("m")[k]
+                        checks.append(
+                            {
+                                "t_s": float(log.t[k]),
+                                "estimate_kg": float(est),
+                                "true_kg": float(true),
+                                "rel_error": float(abs(est - true) / true),
+                            }
+                        )
+                runs[label]["mass_check_3s_after_drops"] = checks
+                runs[label]["mass_rel_error_max_3s_after_drops"] = max(
+                    (c["rel_error"] for c in checks), default=None
+                )
+        return ExperimentResult(
+            runs=runs, logs=logs, extra=extra, thesis=_table_rows("1", runs), notes=notes
+        )
+
+
+# ----------------------------------------------------------------------------- ground effect
+@dataclass(frozen=True)
+class GroundEffectConfig:
+    """Case 2 (Fig. 3.9): circle r = 1 m alternating between z = 0.7 m and z = 0.15 m.
+
+    Attributes
+    ----------
+    flight, controllers, learning : as in the other experiments
+    radius, speed : circle, m and m/s
+    z_high, z_low : heights, m
+    n_low : number of low sections (thesis: areas II and IV)
+    transition : duration of each height change, s
+    """
+
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    controllers: tuple[str, ...] = ("nmpc", "nmpc-nmhe")
+    learning: LearningOptions = field(default_factory=LearningOptions)
+    radius: float = 1.0
+    speed: float = 0.5
+    z_high: float = 0.7
+    z_low: float = 0.15
+    n_low: int = 2
+    transition: float = 2.0
+
+    def __post_init__(self) -> None:
+        check_labels(self.controllers)
+        require(0 < self.z_low < self.z_high, "z_low", "need 0 < z_low < z_high (m)")
+
+
+@register
+class GroundEffectExperiment(Experiment):
+    """``nmhe/ground-effect``."""
+
+    name = "nmhe/ground-effect"
+    description = "NMPC vs NMPC-NMHE on a circle dipping to 0.15 m in ground effect (thesis case 2, Fig. 3.9)."
+    config_cls = GroundEffectConfig
+
+    def quick_config(self, cfg: GroundEffectConfig) -> GroundEffectConfig:
+        return replace(cfg, n_low=1, speed=1.0, transition=1.0)
+
+    def run(self, cfg: GroundEffectConfig, ctx: RunContext) -> ExperimentResult:
+        ref = TwoHeightCircle(
+            radius=cfg.radius,
+            speed=cfg.speed,
+            z_high=cfg.z_high,
+            z_low=cfg.z_low,
+            n_low=cfg.n_low,
+            transition=cfg.transition,
+        )
+        x0 = initial_state(ref.evaluate(0.0).pos[0])
+        logs, runs = _fly_all(
+            self.name,
+            cfg.controllers,
+            cfg.flight,
+            ref,
+            ref.duration,
+            (GroundEffect(),),
+            derive_seed(ctx.seed, "flight"),
+            cfg.learning,
+            x0,
+            ctx.progress,
+        )
+        sections = ref.low_sections()
+        for label, log in logs.items():
+            masks = np.zeros(len(log), bool)
+            for t0, t1 in sections:
+                masks |= (log.t >= t0) & (log.t < t1)
+            z_err = np.abs(log.state[:, 2] - log.ref_pos[:, 2])
+            runs[label]["z_error_low_sections_m"] = (
+                float(np.mean(z_err[masks])) if masks.any() else None
+            )
+        vehicle = cfg.flight.load_vehicle()
+        ratio = float(ground_effect_ratio(0.15, vehicle.rotor_radius))
+        low = _improvement(runs, "z_error_low_sections_m")
+        rows = [
+            *_table_rows("2", runs),
+            ThesisRow(
+                "case 2: z improvement inside the low sections (areas II, IV)", "–", _pct(low)
+            ),
+            ThesisRow(
+                "thrust ratio T_IGE/T_OGE at z = 0.15 m (Cheeseman–Bennett)", "–", f"{ratio:.3f}"
+            ),
+        ]
+        extra = {
+            "low_sections_s": [list(s) for s in sections],
+            "thrust_ratio_at_0_15_m": ratio,
+            "z_improvement_low_sections_pct": low,
+            "z_improvement_whole_flight_pct": _improvement(runs, "z_error_mean_m"),
+        }
+        return ExperimentResult(runs=runs, logs=logs, extra=extra, thesis=rows)
+
+
+# ----------------------------------------------------------------------------- wind
+@dataclass(frozen=True)
+class WindConfig:
+    """Cases 3a/3b (Figs. 3.10, 3.11): two fans 2.5 m away blowing along +x and -y.
+
+    Attributes
+    ----------
+    flight, controllers, learning : as in the other experiments
+    level : fan speed level (1: 2.4-3.0, 2: 3.3-3.7, 3: 3.8-4.2 m/s)
+    duration : flight time, s
+    """
+
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    controllers: tuple[str, ...] = ("nmpc", "nmpc-nmhe")
+    learning: LearningOptions = field(default_factory=LearningOptions)
+    level: WindLevel = WindLevel.LEVEL_2
+    duration: float = 40.0
+
+    def __post_init__(self) -> None:
+        check_labels(self.controllers)
+        require(self.duration > 0, "duration", "must be positive (s)")
+
+
+class _WindBase(Experiment):
+    config_cls = WindConfig
+    case = "3a"
+
+    def quick_config(self, cfg: WindConfig) -> WindConfig:
+        return replace(cfg, duration=min(cfg.duration, 8.0))
+
+    def reference(self, cfg: WindConfig) -> Any:
+        raise NotImplementedError
+
+    def run(self, cfg: WindConfig, ctx: RunContext) -> ExperimentResult:
+        ref = self.reference(cfg)
+        x0 = initial_state(ref.evaluate(0.0).pos[0])
+        dist = (FanGust(fans=thesis_fans(2.5, chapter=3), level=cfg.level),)
+        logs, runs = _fly_all(
+            self.name,
+            cfg.controllers,
+            cfg.flight,
+            ref,
+            cfg.duration,
+            dist,
+            derive_seed(ctx.seed, "flight"),
+            cfg.learning,
+            x0,
+            ctx.progress,
+        )
+        return ExperimentResult(
+            runs=runs,
+            logs=logs,
+            thesis=_table_rows(self.case, runs, z=False),
+            extra={"euclidean_improvement_pct": _improvement(runs, "euclidean_error_mean_m")},
+        )
+
+
+@register
+class WindCircleExperiment(_WindBase):
+    """``nmhe/wind-circle``."""
+
+    name = "nmhe/wind-circle"
+    description = "NMPC vs NMPC-NMHE on a slanted circle with two fans at level 2 (thesis case 3a, Fig. 3.10)."
+    case = "3a"
+
+    def reference(self, cfg: WindConfig) -> Any:
+        return SlantedCircle(
+            radius=1.0, speed=0.5, center=(0.0, 0.0, 1.0), tilt=0.3, duration=cfg.duration
+        )
+
+
+@register
+class WindHoverExperiment(_WindBase):
+    """``nmhe/wind-hover``."""
+
+    name = "nmhe/wind-hover"
+    description = "NMPC vs NMPC-NMHE hovering with sinusoidal z, two fans at level 2 (thesis case 3b, Fig. 3.11)."
+    case = "3b"
+
+    def reference(self, cfg: WindConfig) -> Any:
+        return SinusoidalHover(
+            point=(0.0, 0.0, 1.0), amplitude=0.5, period=10.0, duration=cfg.duration
+        )
+
+
+# ----------------------------------------------------------------------------- level studies
+@dataclass(frozen=True)
+class LevelStudyConfig:
+    """A level study: ``repeats`` seeded flights per level and run label, as box plots.
+
+    Attributes
+    ----------
+    flight, controllers, learning : as in the other experiments
+    repeats : flights per level and label (thesis: 10)
+    duration : flight time, s
+    """
+
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    controllers: tuple[str, ...] = ("nmpc", "nmpc-nmhe")
+    learning: LearningOptions = field(
+        default_factory=lambda: LearningOptions(mass_bounds=(0.8, 2.0))
+    )
+    repeats: int = 10
+    duration: float = 20.0
+
+    def __post_init__(self) -> None:
+        check_labels(self.controllers)
+        require(self.repeats >= 1, "repeats", "must be >= 1")
+        require(self.duration > 0, "duration", "must be positive (s)")
+
+
+def _level_job(job: tuple[str, str, int, LevelStudyConfig, int]) -> float:
+    kind, label, level, cfg, seed = job
+    if kind == "payload":
+        drop = sum(PAYLOAD_DROPS[: level + 1])
+        ref = Circle(radius=1.5, speed=1.0, z=1.5, duration=cfg.duration)
+        dist: tuple = (PayloadDrop(times=(cfg.duration / 4,), drops=(drop,)),)
+        window = (cfg.duration / 4, cfg.duration)
+    else:
+        ref = SinusoidalHover(
+            point=(0.0, 0.0, 1.0), amplitude=0.5, period=10.0, duration=cfg.duration
+        )
+        dist = (FanGust(fans=thesis_fans(2.5, chapter=3), level=list(WindLevel)[level]),)
+        window = None
+    x0 = initial_state(ref.evaluate(0.0).pos[0])
+    log = fly(
+        label, cfg.flight, ref, cfg.duration, dist, seed, x0=x0, options=cfg.learning.options()
+    )
+    if log.meta["exit_status"] != "ok":
+        return float("nan")
+    return metrics.euclidean_error_mean_m(log, window)
+
+
+class _LevelStudy(Experiment):
+    config_cls = LevelStudyConfig
+    kind = "payload"
+    levels: tuple[str, ...] = ()
+
+    def quick_config(self, cfg: LevelStudyConfig) -> LevelStudyConfig:
+        return replace(cfg, repeats=2, duration=min(cfg.duration, 6.0))
+
+    def run(self, cfg: LevelStudyConfig, ctx: RunContext) -> ExperimentResult:
+        jobs = [
+            (self.kind, label, i, cfg, derive_seed(ctx.seed, "level", i, "repeat", r))
+            for i in range(len(self.levels))
+            for label in cfg.controllers
+            for r in range(cfg.repeats)
+        ]
+        errs = pmap(
+            _level_job,
+            jobs,
+            workers=ctx.workers,
+            address=ctx.address,
+            desc=self.name,
+            progress=ctx.progress,
+        )
+        table: dict[str, dict[str, list[float]]] = {
+            lv: {lab: [] for lab in cfg.controllers} for lv in self.levels
+        }
+        for (_, label, i, _, _), e in zip(jobs, errs, strict=True):
+            table[self.levels[i]][label].append(e)
+        runs: dict[str, dict[str, Any]] = {}
+        slopes: dict[str, float] = {}
+        for label in cfg.controllers:
+            means = [float(np.nanmean(table[lv][label])) for lv in self.levels]
+            runs[label] = {
+                "euclidean_error_mean_m_per_level": dict(zip(self.levels, means, strict=True)),
+                "euclidean_error_mean_m": float(np.nanmean(means)),
+                "per_repeat": {lv: table[lv][label] for lv in self.levels},
+                "failed_runs": int(sum(np.isnan(table[lv][label]).sum() for lv in self.levels)),
+                "exit_status": "ok"
+                if all(np.isfinite(table[lv][label]).all() for lv in self.levels)
+                else "failures",
+            }
+            slopes[label] = float(np.polyfit(np.arange(len(means)), means, 1)[0])
+            runs[label]["error_slope_m_per_level"] = slopes[label]
+        fig = plots.boxplot(
+            table, ylabel="mean Euclidean error [m]", xlabel="level", title=self.description
+        )
+        rows = [
+            ThesisRow(
+                f"error growth per level, {lab} [cm/level]",
+                "NMPC grows, NMPC-NMHE far less",
+                f"{100 * s:.2f}",
+            )
+            for lab, s in slopes.items()
+        ]
+        return ExperimentResult(
+            runs=runs,
+            figures={"levels_boxplot": fig},
+            extra={"slopes_m_per_level": slopes},
+            thesis=rows,
+        )
+
+
+@register
+class PayloadDropLevels(_LevelStudy):
+    """``nmhe/payload-drop-levels``."""
+
+    name = "nmhe/payload-drop-levels"
+    description = "Four payload-drop levels x repeats, NMPC vs NMPC-NMHE (thesis Fig. 3.8i)."
+    kind = "payload"
+    levels = ("86 g", "200 g", "314 g", "457 g")
+
+
+@register
+class WindLevels(_LevelStudy):
+    """``nmhe/wind-levels``."""
+
+    name = "nmhe/wind-levels"
+    description = "Three fan levels x repeats, hover with sinusoidal z, NMPC vs NMPC-NMHE (thesis Fig. 3.11e)."
+    kind = "wind"
+    levels = ("level 1", "level 2", "level 3")

@@ -1,0 +1,156 @@
+"""The §4.5.3 aerial SL-FLC experiments in quick mode, on the plant simulator."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from aerolearn.control.flc import FlcMode
+from aerolearn.control.flc_aerial import AerialFlc, build_for_experiment
+from aerolearn.errors import ConfigError
+from aerolearn.experiments import base
+from aerolearn.experiments.base import RunContext
+from aerolearn.experiments.flight import FlightConfig, fly
+from aerolearn.experiments.slflc import (
+    GroundEffectConfig,
+    InitialDisturbance,
+    MassVariationConfig,
+    hover_trim,
+)
+from aerolearn.models import GRAVITY, load_vehicle
+from aerolearn.references import Hover
+from aerolearn.sim.runner import initial_state
+
+CTX = RunContext(seed=0, quick=True, progress=False)
+
+
+def run_quick(name: str):
+    exp = base.get(name)
+    return exp.run(exp.quick_config(exp.default_config()), CTX)
+
+
+@pytest.fixture(scope="module")
+def mass_variation():
+    return run_quick("slflc/mass-variation")
+
+
+def test_all_aerial_experiments_are_registered():
+    names = set(base.names())
+    for n in ("mass-variation", "ground-effect", "wind-hover", "mass-levels", "wind-levels"):
+        assert f"slflc/{n}" in names
+
+
+def test_build_for_experiment_maps_labels_and_validates_options():
+    veh = load_vehicle("tricopter-3dp")
+    built = build_for_experiment("sl-flc", veh, {"case": "wind-gust", "d_hat0": (0, 0, 0)})
+    ctl = built.controller
+    assert isinstance(ctl, AerialFlc) and ctl.name == "sl-flc"
+    assert ctl.config.mode is FlcMode.SL_FLC and ctl.config.z.alpha_d == 0.4
+    assert ctl.config.mass == veh.mass  # the flown vehicle's mass, not the thesis's 1.410
+    lo, hi = built.command_bounds
+    assert hi[3] == pytest.approx(1.7 * veh.mass * GRAVITY) and lo[0] == -math.radians(20)
+    assert build_for_experiment("flc", veh, {}).controller.config.mode is FlcMode.FLC
+    with pytest.raises(ConfigError, match="unknown key"):
+        build_for_experiment("flc", veh, {"gain": 1})
+    with pytest.raises(ConfigError, match=r"options\.case"):
+        build_for_experiment("flc", veh, {"case": "storm"})
+
+
+def test_hover_trim_makes_the_flc_hover_offset_free():
+    flight = FlightConfig(noise_std=(0.0,) * 12)
+    trim = hover_trim(flight, 10.0)
+    assert trim[1] < -0.2  # the tilted tail rotor pushes the tricopter sideways
+    ref = Hover(point=(0.0, 0.0, 1.5), duration=8.0)
+    x0 = initial_state((0.0, 0.0, 1.5))
+    with_trim = fly("flc", flight, ref, 8.0, (), 0, x0=x0, options={"d_hat0": trim})
+    without = fly("flc", flight, ref, 8.0, (), 0, x0=x0, options={"d_hat0": (0, 0, 0)})
+    err_trim = np.abs(with_trim.pos[-1] - ref.point)
+    err_zero = np.abs(without.pos[-1] - ref.point)
+    assert np.all(err_trim < 0.01)
+    # without trim (4.6) predicts the lateral offset d/k_y
+    assert err_zero[1] == pytest.approx(abs(trim[1]) / 4.7, rel=0.1)
+
+
+def test_mass_variation_sl_flc_removes_the_z_offset(mass_variation):
+    r = mass_variation
+    flc, sl = r.runs["flc"], r.runs["sl-flc"]
+    assert flc["exit_status"] == sl["exit_status"] == "ok"
+    assert sl["z_error_mean_m"] < 0.6 * flc["z_error_mean_m"]
+    assert sl["euclidean_error_mean_m"] < flc["euclidean_error_mean_m"]
+    assert r.extra["final_mass_kg"] == pytest.approx(1.442 - 0.086 - 0.114)
+    # the FLC settles at (4.6)'s offset g (1 - m/m0) / k_z above the reference
+    flc_log = r.logs["flc"]
+    dz = flc_log.pos[-1, 2] - flc_log.ref_pos[-1, 2]
+    assert dz == pytest.approx(r.extra["flc_predicted_final_z_offset_m"], rel=0.15)
+    # SL-FLC learned the lost weight as an upward acceleration disturbance d_hat_w > 0
+    assert r.logs["sl-flc"].ctrl["d_hat_w"][-1] > 1.0
+    assert {"z_error", "adaptation"} <= set(r.figures)
+    assert any("z tracking improvement" in row.quantity for row in r.thesis)
+    json.dumps(r.extra, allow_nan=False)
+
+
+def test_ground_effect_raises_thrust_and_sl_flc_tracks_z_closer():
+    r = run_quick("slflc/ground-effect")
+    radius = load_vehicle("tricopter-3dp").rotor_radius
+    assert r.extra["thrust_ratio_z_0.15"] == pytest.approx(1 / (1 - (radius / 0.6) ** 2))
+    for lab in ("flc", "sl-flc"):
+        assert r.runs[lab]["exit_status"] == "ok"
+        assert r.runs[lab]["z_error_max_low_m"] > 0.0
+    assert r.runs["sl-flc"]["z_error_mean_low_m"] < r.runs["flc"]["z_error_mean_low_m"]
+    # in ground effect the FLC is pushed above the reference
+    log = r.logs["flc"]
+    t0, t1 = r.extra["low_sections_s"][0]
+    inside = (log.t > t0) & (log.t < t1)
+    assert np.mean(log.pos[inside, 2] - log.ref_pos[inside, 2]) > 0.005
+
+
+def test_wind_hover_flc_is_pushed_downwind_and_sl_flc_compensates():
+    r = run_quick("slflc/wind-hover")
+    flc, sl = r.runs["flc"], r.runs["sl-flc"]
+    ox, oy = flc["mean_offset_xy_m"]
+    assert ox < -0.05 and oy > 0.05  # fans blow along -x and +y
+    assert sl["euclidean_error_mean_m"] < 0.7 * flc["euclidean_error_mean_m"]
+    fx, fy, _ = r.extra["wind_force_mean_N"]
+    assert fx < 0 < fy
+
+
+def test_mass_levels_statistics():
+    r = run_quick("slflc/mass-levels")
+    assert set(r.runs) == {"flc@86 g", "flc@457 g", "sl-flc@86 g", "sl-flc@457 g"}
+    agg = r.runs["flc@457 g"]["metrics"]["euclidean_error_mean_m"]
+    assert len(agg["values"]) == 2
+    raw = r.extra["values"]
+    flc_small = np.mean(raw["euclidean_error_mean_m"]["86 g"]["flc"])
+    flc_big = np.mean(raw["euclidean_error_mean_m"]["457 g"]["flc"])
+    assert flc_big > 2 * flc_small  # the FLC's error grows with the drop
+    sl_big = np.mean(raw["euclidean_error_steady_m"]["457 g"]["sl-flc"])
+    assert sl_big < 0.5 * np.mean(raw["euclidean_error_steady_m"]["457 g"]["flc"])
+    assert isinstance(r.figures["fig4-6a"], Figure) and isinstance(r.figures["fig4-6b"], Figure)
+    assert r.logs == {}
+
+
+def test_wind_levels_statistics():
+    r = run_quick("slflc/wind-levels")
+    assert set(r.runs) == {
+        "flc@2.4-3 m/s",
+        "flc@3.8-4.2 m/s",
+        "sl-flc@2.4-3 m/s",
+        "sl-flc@3.8-4.2 m/s",
+    }
+    raw = r.extra["values"]["euclidean_error_mean_m"]
+    assert np.mean(raw["3.8-4.2 m/s"]["flc"]) > np.mean(raw["2.4-3 m/s"]["flc"])
+    assert np.mean(raw["3.8-4.2 m/s"]["sl-flc"]) < np.mean(raw["3.8-4.2 m/s"]["flc"])
+    assert "fig4-9" in r.figures
+
+
+def test_configs_validate_labels_and_drops():
+    with pytest.raises(ConfigError, match="controllers"):
+        MassVariationConfig(controllers=("flc", "magic"))
+    with pytest.raises(ConfigError, match="drops"):
+        MassVariationConfig(laps=2)
+    cfg = GroundEffectConfig(initial_disturbance=InitialDisturbance.THESIS)
+    assert cfg.initial_disturbance.value == "thesis"
