@@ -132,14 +132,13 @@ def to_mapping(obj: Any) -> Any:
 def merge(base: Mapping[str, Any], override: Mapping[str, Any], where: str = "") -> dict[str, Any]:
     """Overlay ``override`` on ``base`` (nested tables merge; other values replace).
 
-    Keys of ``override`` absent from ``base`` raise a :class:`ConfigError` naming them.
+    Keys absent from ``base`` are kept (a field whose default is None has no TOML value);
+    :func:`from_mapping` then rejects the ones that are not fields, naming them.
     """
     out = dict(base)
     for k, v in override.items():
         path = f"{where}.{k}" if where else k
-        if k not in base:
-            raise ConfigError(f"unknown key {path!r}; allowed here: {', '.join(sorted(base))}")
-        if isinstance(v, Mapping) and isinstance(base[k], Mapping):
+        if isinstance(v, Mapping) and isinstance(base.get(k), Mapping):
             out[k] = merge(base[k], v, path)
         else:
             out[k] = v

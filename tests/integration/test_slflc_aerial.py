@@ -15,7 +15,7 @@ from aerolearn.errors import ConfigError
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
 from aerolearn.experiments.flight import FlightConfig, fly
-from aerolearn.experiments.slflc import (
+from aerolearn.experiments.slflc_aerial import (
     GroundEffectConfig,
     InitialDisturbance,
     MassVariationConfig,

@@ -11,6 +11,7 @@ resets the solver memory; every command is finite and inside the input bounds.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +21,21 @@ import numpy as np
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
 from aerolearn.models import GRAVITY, to_translational, translational_ode
+from aerolearn.models.dynamics import attitude_from_thrust_vector
 from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+
+
+class InputReference(enum.Enum):
+    """How the input reference ``u^r`` of the OCP is formed."""
+
+    #: the thesis: ``[phi_ref, 0, psi^r, m g]`` (m: the current mass estimate)
+    CONSTANT = "constant"
+    #: per stage, the attitude and thrust that produce the reference acceleration against the
+    #: estimated disturbance force: ``R(phi, theta, psi^r) [0, 0, F] = m (a^r + g e_z) - F_dist``
+    #: (``phi_ref`` is added until an estimate arrives, e.g. a tricopter's trim roll)
+    FEEDFORWARD = "feedforward"
 
 
 @dataclass(frozen=True)
@@ -42,6 +55,7 @@ class PositionNmpcConfig:
     mass_range : admissible model mass, kg (estimates are clipped into it)
     max_fallback_steps : samples of shifted previous plan before the hover command
     yaw_from_reference : track the reference yaw with ``psi`` (else ``psi^r = 0``)
+    input_reference : how ``u^r`` is formed (:class:`InputReference`)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -60,6 +74,7 @@ class PositionNmpcConfig:
     mass_range: tuple[float, float] = (0.3, 5.0)
     max_fallback_steps: int = 10
     yaw_from_reference: bool = True
+    input_reference: InputReference = InputReference.CONSTANT
 
     def __post_init__(self) -> None:
         require(self.N >= 1, "N", "must be >= 1")
@@ -127,6 +142,7 @@ class PositionNmpc:
         self._plan: np.ndarray | None = None
         self._fallback = 0
         self._last_psi = 0.0
+        self._estimated = False
         self._cold = True
 
     def set_weights(self, W_x=None, W_u=None, W_N=None) -> None:
@@ -139,8 +155,10 @@ class PositionNmpc:
         )
 
     def _update_params(self, estimate: EstimateOutput | None) -> bool:
-        if estimate is None:
+        if estimate is None or estimate.info.get("ready", 1.0) < 0.5:
+            # no estimate yet, or the estimator's window is not full: keep the nominal model
             return False
+        self._estimated = True
         names = tuple(estimate.names)
         vals = np.asarray(estimate.params, dtype=float).reshape(-1)
         p = self.params.copy()
@@ -167,9 +185,18 @@ class PositionNmpc:
                 f"reference.window: expected ({c.N + 1}, 3) pos/vel and ({c.N + 1},) yaw"
             )
         n = c.N
-        u_ref = np.column_stack(
-            [np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, self.params[0] * GRAVITY)]
-        )
+        m = self.params[0]
+        if c.input_reference is InputReference.FEEDFORWARD:
+            acc = np.asarray(ref.acc, float)[:n]
+            f = m * (acc + np.array([0.0, 0.0, GRAVITY])) - self.params[1:4]
+            phi, theta, thrust = attitude_from_thrust_vector(f, yaw[:n])
+            if not self._estimated:
+                phi = phi + c.phi_ref
+            u_ref = np.column_stack([phi, theta, yaw[:n], thrust])
+        else:
+            u_ref = np.column_stack(
+                [np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, m * GRAVITY)]
+            )
         yref = np.hstack([pos[:n], vel[:n], u_ref])
         try:
             self.solver.set_reference(yref, np.concatenate([pos[n], vel[n]]))

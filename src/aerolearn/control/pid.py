@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerolearn.config import require
-from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
 from aerolearn.models.params import GRAVITY
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
@@ -72,23 +72,6 @@ class PidConfig:
         ]
 
 
-def thrust_vector_to_attitude(
-    a_world: np.ndarray, yaw: float, mass: float
-) -> tuple[float, float, float]:
-    """Roll, pitch (rad) and thrust (N) producing the world acceleration ``a_world + g e_z``."""
-    f = mass * (np.asarray(a_world) + np.array([0.0, 0.0, GRAVITY]))
-    c, s = math.cos(yaw), math.sin(yaw)
-    bx = c * f[0] + s * f[1]
-    by = -s * f[0] + c * f[1]
-    bz = f[2]
-    norm = math.sqrt(bx * bx + by * by + bz * bz)
-    if norm < 1e-9:
-        return 0.0, 0.0, 0.0
-    phi = math.asin(max(-1.0, min(1.0, -by / norm)))
-    theta = math.atan2(bx, bz)
-    return phi, theta, norm
-
-
 class PidController:
     """Cascaded PID position controller (satisfies :class:`aerolearn.sim.interfaces.Controller`)."""
 
@@ -128,7 +111,8 @@ class PidController:
         dt = 1.0 / self.rate_hz
         self._integ = np.clip(self._integ + e_vel * dt, -c.integrator_limit, c.integrator_limit)
         a = np.asarray(c.kp_vel) * e_vel + np.asarray(c.ki_vel) * self._integ + ref.acc[0]
-        phi, theta, thrust = thrust_vector_to_attitude(a, float(ref.yaw[0]), c.mass)
+        f = c.mass * (a + np.array([0.0, 0.0, GRAVITY]))
+        phi, theta, thrust = attitude_from_thrust_vector(f, float(ref.yaw[0]))
         cmd = np.clip(np.array([phi, theta, float(ref.yaw[0]), thrust]), self._lo, self._hi)
         self._last = cmd
         return ControlOutput(cmd, CommandKind.ATTITUDE_THRUST, self._info(t0, 0.0))

@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import importlib
-import warnings
 
-_MODULES = (
+MODULES = (
     "aerolearn.experiments.pid",
     "aerolearn.experiments.slflc",
+    "aerolearn.experiments.slflc_aerial",
     "aerolearn.experiments.nmhe",
 )
 
-for _m in _MODULES:
-    try:
-        importlib.import_module(_m)
-    except ModuleNotFoundError as exc:  # a module not written yet
-        if exc.name != _m:
-            warnings.warn(f"experiments in {_m} unavailable: {exc}", stacklevel=2)
+for _m in MODULES:
+    importlib.import_module(_m)

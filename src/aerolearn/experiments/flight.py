@@ -3,7 +3,7 @@
 Every aerial experiment accepts a list of run labels (``controllers`` in its config, or
 ``--controllers`` on the command line) so that any controller can be compared with any other on the
 identical scenario and seed. Known labels: ``pid`` (cascaded PID baseline), ``flc`` and ``sl-flc``
-(feedback linearization without/with simple learning), ``nmpc`` and ``nmpc-nmhe`` (NMPC without/with
+(feedback linearization without/with simple learning; ``flc-i`` with integral action), ``nmpc`` and ``nmpc-nmhe`` (NMPC without/with
 online NMHE learning).
 """
 
@@ -27,7 +27,7 @@ from aerolearn.sim.plant import PlantConfig
 from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import SensorConfig
 
-KNOWN_LABELS = ("pid", "flc", "sl-flc", "nmpc", "nmpc-nmhe")
+KNOWN_LABELS = ("pid", "flc", "flc-i", "sl-flc", "nmpc", "nmpc-nmhe")
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,7 @@ class FlightConfig:
     Attributes
     ----------
     vehicle : name of a shipped parameter set (``aerolearn.models.available_vehicles()``)
+    mass : take-off mass override, kg (None: the parameter set's mass)
     noise_std : measurement noise per state channel (12,), state units
     sensor_delay_s : measurement delay, s
     dropout : measurement dropout probability
@@ -45,6 +46,7 @@ class FlightConfig:
     """
 
     vehicle: str = "tricopter-3dp"
+    mass: float | None = None
     noise_std: tuple[float, ...] = (0.002,) * 3 + (0.01,) * 3 + (0.002,) * 3 + (0.01,) * 3
     sensor_delay_s: float = 0.0
     dropout: float = 0.0
@@ -64,7 +66,9 @@ class FlightConfig:
 
     def load_vehicle(self) -> VehicleParams:
         """The true vehicle."""
-        return load_vehicle(self.vehicle)
+        if self.mass is None:
+            return load_vehicle(self.vehicle)
+        return load_vehicle(self.vehicle, mass=self.mass)
 
 
 @dataclass(frozen=True)
@@ -108,7 +112,7 @@ def build_controller(
 
         cfg = PidConfig(mass=vehicle.mass)
         return Built(PidController(cfg, name="pid"), command_bounds=cfg.bounds())
-    if label in ("flc", "sl-flc"):
+    if label in ("flc", "flc-i", "sl-flc"):
         mod = _optional("aerolearn.control.flc_aerial", label)
         return mod.build_for_experiment(label, vehicle, options)
     if label in ("nmpc", "nmpc-nmhe"):
@@ -153,7 +157,8 @@ def _build_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> 
 
     Options: ``backend`` (an :class:`aerolearn.ocp.Backend` value), ``nmpc_rate_hz`` (thesis 50),
     ``nmhe_rate_hz`` (thesis 30), ``nmhe_params`` (``"m,Fx,Fy"`` or ``"m"``), ``mass_bounds``
-    (kg), ``force_bound`` (N), ``phi_ref`` (rad; default: the vehicle's hover-trim roll — the
+    (kg), ``force_bound`` (N), ``input_reference`` (``"feedforward"`` or the thesis's
+    ``"constant"``), ``phi_ref`` (rad; default: the vehicle's hover-trim roll — the
     thesis's -0.0414 plays the same role for its tricopter).
     """
     nmpc_mod = _optional("aerolearn.control.nmpc", label)
@@ -163,7 +168,12 @@ def _build_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> 
     phi_ref = options.get("phi_ref")
     if phi_ref is None:
         phi_ref = hover_trim(vehicle).phi
-    cfg = nmpc_mod.PositionNmpcConfig(backend=backend, mass=vehicle.mass, phi_ref=float(phi_ref))
+    cfg = nmpc_mod.PositionNmpcConfig(
+        backend=backend,
+        mass=vehicle.mass,
+        phi_ref=float(phi_ref),
+        input_reference=nmpc_mod.InputReference(options.get("input_reference", "feedforward")),
+    )
     ctrl = nmpc_mod.PositionNmpc(cfg, name=label)
     ctrl.rate_hz = float(options.get("nmpc_rate_hz", 50.0))
     bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])

@@ -56,6 +56,8 @@ class LearningOptions:
     nmhe_params : estimated parameters, ``"m,Fx,Fy"`` or ``"m"``
     mass_bounds : NMHE mass bounds, kg (thesis (3.7): 1.35-2.0; see the module docstring)
     force_bound : NMHE disturbance-force bound, N (thesis: 4)
+    input_reference : NMPC input reference: ``feedforward`` (attitude and thrust that produce the
+        reference acceleration against the estimated force) or the thesis's ``constant``
     """
 
     backend: str = "casadi-rti"
@@ -64,8 +66,14 @@ class LearningOptions:
     nmhe_params: str = "m,Fx,Fy"
     mass_bounds: tuple[float, float] = (1.35, 2.0)
     force_bound: float = 4.0
+    input_reference: str = "feedforward"
 
     def __post_init__(self) -> None:
+        require(
+            self.input_reference in ("feedforward", "constant"),
+            "learning.input_reference",
+            "'feedforward' or 'constant'",
+        )
         require(
             self.backend in ("casadi-rti", "acados", "ipopt"),
             "learning.backend",
@@ -93,6 +101,7 @@ class LearningOptions:
             "nmhe_params": self.nmhe_params,
             "mass_bounds": self.mass_bounds,
             "force_bound": self.force_bound,
+            "input_reference": self.input_reference,
         }
 
 

@@ -101,11 +101,19 @@ def run_experiment(
         labels = list(result.runs)
         agg = {lab: metrics.aggregate([r.runs[lab] for r in per_repeat]) for lab in labels}
         values = {
-            lab: [r.runs[lab]["euclidean_error_mean_m"] for r in per_repeat] for lab in labels
+            lab: [r.runs[lab]["euclidean_error_mean_m"] for r in per_repeat]
+            for lab in labels
+            if all(
+                isinstance(r.runs[lab].get("euclidean_error_mean_m"), int | float)
+                for r in per_repeat
+            )
         }
-        result.figures["repeats_boxplot"] = plots.boxplot(
-            {name: values}, ylabel="mean Euclidean error [m]", title=f"{name}: {repeats} repeats"
-        )
+        if values:
+            result.figures["repeats_boxplot"] = plots.boxplot(
+                {name: values},
+                ylabel="mean Euclidean error [m]",
+                title=f"{name}: {repeats} repeats",
+            )
         result = replace(result, runs=agg)
     write_report(
         name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats

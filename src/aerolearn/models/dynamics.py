@@ -182,3 +182,24 @@ def body_to_world_velocity(x12: np.ndarray) -> np.ndarray:
 def to_translational(x12: np.ndarray) -> np.ndarray:
     """The 6-state translational vector ``[pos, world velocity]`` of a 12-state vector."""
     return np.concatenate([x12[0:3], body_to_world_velocity(x12)])
+
+
+def attitude_from_thrust_vector(f_world: np.ndarray, yaw: np.ndarray | float):
+    """Roll, pitch (rad) and thrust (N) whose body z axis carries the world force ``f_world``.
+
+    ``f_world`` is (3,) or (n, 3) in N, ``yaw`` (rad) scalar or (n,). Inverse of
+    ``R_EB(phi, theta, yaw) @ [0, 0, thrust] = f_world`` for ZYX angles; returns arrays (or floats).
+    """
+    f = np.atleast_2d(np.asarray(f_world, dtype=float))
+    psi = np.broadcast_to(np.asarray(yaw, dtype=float), f.shape[:1])
+    c, s = np.cos(psi), np.sin(psi)
+    bx = c * f[:, 0] + s * f[:, 1]
+    by = -s * f[:, 0] + c * f[:, 1]
+    bz = f[:, 2]
+    thrust = np.sqrt(bx * bx + by * by + bz * bz)
+    safe = np.where(thrust > 1e-9, thrust, 1.0)
+    phi = np.where(thrust > 1e-9, np.arcsin(np.clip(-by / safe, -1.0, 1.0)), 0.0)
+    theta = np.where(thrust > 1e-9, np.arctan2(bx, bz), 0.0)
+    if np.ndim(f_world) == 1:
+        return float(phi[0]), float(theta[0]), float(thrust[0])
+    return phi, theta, thrust
