@@ -96,7 +96,9 @@ def test_mass_variation_sl_flc_removes_the_z_offset(mass_variation):
 def test_ground_effect_raises_thrust_and_sl_flc_tracks_z_closer():
     r = run_quick("slflc/ground-effect")
     radius = load_vehicle("tricopter-3dp").rotor_radius
-    assert r.extra["thrust_ratio_z_0.15"] == pytest.approx(1 / (1 - (radius / 0.6) ** 2))
+    cb = 1 / (1 - (radius / 0.6) ** 2)
+    assert r.extra["thrust_ratio_z_0.15_cheeseman_bennett"] == pytest.approx(cb)
+    assert r.extra["thrust_ratio_z_0.15"] > cb  # the multirotor model adds the rotor interactions
     for lab in ("flc", "sl-flc"):
         assert r.runs[lab]["exit_status"] == "ok"
         assert r.runs[lab]["z_error_max_low_m"] > 0.0

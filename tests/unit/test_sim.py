@@ -17,6 +17,7 @@ from aerolearn.sim.disturbances import (
     ConstantForce,
     FanGust,
     GroundEffect,
+    GroundEffectModel,
     MotorLag,
     OutdoorWind,
     PayloadDrop,
@@ -76,7 +77,7 @@ def fly(dist=(), duration=2.0, z0=1.0, cmd=None, vehicle=V, cfg=None, seed=0, ct
 
 def test_compiled_plant_matches_symbolic_tick_and_model():
     cfg = PlantConfig()
-    pm = PlantModel(V, cfg, ground_effect=False, motor_tau=0.0)
+    pm = PlantModel(V, cfg, ground_effect=None, motor_tau=0.0)
     assert pm.compiled
     rng = np.random.default_rng(0)
     z = np.zeros(EXT_SIZE)
@@ -115,10 +116,28 @@ def test_payload_drop_makes_uncorrected_vehicle_climb():
     assert drop.state[-1, 2] > base.state[-1, 2] + 0.3
 
 
-def test_ground_effect_raises_thrust_near_ground():
-    ratio = ground_effect_ratio(0.15, V.rotor_radius)
-    assert 1.0 < ratio < 1.2
+def test_ground_effect_models():
+    cb = GroundEffect(model=GroundEffectModel.CHEESEMAN_BENNETT)
+    assert cb.ratio(0.15, V) == pytest.approx(1 / (1 - (V.rotor_radius / 0.6) ** 2))
     assert ground_effect_ratio(10.0, V.rotor_radius) == pytest.approx(1.0, abs=1e-4)
+    # the multirotor model for a quadrotor is the published formula (Sanchez-Cuevas et al. 2017)
+    R, z, Kb = Q.rotor_radius, 0.12, 2.0
+    d = 2 * Q.l2  # adjacent rotors (front-right, front-left)
+    d2 = 2 * Q.l1  # adjacent rotors (front-right, back-right)
+    diag = 2 * math.hypot(Q.l1, Q.l2)
+    b = math.hypot(Q.l1, Q.l2)
+    loss = (R / (4 * z)) ** 2
+    loss += (R**2 / 2) * z * (1 / (d**2 + 4 * z**2) ** 1.5 + 1 / (d2**2 + 4 * z**2) ** 1.5)
+    loss += (R**2 / 2) * z / (diag**2 + 4 * z**2) ** 1.5 + 2 * Kb * R**2 * z / (
+        b**2 + 4 * z**2
+    ) ** 1.5
+    assert GroundEffect(body_factor=Kb).ratio(z, Q) == pytest.approx(1 / (1 - loss), rel=1e-12)
+    mr = GroundEffect()
+    assert mr.ratio(0.15, V) > cb.ratio(0.15, V) > 1.0
+    assert mr.ratio(5.0, V) == pytest.approx(1.0, abs=2e-3)
+
+
+def test_ground_effect_raises_thrust_near_ground():
     near = fly((GroundEffect(),), z0=0.15, duration=0.5)
     far = fly((), z0=0.15, duration=0.5)
     high = fly((GroundEffect(),), z0=3.0, duration=0.5)

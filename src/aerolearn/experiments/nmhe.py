@@ -6,8 +6,9 @@ our numbers. The simulator is not the thesis's lab: the targets are the thesis's
 most of its size.
 
 Deviation (documented): the thesis's NMHE bounds (3.7) allow 1.35 <= m <= 2.0 kg, but its own
-payload-drop case ends at 1.442 - 0.457 = 0.985 kg; aerolearn's payload experiments use
-0.8 <= m <= 2.0 kg so that the true mass stays inside the bounds.
+payload-drop case ends at 1.442 - 0.457 = 0.985 kg, and in ground effect the apparent mass
+(m over the thrust ratio, 1.29 at 0.15 m with the multirotor model) falls below 1.35 kg too;
+aerolearn's payload and ground-effect experiments use 0.8 <= m <= 2.0 kg.
 """
 
 from __future__ import annotations
@@ -345,7 +346,10 @@ class GroundEffectConfig:
 
     flight: FlightConfig = field(default_factory=FlightConfig)
     controllers: tuple[str, ...] = ("nmpc", "nmpc-nmhe")
-    learning: LearningOptions = field(default_factory=LearningOptions)
+    # in ground effect the apparent mass falls to m / 1.29 at 0.15 m: below (3.7)'s 1.35 kg
+    learning: LearningOptions = field(
+        default_factory=lambda: LearningOptions(mass_bounds=(0.8, 2.0))
+    )
     radius: float = 1.0
     speed: float = 0.5
     z_high: float = 0.7
@@ -401,7 +405,8 @@ class GroundEffectExperiment(Experiment):
                 float(np.mean(z_err[masks])) if masks.any() else None
             )
         vehicle = cfg.flight.load_vehicle()
-        ratio = float(ground_effect_ratio(0.15, vehicle.rotor_radius))
+        ratio = float(GroundEffect().ratio(0.15, vehicle))
+        ratio_cb = float(ground_effect_ratio(0.15, vehicle.rotor_radius))
         low = _improvement(runs, "z_error_low_sections_m")
         rows = [
             *_table_rows("2", runs),
@@ -409,12 +414,15 @@ class GroundEffectExperiment(Experiment):
                 "case 2: z improvement inside the low sections (areas II, IV)", "–", _pct(low)
             ),
             ThesisRow(
-                "thrust ratio T_IGE/T_OGE at z = 0.15 m (Cheeseman–Bennett)", "–", f"{ratio:.3f}"
+                "thrust ratio T_IGE/T_OGE at z = 0.15 m (multirotor model; Cheeseman–Bennett)",
+                "–",
+                f"{ratio:.3f}; {ratio_cb:.3f}",
             ),
         ]
         extra = {
             "low_sections_s": [list(s) for s in sections],
             "thrust_ratio_at_0_15_m": ratio,
+            "thrust_ratio_at_0_15_m_cheeseman_bennett": ratio_cb,
             "z_improvement_low_sections_pct": low,
             "z_improvement_whole_flight_pct": _improvement(runs, "z_error_mean_m"),
         }

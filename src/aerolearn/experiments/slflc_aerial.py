@@ -396,8 +396,11 @@ class GroundEffectConfig(AerialBaseConfig):
     z_high, z_low : heights, m
     n_low : low sections (areas II and IV)
     transition : duration of each height change, s
+
+    The thesis flew this case at 1.410 kg (foam removed): ``flight.mass`` defaults to it.
     """
 
+    flight: FlightConfig = field(default_factory=lambda: FlightConfig(mass=1.41))
     radius: float = 1.0
     speed: float = 0.5
     z_high: float = 0.8
@@ -458,11 +461,16 @@ class GroundEffectExperiment(Experiment):
         imp = _improvement(runs, "z_error_mean_m")
         if imp is not None:
             thesis.append(ThesisRow("z tracking improvement", "42.27 %", f"{imp[1]:.2f} %"))
-        radius = cfg.flight.load_vehicle().rotor_radius
+        vehicle = cfg.flight.load_vehicle()
+        ge = GroundEffect()
         extra = {
             "low_sections_s": [list(s) for s in low],
-            "thrust_ratio_z_0.15": float(ground_effect_ratio(0.15, radius)),
-            f"thrust_ratio_z_{cfg.z_low:g}": float(ground_effect_ratio(cfg.z_low, radius)),
+            "ground_effect_model": ge.model.value,
+            "thrust_ratio_z_0.15": float(ge.ratio(0.15, vehicle)),
+            f"thrust_ratio_z_{cfg.z_low:g}": float(ge.ratio(cfg.z_low, vehicle)),
+            "thrust_ratio_z_0.15_cheeseman_bennett": float(
+                ground_effect_ratio(0.15, vehicle.rotor_radius)
+            ),
             "d_hat0": list(d0),
         }
         if imp is not None:
@@ -473,9 +481,10 @@ class GroundEffectExperiment(Experiment):
             figures["adaptation"] = _adaptation_figure(logs["sl-flc"], "SL-FLC adaptation")
         notes = [
             *_common_notes(cfg, d0),
-            f"Ground effect: Cheeseman-Bennett with rotor radius {radius} m; thrust ratio "
-            f"{extra['thrust_ratio_z_0.15']:.4f} at z = 0.15 m. The thesis flew 1.410 kg (foam "
-            "removed); the simulated vehicle keeps its mass.",
+            f"Ground effect: {ge.model.value} model (rotor radius {vehicle.rotor_radius} m); "
+            f"thrust ratio {extra['thrust_ratio_z_0.15']:.4f} at z = 0.15 m "
+            f"(Cheeseman-Bennett alone: {extra['thrust_ratio_z_0.15_cheeseman_bennett']:.4f}). "
+            f"Take-off mass {vehicle.mass} kg.",
         ]
         return ExperimentResult(runs, logs, figures, extra, thesis, notes)
 

@@ -158,6 +158,13 @@ class VehicleParams:
         """Rotor speed at hover with equal rotor thrusts, rad/s."""
         return math.sqrt(self.hover_thrust / (self.n_rotors * self.KF))
 
+    def rotor_positions(self) -> np.ndarray:
+        """Rotor hub positions in the body x-y plane, (n_rotors, 2), m (conventions of SPEC §1)."""
+        l1, l2, l3 = self.l1, self.l2, self.l3
+        if self.kind is VehicleKind.QUADROTOR:
+            return np.array([[l1, -l2], [-l1, l2], [l1, l2], [-l1, -l2]])
+        return np.array([[l3, -l2], [l3, l2], [-l1, 0.0]])
+
     def with_(self, **changes: Any) -> VehicleParams:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)

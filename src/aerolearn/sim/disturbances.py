@@ -40,7 +40,7 @@ class Effect:
 class StaticEffect:
     """Effects fixed for a whole run (merged over all disturbances)."""
 
-    ground_effect: bool = False
+    ground_effect: GroundEffect | None = None
     command_delay_s: float = 0.0
     motor_time_constant_s: float = 0.0
 
@@ -85,34 +85,82 @@ class PayloadDrop(Disturbance):
 class GroundEffectModel(enum.Enum):
     """Published in-ground-effect thrust models."""
 
-    #: Cheeseman & Bennett (1955): T_IGE / T_OGE = 1 / (1 - (R / 4z)^2)
+    #: Cheeseman & Bennett (1955), single rotor: T_IGE / T_OGE = 1 / (1 - (R / 4z)^2)
     CHEESEMAN_BENNETT = "cheeseman-bennett"
+    #: Sanchez-Cuevas, Heredia & Ollero (2017), multirotor extension: the single-rotor term plus
+    #: the interaction with every other rotor at distance d_ij and with the body at distance b_i,
+    #: ``1 / (1 - (R/4z)^2 - sum_j R^2/2 z/(d_ij^2 + 4z^2)^1.5 - 2 K_b R^2 z/(b_i^2 + 4z^2)^1.5)``,
+    #: averaged over the rotors (for a quadrotor exactly the published formula)
+    MULTIROTOR = "multirotor"
 
 
-def ground_effect_ratio(z: float | np.ndarray, radius: float, z_min_ratio: float = 0.5):
+def _lib(z):
+    import casadi as ca
+
+    return ca if isinstance(z, ca.SX | ca.MX | ca.DM) else np
+
+
+def ground_effect_ratio(z, radius: float, z_min_ratio: float = 0.5):
     """Cheeseman–Bennett thrust ratio at height ``z`` (m) for rotor radius ``radius`` (m).
 
     The model is singular at z = R/4; heights below ``z_min_ratio * R`` are clamped to it (ratio
-    1.333 at the default), the plateau seen in multirotor measurements.
+    1.333 at the default), the plateau seen in multirotor measurements. NumPy or CasADi ``z``.
     """
-    zc = np.maximum(z, z_min_ratio * radius)
+    zc = (
+        _lib(z).fmax(z, z_min_ratio * radius)
+        if _lib(z) is not np
+        else np.maximum(z, z_min_ratio * radius)
+    )
     return 1.0 / (1.0 - (radius / (4.0 * zc)) ** 2)
 
 
 @dataclass(frozen=True)
 class GroundEffect(Disturbance):
-    """Rotor thrust raised near the ground (applied inside the plant's integrator, per step)."""
+    """Rotor thrust raised near the ground (applied inside the plant's integrator, per step).
 
-    model: GroundEffectModel = GroundEffectModel.CHEESEMAN_BENNETT
+    Attributes
+    ----------
+    model : which published model
+    z_min_ratio : heights below ``z_min_ratio * R`` are clamped (the models are singular near z = R/4)
+    body_factor : K_b of the multirotor model (2 in the published quadrotor experiments)
+    """
+
+    model: GroundEffectModel = GroundEffectModel.MULTIROTOR
     z_min_ratio: float = 0.5
+    body_factor: float = 2.0
 
     def __post_init__(self) -> None:
         require(
             self.z_min_ratio > 0.25, "GroundEffect.z_min_ratio", "must exceed 0.25 (singularity)"
         )
+        require(self.body_factor >= 0, "GroundEffect.body_factor", "must be >= 0")
 
     def static(self) -> StaticEffect:
-        return StaticEffect(ground_effect=True)
+        return StaticEffect(ground_effect=self)
+
+    def ratio(self, z, vehicle):
+        """T_IGE / T_OGE at height ``z`` (m, NumPy or CasADi) for ``vehicle``'s rotors."""
+        R = vehicle.rotor_radius
+        lib = _lib(z)
+        zc = (
+            lib.fmax(z, self.z_min_ratio * R)
+            if lib is not np
+            else np.maximum(z, self.z_min_ratio * R)
+        )
+        loss = (R / (4.0 * zc)) ** 2
+        if self.model is GroundEffectModel.MULTIROTOR:
+            pos = vehicle.rotor_positions()
+            n = len(pos)
+            extra = 0.0
+            for i in range(n):
+                for j in range(n):
+                    if i != j:
+                        d2 = float(np.sum((pos[i] - pos[j]) ** 2))
+                        extra = extra + (R**2 / 2) * zc / (d2 + 4 * zc**2) ** 1.5
+                b2 = float(np.sum(pos[i] ** 2))
+                extra = extra + 2 * self.body_factor * R**2 * zc / (b2 + 4 * zc**2) ** 1.5
+            loss = loss + extra / n
+        return 1.0 / (1.0 - loss)
 
 
 # --------------------------------------------------------------------------- fans
@@ -346,7 +394,9 @@ class ConstantForce(Disturbance):
 
 def merge_static(disturbances: tuple[Disturbance, ...]) -> StaticEffect:
     """Combine the static effects of several disturbances (delays add, lags take the largest)."""
-    ge = any(d.static().ground_effect for d in disturbances)
+    ges = [d.static().ground_effect for d in disturbances if d.static().ground_effect is not None]
+    require(len(ges) <= 1, "disturbances", "at most one GroundEffect")
+    ge = ges[0] if ges else None
     delay = sum(d.static().command_delay_s for d in disturbances)
     lag = max((d.static().motor_time_constant_s for d in disturbances), default=0.0)
     return StaticEffect(ground_effect=ge, command_delay_s=delay, motor_time_constant_s=lag)

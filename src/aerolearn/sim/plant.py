@@ -8,8 +8,8 @@ actual speeds (the *extended state*, :data:`EXT_SIZE` entries)::
 One *tick* is one low-level period: the attitude P + rate PID (or a direct actuator command) is
 evaluated once, then ``substeps`` plant steps of ``dt`` are integrated with RK4 on
 :func:`aerolearn.models.rigid_body_ode` — the same symbolic model the controllers use. Rotor speeds
-follow their commands through a first-order lag, ground effect (Cheeseman–Bennett) scales K_F by
-the height, and the ground is a floor: touching it zeroes the velocities and records the impact
+follow their commands through a first-order lag, ground effect (a
+:class:`~aerolearn.sim.disturbances.GroundEffect` model) scales K_F by the height, and the ground is a floor: touching it zeroes the velocities and records the impact
 speed. The tick functions are generated to C with a small loop over ticks and compiled with gcc once
 (< 1 s; cached by a hash of the generated source under ``$AEROLEARN_CACHE`` or
 ``~/.cache/aerolearn``), so a whole chunk between two controller events is one call; without a
@@ -37,6 +37,7 @@ from aerolearn.config import require
 from aerolearn.models.allocation import allocation_matrix
 from aerolearn.models.dynamics import NX, rigid_body_ode
 from aerolearn.models.params import VehicleKind, VehicleParams
+from aerolearn.sim.disturbances import GroundEffect
 from aerolearn.sim.lowlevel import LowLevelConfig, attitude_pid_expr
 
 #: size of the plant's extended state
@@ -62,13 +63,11 @@ class PlantConfig:
     dt : plant integration step, s (default 1 ms)
     low_level : the attitude loop (its rate must divide the plant rate)
     compile : compile the step functions to C (falls back to CasADi's VM when gcc is missing)
-    ground_effect_z_min_ratio : ground-effect clamp height as a fraction of the rotor radius
     """
 
     dt: float = 0.001
     low_level: LowLevelConfig = field(default_factory=LowLevelConfig)
     compile: bool = True
-    ground_effect_z_min_ratio: float = 0.5
 
     def __post_init__(self) -> None:
         require(0 < self.dt <= 0.01, "plant.dt", "must be in (0, 0.01] s")
@@ -112,7 +111,7 @@ def _clip_actuators(vehicle: VehicleParams, u):
 
 
 def build_tick_functions(
-    vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float
+    vehicle: VehicleParams, cfg: PlantConfig, ground_effect: GroundEffect | None, motor_tau: float
 ) -> tuple[ca.Function, ca.Function]:
     """Symbolic one-tick functions ``(attitude_mode, actuator_mode)``: ``(z, cmd, eff) -> z+``."""
     f = rigid_body_ode(vehicle)
@@ -143,9 +142,8 @@ def build_tick_functions(
         for _ in range(cfg.substeps):
             ak = ak + alpha * (u_cmd - ak)
             kf = eff[1]
-            if ground_effect:
-                zc = ca.fmax(xk[2], cfg.ground_effect_z_min_ratio * vehicle.rotor_radius)
-                kf = kf / (1 - (vehicle.rotor_radius / (4 * zc)) ** 2)
+            if ground_effect is not None:
+                kf = kf * ground_effect.ratio(xk[2], vehicle)
             p = ca.vertcat(eff[0], kf, eff[2], eff[3:9])
             k1 = f(xk, ak, p)
             k2 = f(xk + h / 2 * k1, ak, p)
@@ -246,7 +244,11 @@ class PlantModel:
     _memo: ClassVar[dict[tuple, PlantModel]] = {}
 
     def __init__(
-        self, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float
+        self,
+        vehicle: VehicleParams,
+        cfg: PlantConfig,
+        ground_effect: GroundEffect | None,
+        motor_tau: float,
     ):
         self.vehicle, self.cfg = vehicle, cfg
         self._att, self._act = build_tick_functions(vehicle, cfg, ground_effect, motor_tau)
@@ -255,7 +257,11 @@ class PlantModel:
 
     @classmethod
     def get(
-        cls, vehicle: VehicleParams, cfg: PlantConfig, ground_effect: bool, motor_tau: float
+        cls,
+        vehicle: VehicleParams,
+        cfg: PlantConfig,
+        ground_effect: GroundEffect | None,
+        motor_tau: float,
     ) -> PlantModel:
         """Memoised constructor (one compile per process and configuration)."""
         key = (vehicle, cfg, ground_effect, float(motor_tau))
