@@ -74,3 +74,19 @@ def test_wind_level_study_error_grows_less_with_learning():
     assert slopes["nmpc"] > 0
     assert slopes["nmpc-nmhe"] < slopes["nmpc"]
     assert "levels_boxplot" in res.figures
+
+
+def test_sl_flc_and_nmpc_nmhe_fly_the_identical_scenario():
+    """The comparison the thesis leaves as future work (§7.2): same scenario, same seed."""
+    from dataclasses import replace
+
+    exp = base.get("nmhe/wind-hover")
+    cfg = replace(exp.quick_config(exp.default_config()), controllers=("sl-flc", "nmpc-nmhe"))
+    res = exp.run(cfg, CTX)
+    _check_common(res)
+    a, b = res.logs["sl-flc"], res.logs["nmpc-nmhe"]
+    common, ia, ib = np.intersect1d(a.t, b.t, return_indices=True)
+    assert len(common) > 100  # the two controllers log at their own rates (100 and 50 Hz)
+    np.testing.assert_array_equal(a.ref_pos[ia], b.ref_pos[ib])
+    np.testing.assert_array_equal(a.truth[:1], b.truth[:1])
+    assert a.meta["seed"] == b.meta["seed"]

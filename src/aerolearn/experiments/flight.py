@@ -27,6 +27,18 @@ from aerolearn.sim.plant import PlantConfig
 from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import SensorConfig
 
+#: option keys each controller family understands (an experiment's options serve every label)
+_FLC_OPTIONS = ("case", "d_hat0", "mass", "config")
+_NMPC_OPTIONS = (
+    "backend",
+    "nmpc_rate_hz",
+    "nmhe_rate_hz",
+    "nmhe_params",
+    "mass_bounds",
+    "force_bound",
+    "input_reference",
+    "phi_ref",
+)
 KNOWN_LABELS = ("pid", "flc", "flc-i", "sl-flc", "nmpc", "nmpc-nmhe")
 
 
@@ -106,7 +118,9 @@ def build_controller(
 
     ``options`` are label-specific overrides (e.g. the NMPC's u_ref or the NMHE's parameter set).
     """
-    options = options or {}
+    options = dict(options or {})
+    unknown = set(options) - set(_FLC_OPTIONS) - set(_NMPC_OPTIONS)
+    require(not unknown, "options", f"unknown controller option(s) {sorted(unknown)}")
     if label == "pid":
         from aerolearn.control.pid import PidConfig, PidController
 
@@ -114,7 +128,9 @@ def build_controller(
         return Built(PidController(cfg, name="pid"), command_bounds=cfg.bounds())
     if label in ("flc", "flc-i", "sl-flc"):
         mod = _optional("aerolearn.control.flc_aerial", label)
-        return mod.build_for_experiment(label, vehicle, options)
+        return mod.build_for_experiment(
+            label, vehicle, {k: v for k, v in options.items() if k in _FLC_OPTIONS}
+        )
     if label in ("nmpc", "nmpc-nmhe"):
         return _build_nmpc(label, vehicle, options)
     raise ConfigError(f"controllers: unknown run label {label!r}; known: {', '.join(KNOWN_LABELS)}")
