@@ -15,6 +15,7 @@ import json
 import math
 import multiprocessing
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -117,6 +118,8 @@ def _stats(step_ms, fb_ms, wall_ms, err, U, ctrl: PositionNmpc, status) -> dict:
 
 def dompc_closed_loop(duration: float) -> dict:
     """The same closed loop with do-mpc (IPOPT) on the same discrete model."""
+    # do-mpc calls numpy functions on casadi values (casadi's legacy-conversion notice)
+    warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
     try:
         import do_mpc
     except ImportError as exc:
@@ -183,11 +186,17 @@ def nmhe_bench(log: dict, backend: Backend) -> dict:
     est = Nmhe(NmheConfig(backend=backend))
     X, U = log["_X"], log["_U"]
     every = round(100 / est.rate_hz)
-    times = []
-    for k in range(0, len(X), every):
-        out = est.update(k * 0.01, measurement12(X[k], U[k]), U[k])
-        times.append(out.info["solve_time_ms"])
-    times = times[min(5, len(times) - 1) :]
+    samples = list(range(0, len(X), every))
+    times: list[float] = []
+    i = 0
+    # only full-window solves count; a short (quick) log is fed again until 60 solves are timed
+    while len(times) < max(60, len(samples) - est.config.M - 5) and i < 20 * len(samples) + 200:
+        k = samples[i % len(samples)]
+        out = est.update(i * every * 0.01, measurement12(X[k], U[k]), U[k])
+        if out.info["ready"] > 0.5:
+            times.append(out.info["solve_time_ms"])
+        i += 1
+    times = times[5:]
     return {
         "step_median_ms": float(np.median(times)),
         "step_max_ms": float(np.max(times)),

@@ -209,7 +209,30 @@ def _table_rows(case: str, runs: dict[str, dict[str, Any]], z: bool = True) -> l
                 _pct(_improvement(runs, "z_error_mean_m")),
             ),
         ]
+    learn = runs.get("nmpc-nmhe", {})
+    if "solve_time_ms" in learn:
+        rows.append(
+            ThesisRow(
+                "NMPC step, median [ms] (thesis: ACADO C code on a Raspberry Pi 3)",
+                "4.3",
+                f"{learn['solve_time_ms']['median']:.2f}",
+            )
+        )
+    if "nmhe_solve_time_ms" in learn:
+        rows.append(
+            ThesisRow(
+                "NMHE step, median [ms]", "6.2", f"{learn['nmhe_solve_time_ms']['median']:.2f}"
+            )
+        )
     return rows
+
+
+#: note printed in every chapter-3 report
+FY_NOTE = (
+    "The 6-state model has no side force, but the tricopter's tilted tail rotor pushes sideways "
+    "(about -m g sin(phi_trim), -0.8 N at 1.442 kg): the NMHE's Fy estimate carries it, while the "
+    "'truth' columns hold only the external forces, so Fy's estimation error includes that bias."
+)
 
 
 # ----------------------------------------------------------------------------- payload drop
@@ -325,8 +348,16 @@ class PayloadDropExperiment(Experiment):
                 runs[label]["mass_rel_error_max_3s_after_drops"] = max(
                     (c["rel_error"] for c in checks), default=None
                 )
+        rows = _table_rows("1", runs)
+        worst = runs.get("nmpc-nmhe", {}).get("mass_rel_error_max_3s_after_drops")
+        if worst is not None:
+            rows.append(
+                ThesisRow(
+                    "mass estimate error 3 s after each drop, worst", "–", f"{100 * worst:.2f} %"
+                )
+            )
         return ExperimentResult(
-            runs=runs, logs=logs, extra=extra, thesis=_table_rows("1", runs), notes=notes
+            runs=runs, logs=logs, extra=extra, thesis=rows, notes=[*notes, FY_NOTE]
         )
 
 
@@ -426,7 +457,7 @@ class GroundEffectExperiment(Experiment):
             "z_improvement_low_sections_pct": low,
             "z_improvement_whole_flight_pct": _improvement(runs, "z_error_mean_m"),
         }
-        return ExperimentResult(runs=runs, logs=logs, extra=extra, thesis=rows)
+        return ExperimentResult(runs=runs, logs=logs, extra=extra, thesis=rows, notes=[FY_NOTE])
 
 
 # ----------------------------------------------------------------------------- wind
@@ -483,6 +514,7 @@ class _WindBase(Experiment):
             logs=logs,
             thesis=_table_rows(self.case, runs, z=False),
             extra={"euclidean_improvement_pct": _improvement(runs, "euclidean_error_mean_m")},
+            notes=[FY_NOTE],
         )
 
 

@@ -222,7 +222,8 @@ def write_report(
             ]
         else:
             row += ["–", "–"]
-        row.append(_fmt(_metric(run, "solver_failures")))
+        fails = _metric(run, "solver_failures")
+        row.append(str(fails) if isinstance(fails, int) else _fmt(fails))
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     if result.thesis:

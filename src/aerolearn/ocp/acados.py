@@ -74,14 +74,17 @@ class AcadosOptions:
     Attributes
     ----------
     cost : cost module; LINEAR_LS requires residuals that are linear in ``x`` and ``u``; AUTO
-        picks it when they are (measured on the benchmark: 0.32 -> 0.29 ms per step with cond_N 5)
+        picks it when they are
     qp_max_iter : HPIPM iteration limit
-    cond_N : horizon of the partially condensed QP (None: acados' default, the OCP's N)
+    cond_N : horizon of the partially condensed QP; None picks ``N // 6`` when the problem has no
+        more inputs than states (the tracking NMPC: 0.32 -> 0.29 ms per step on the benchmark) and
+        no condensing otherwise (the NMHE, whose "inputs" include the process noise: condensing
+        made it slower, 0.49 -> 0.66 ms)
     """
 
     cost: AcadosCost = AcadosCost.AUTO
     qp_max_iter: int = 50
-    cond_N: int | None = 5
+    cond_N: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.cost, AcadosCost):
@@ -243,8 +246,11 @@ def _build_ocp(desc: OcpDescription, options: AcadosOptions, code_dir: Path, mod
     opts.nlp_solver_type = "SQP_RTI"
     opts.qp_solver = "PARTIAL_CONDENSING_HPIPM"
     opts.qp_solver_iter_max = options.qp_max_iter
-    if options.cond_N is not None:
-        opts.qp_solver_cond_N = min(options.cond_N, d.N)
+    cond_N = options.cond_N
+    if cond_N is None and d.nu <= d.nx:
+        cond_N = max(1, d.N // 6)
+    if cond_N is not None:
+        opts.qp_solver_cond_N = min(cond_N, d.N)
     opts.integrator_type = "ERK"
     opts.sim_method_num_stages = 4
     opts.sim_method_num_steps = d.rk4_steps
