@@ -63,6 +63,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         workers=args.workers,
         address=args.address,
         progress=not args.no_progress,
+        resume=args.resume,
     )
     print(f"report: {report}")
     _print_headline(report.parent / "metrics.json")
@@ -96,7 +97,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     name = next(n for n in DEMO_EXPERIMENT_CANDIDATES if n in available)
     args.name = name
     args.config, args.seed, args.repeats, args.workers, args.address = None, 0, 1, 1, None
-    args.controllers, args.no_progress = None, False
+    args.controllers, args.no_progress, args.resume = None, False, False
     args.quick = bool(getattr(args, "quick", False))
     print(f"aerolearn demo: running {name}")
     return _cmd_run(args)
@@ -144,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--controllers", help="comma-separated run labels, e.g. flc,sl-flc,nmpc,nmpc-nmhe"
     )
     r.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    r.add_argument(
+        "--resume", action="store_true", help="resume an interrupted study from DIR/checkpoints"
+    )
     r.set_defaults(fn=_cmd_run)
     d = sub.add_parser("demo", help="run the main experiment and print where the report is")
     d.add_argument("--out")

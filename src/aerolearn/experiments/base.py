@@ -30,6 +30,8 @@ class RunContext:
     workers : Ray workers for internal repeats/sweeps (1 = in-process)
     address : Ray cluster address, or None for a local Ray
     progress : show progress bars
+    checkpoint_dir : where repeats and sweeps store finished runs (None: nowhere); a run resumed
+        with the same directory skips what is already there
     """
 
     seed: int = 0
@@ -38,6 +40,7 @@ class RunContext:
     workers: int = 1
     address: str | None = None
     progress: bool = True
+    checkpoint_dir: Path | None = None
 
 
 @dataclass(frozen=True)

@@ -616,6 +616,7 @@ class _LevelStudy(Experiment):
             address=ctx.address,
             desc=self.name,
             progress=ctx.progress,
+            checkpoint_dir=ctx.checkpoint_dir,
         )
         table: dict[str, dict[str, list[float]]] = {
             lv: {lab: [] for lab in cfg.controllers} for lv in self.levels

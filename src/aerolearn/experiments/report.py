@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import shlex
+import shutil
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -77,16 +78,31 @@ def run_experiment(
     workers: int = 1,
     address: str | None = None,
     progress: bool = True,
+    resume: bool = False,
 ) -> Path:
-    """Run experiment ``name`` and write its report into ``out``; returns the report's path."""
+    """Run experiment ``name`` and write its report into ``out``; returns the report's path.
+
+    Repeats and sweeps store each finished run under ``out/checkpoints`` as it arrives; with
+    ``resume`` an interrupted run picks up from there (without, the directory is cleared first).
+    It is removed once the report is written.
+    """
     if repeats < 1:
         raise ConfigError(f"repeats must be >= 1, got {repeats}")
     exp = get(name)
     cfg = resolve_config(name, config_file, quick)
     out_dir = Path(out) if out else Path("runs") / name.replace("/", "-")
     out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = out_dir / "checkpoints"
+    if ckpt.exists() and not resume:
+        shutil.rmtree(ckpt)
     ctx = RunContext(
-        seed=seed, quick=quick, out_dir=out_dir, workers=workers, address=address, progress=progress
+        seed=seed,
+        quick=quick,
+        out_dir=out_dir,
+        workers=workers,
+        address=address,
+        progress=progress,
+        checkpoint_dir=ckpt,
     )
     result = exp.run(cfg, ctx)
     per_repeat: list[ExperimentResult] = [result]
@@ -96,7 +112,13 @@ def run_experiment(
             for i in range(1, repeats)
         ]
         per_repeat += pmap(
-            _one_repeat, jobs, workers=workers, address=address, desc="repeats", progress=progress
+            _one_repeat,
+            jobs,
+            workers=workers,
+            address=address,
+            desc="repeats",
+            progress=progress,
+            checkpoint_dir=ckpt,
         )
         labels = list(result.runs)
         agg = {lab: metrics.aggregate([r.runs[lab] for r in per_repeat]) for lab in labels}
@@ -118,6 +140,7 @@ def run_experiment(
     write_report(
         name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats
     )
+    shutil.rmtree(ckpt, ignore_errors=True)
     return out_dir / "report.md"
 
 

@@ -614,7 +614,13 @@ def _level_study(
                 )
                 keys.append((gname, label))
     results = pmap(
-        _fly_job, jobs, workers=ctx.workers, address=ctx.address, desc=name, progress=ctx.progress
+        _fly_job,
+        jobs,
+        workers=ctx.workers,
+        address=ctx.address,
+        desc=name,
+        progress=ctx.progress,
+        checkpoint_dir=ctx.checkpoint_dir,
     )
     raw: dict[str, dict[str, dict[str, list[Any]]]] = {}
     for (gname, label), res in zip(keys, results, strict=True):

@@ -2,13 +2,17 @@
 
 Results never depend on the number of workers: every item carries its own seed, derived from the
 experiment's base seed and the item's key by :func:`derive_seed`, and results come back in the order
-of the items.
+of the items. With a ``checkpoint_dir`` every finished item is stored as it arrives, so an
+interrupted study run again with the same items resumes without repeating finished work.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import pickle
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -50,6 +54,41 @@ def _ray_init(workers: int, address: str | None) -> Any:
     return ray
 
 
+class _Checkpoints:
+    """Finished items of a map, one pickle per item, keyed by the function and the item."""
+
+    def __init__(self, root: Path | None, fn: Callable[..., Any]):
+        self.root = root
+        self.tag = f"{fn.__module__}.{fn.__qualname__}".encode()
+        if root is not None:
+            root.mkdir(parents=True, exist_ok=True)
+
+    def _path(self, item: Any) -> Path:
+        digest = hashlib.sha256(self.tag + pickle.dumps(item, protocol=4)).hexdigest()[:24]
+        return self.root / f"{digest}.pkl"
+
+    def load(self, item: Any) -> tuple[bool, Any]:
+        if self.root is None:
+            return False, None
+        p = self._path(item)
+        if not p.exists():
+            return False, None
+        try:
+            with p.open("rb") as fh:
+                return True, pickle.load(fh)
+        except (OSError, pickle.UnpicklingError, EOFError):
+            return False, None  # a torn file from an interruption: run the item again
+
+    def store(self, item: Any, result: Any) -> None:
+        if self.root is None:
+            return
+        p = self._path(item)
+        tmp = p.with_suffix(f".{os.getpid()}.tmp")
+        with tmp.open("wb") as fh:
+            pickle.dump(result, fh, protocol=4)
+        os.replace(tmp, p)
+
+
 def pmap(
     fn: Callable[[T], R],
     items: Sequence[T],
@@ -57,29 +96,44 @@ def pmap(
     address: str | None = None,
     desc: str = "runs",
     progress: bool = True,
+    checkpoint_dir: str | Path | None = None,
 ) -> list[R]:
     """``[fn(item) for item in items]``, in order.
 
     ``workers == 1`` and no ``address``: in-process, no Ray started. Otherwise each item is a Ray
     task on a local Ray with ``workers`` CPUs, or on the cluster at ``address``. ``fn`` must be a
-    module-level (picklable) function. A progress bar shows finished items.
+    module-level (picklable) function. A progress bar shows finished items. With
+    ``checkpoint_dir``, finished items are stored there and skipped when the map is run again.
     """
     if workers < 1:
         raise ConfigError(f"workers must be >= 1, got {workers}")
     items = list(items)
     show = progress and len(items) > 1 and not os.environ.get("AEROLEARN_NO_PROGRESS")
-    if workers == 1 and not address:
-        return [fn(it) for it in tqdm(items, desc=desc, disable=not show)]
-    ray = _ray_init(workers, address)
-    remote = ray.remote(num_cpus=1)(fn)
-    refs = [remote.remote(it) for it in items]
-    index = {r: i for i, r in enumerate(refs)}
-    out: list[Any] = [None] * len(refs)
-    pending = list(refs)
-    with tqdm(total=len(refs), desc=desc, disable=not show) as bar:
+    ckpt = _Checkpoints(Path(checkpoint_dir) if checkpoint_dir is not None else None, fn)
+    out: list[Any] = [None] * len(items)
+    todo = []
+    for i, it in enumerate(items):
+        found, value = ckpt.load(it)
+        if found:
+            out[i] = value
+        else:
+            todo.append(i)
+    with tqdm(total=len(items), initial=len(items) - len(todo), desc=desc, disable=not show) as bar:
+        if workers == 1 and not address:
+            for i in todo:
+                out[i] = fn(items[i])
+                ckpt.store(items[i], out[i])
+                bar.update(1)
+            return out
+        ray = _ray_init(workers, address)
+        remote = ray.remote(num_cpus=1)(fn)
+        refs = {remote.remote(items[i]): i for i in todo}
+        pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for r in done:
-                out[index[r]] = ray.get(r)
+                i = refs[r]
+                out[i] = ray.get(r)
+                ckpt.store(items[i], out[i])
                 bar.update(1)
     return out
