@@ -65,7 +65,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         resume=args.resume,
     )
-    print(f"report: {report}")
+    print(f"report: {report.resolve()}")
     _print_headline(report.parent / "metrics.json")
     return 0
 

@@ -9,6 +9,7 @@ MODULES = (
     "aerolearn.experiments.slflc",
     "aerolearn.experiments.slflc_aerial",
     "aerolearn.experiments.nmhe",
+    "aerolearn.experiments.cascade",
 )
 
 for _m in MODULES:

@@ -44,17 +44,21 @@ class CasadiRtiOptions:
     qp_solver : preferred QP solver; when its plugin is missing the others are tried in order
     compile : code-generate and gcc-compile the linearization (cached by problem hash)
     qp_max_iter : QP iteration limit
+    hpipm_mode : HPIPM's mode (``speed_abs``, ``speed``, ``balance``, ``robust``)
     """
 
     qp_solver: QpSolver = QpSolver.HPIPM
     compile: bool = True
     qp_max_iter: int = 100
+    hpipm_mode: str = "speed"
 
     def __post_init__(self) -> None:
         if not isinstance(self.qp_solver, QpSolver):
             raise ConfigError("qp_solver: expected a QpSolver")
         if self.qp_max_iter < 1:
             raise ConfigError("qp_max_iter: must be >= 1")
+        if self.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
+            raise ConfigError("hpipm_mode: one of speed_abs, speed, balance, robust")
 
 
 def _stage_slices(desc: OcpDescription) -> tuple[list[slice], list[slice]]:
@@ -112,10 +116,12 @@ def linearization(desc: OcpDescription) -> ca.Function:
     )
 
 
-def _make_qp(qp: QpSolver, H: ca.Sparsity, A: ca.Sparsity, max_iter: int) -> ca.Function:
+def _make_qp(
+    qp: QpSolver, H: ca.Sparsity, A: ca.Sparsity, max_iter: int, hpipm_mode: str = "speed"
+) -> ca.Function:
     opts: dict = {"error_on_fail": False, "print_time": False}
     if qp is QpSolver.HPIPM:
-        opts["hpipm"] = {"iter_max": max_iter, "mode": "speed"}
+        opts["hpipm"] = {"iter_max": max_iter, "mode": hpipm_mode}
     elif qp is QpSolver.OSQP:
         opts["osqp"] = {
             "verbose": False,
@@ -158,7 +164,9 @@ class CasadiRtiSolver(OcpSolver):
                 )
                 continue
             if ca.has_conic(q.value):
-                self._qp = _make_qp(q, H_sp, A_sp, self.options.qp_max_iter)
+                self._qp = _make_qp(
+                    q, H_sp, A_sp, self.options.qp_max_iter, self.options.hpipm_mode
+                )
                 self.qp_solver = q
                 break
         if self._qp is None:

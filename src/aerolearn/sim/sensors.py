@@ -45,7 +45,7 @@ class SensorConfig:
 
 
 #: the cascade study's measurement noise (W_nu of §3.4.2.2, standard deviations)
-CASCADE_NOISE = (0.032,) * 3 + (0.045,) * 3 + (0.022,) * 3 + (0.224,) * 2 + (0.003,)
+CASCADE_NOISE = (0.032,) * 3 + (0.045,) * 3 + (0.022,) * 3 + (0.224,) * 3
 
 
 class Sensor:

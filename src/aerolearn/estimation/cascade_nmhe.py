@@ -1,0 +1,240 @@
+"""12-state NMHE of thesis §3.4.2.2: states and rotor coefficients ``K_F, K_tau`` ((3.8), (3.12)).
+
+The model is :func:`aerolearn.models.rigid_body_ode` of the vehicle with the 12 states
+``[x, y, z, u, v, w, phi, theta, psi, p, q, r]`` and the measured inputs ``[Omega_1, Omega_2,
+Omega_3, mu]`` (the applied actuator commands); the OCP is :func:`aerolearn.ocp.mhe_ocp` with the
+two coefficients as augmented states (random walk), ``M = 30`` measurements at 100 Hz.
+
+Documented choices:
+
+* **Scaling.** The coefficients are estimated in units of their nominal values (``kf = K_F /
+  K_F,nom``, ``ktau = K_tau / K_tau,nom``): in N s^2 they are ~1e-6 and the QP's Jacobian entries
+  (``Omega^2 / m ~ 5e5``) would ruin its conditioning. Estimates and bounds (3.12) are reported in
+  physical units; the prior ``p_L = [5e-6, 3e-7]`` becomes ``[0.730, 0.896]``.
+* **Weights.** The thesis defines every weight by (3.3), ``W = Sigma^{-1/2}``, with the true noise
+  covariances: here ``W = diag(1 / std)`` from standard deviations. Measurement standard
+  deviations default to the simulated sensor noise :data:`aerolearn.sim.sensors.CASCADE_NOISE`
+  (12 states) and the thesis's 0.003 rad/s (rotor speeds) and 0.002 rad (tilt) for the inputs; the
+  state arrival cost uses the thesis's 0.1. The thesis's state process noise (0.1, 0.14, 0.17 per
+  sample) lets the window absorb a 20 % thrust error in the velocity noise instead of the
+  coefficients (K_F drifted to its bound at K_tau switches); the defaults are the thesis's values
+  / 50 (tuned). The thesis's parameter entries (process 0.89, arrival 0.032) have no meaning in N s^2 units; in
+  relative units the arrival 0.032 is kept and the random-walk standard deviation of the
+  parameters per sample is a tuned value (``param_process_std``), chosen so that a ±20 % step is
+  tracked within about 1 s without the noise leaking into the estimate.
+* **Input pairing.** The runner passes the command applied *since the previous sample*; it is
+  the input of the interval that ends at the new measurement.
+
+A non-finite sample is skipped (``skipped = 1``) and restarts the window (the arrival cost and the
+estimate are kept). Until ``M`` samples have arrived the prior is returned. The estimate is always
+finite and inside (3.12). The info record carries the filtered current state ``xhat_0..xhat_11``
+(the measurement until the window is full), which :class:`aerolearn.control.cascade.CascadeNmpc`
+can feed back.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from aerolearn.config import from_mapping, load_toml, require
+from aerolearn.errors import ShapeError
+from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode
+from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
+from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
+from aerolearn.sim.interfaces import EstimateOutput
+from aerolearn.sim.sensors import CASCADE_NOISE
+
+#: names of the estimated parameters
+NAMES = ("KF", "Ktau")
+
+
+@dataclass(frozen=True)
+class CascadeNmheConfig:
+    """Configuration of :class:`CascadeNmhe` (defaults: thesis §3.4.2.2; TOML-loadable).
+
+    Attributes
+    ----------
+    backend : OCP backend
+    casadi_qp : QP solver of the ``casadi-rti`` backend (QRQP: casadi's HPIPM in "speed" mode
+        stops at its iteration limit on about half of these QPs)
+    vehicle : shipped parameter set whose model (and nominal coefficients) the NMHE uses
+    M : window length (measurements); rate_hz : estimator rate, Hz (OCP interval ``1/rate_hz``)
+    rk4_steps : RK4 steps per interval
+    meas_std : standard deviations of the measured states (12) and inputs (4), state units,
+        rad/s and rad; ``W_nu = diag(1/std)``
+    state_process_std : process-noise standard deviations of the 12 states per sample
+    param_process_std : random-walk standard deviation of ``K_F, K_tau`` per sample, relative
+    state_arrival_std : arrival-cost standard deviation of the 12 states
+    param_arrival_std : arrival-cost standard deviation of ``K_F, K_tau``, relative
+    prior : ``p_L`` at the start, ``[K_F (N s^2), K_tau (N m s^2)]``
+    KF_bounds, Ktau_bounds : (3.12), N s^2 and N m s^2
+    """
+
+    backend: Backend = Backend.CASADI_RTI
+    casadi_qp: QpSolver = QpSolver.QRQP
+    vehicle: str = "tricopter-talon"
+    M: int = 30
+    rate_hz: float = 100.0
+    rk4_steps: int = 1
+    meas_std: tuple[float, ...] = (*CASCADE_NOISE, 0.003, 0.003, 0.003, 0.002)
+    state_process_std: tuple[float, ...] = (0.002,) * 2 + (0.0028,) * 7 + (0.0034,) * 3
+    param_process_std: tuple[float, float] = (0.02, 0.02)
+    state_arrival_std: tuple[float, ...] = (0.1,) * 12
+    param_arrival_std: tuple[float, float] = (0.032, 0.032)
+    prior: tuple[float, float] = (5e-6, 3e-7)
+    KF_bounds: tuple[float, float] = (4.11e-6, 9.59e-6)
+    Ktau_bounds: tuple[float, float] = (2.47e-7, 5.75e-7)
+
+    def __post_init__(self) -> None:
+        require(self.M >= 2, "M", "must be >= 2")
+        require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
+        require(self.rk4_steps >= 1, "rk4_steps", "must be >= 1")
+        for name, n in (
+            ("meas_std", 16),
+            ("state_process_std", 12),
+            ("param_process_std", 2),
+            ("state_arrival_std", 12),
+            ("param_arrival_std", 2),
+        ):
+            vals = getattr(self, name)
+            require(len(vals) == n and min(vals) > 0, name, f"{n} positive standard deviations")
+        for name in ("KF_bounds", "Ktau_bounds"):
+            lo, hi = getattr(self, name)
+            require(0 < lo < hi, name, "need 0 < lo < hi")
+        require(
+            self.KF_bounds[0] <= self.prior[0] <= self.KF_bounds[1]
+            and self.Ktau_bounds[0] <= self.prior[1] <= self.Ktau_bounds[1],
+            "prior",
+            "must lie inside KF_bounds and Ktau_bounds",
+        )
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> CascadeNmheConfig:
+        """Load from a TOML file (unknown keys raise :class:`~aerolearn.errors.ConfigError`)."""
+        return from_mapping(cls, load_toml(path), where=str(path))
+
+
+def scaled_rigid_body(vehicle: VehicleParams) -> ca.Function:
+    """``f(x[12], u[4], p[9])`` with ``p[1], p[2]`` in units of the nominal ``K_F, K_tau``."""
+    x, u, p = ca.SX.sym("x", 12), ca.SX.sym("u", 4), ca.SX.sym("p", 9)
+    scale = ca.vertcat(1.0, vehicle.KF, vehicle.Ktau, *([1.0] * 6))
+    xdot = rigid_body_ode(vehicle)(x, u, p * scale)
+    return ca.Function("rigid_body_scaled", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
+
+
+class CascadeNmhe:
+    """12-state NMHE of ``K_F, K_tau`` (§3.4.2.2), a :class:`aerolearn.sim.interfaces.Estimator`."""
+
+    def __init__(
+        self,
+        config: CascadeNmheConfig | None = None,
+        name: str = "nmhe",
+        vehicle: VehicleParams | None = None,
+    ) -> None:
+        self.config = c = config or CascadeNmheConfig()
+        self.name = name
+        self.rate_hz = c.rate_hz
+        self.names = NAMES
+        self.vehicle = v = vehicle or load_vehicle(c.vehicle)
+        self.nominal = np.array([v.KF, v.Ktau])
+        self.bounds = {"KF": c.KF_bounds, "Ktau": c.Ktau_bounds}
+        self.lbp = np.array([c.KF_bounds[0], c.Ktau_bounds[0]])
+        self.ubp = np.array([c.KF_bounds[1], c.Ktau_bounds[1]])
+        self.prior_p = np.asarray(c.prior, dtype=float)
+        std_o = np.r_[c.state_process_std, c.param_process_std]
+        std_a = np.r_[c.state_arrival_std, c.param_arrival_std]
+        self.desc = mhe_ocp(
+            "cascade_nmhe",
+            scaled_rigid_body(v),
+            c.M,
+            1.0 / c.rate_hz,
+            (1, 2),
+            1.0 / np.asarray(c.meas_std, float),
+            1.0 / std_o,
+            1.0 / std_a,
+            (self.lbp / self.nominal, self.ubp / self.nominal),
+            np.array([v.mass, 1.0, 1.0, 0, 0, 0, 0, 0, 0]),
+            rk4_steps=c.rk4_steps,
+        )
+        if Backend(c.backend) is Backend.CASADI_RTI:
+            # casadi's HPIPM (mode "speed") often stops at its iteration limit on this QP
+            qp = CasadiRtiOptions(qp_solver=QpSolver(c.casadi_qp))
+            self.solver = CasadiRtiSolver(self.desc, qp)
+        else:
+            self.solver = build_solver(self.desc, c.backend)
+        self.reset()
+
+    def reset(self) -> None:
+        """Empty the window and restart from the prior (``xbar_L = 0``)."""
+        self.solver.reset()
+        self._z: deque[np.ndarray] = deque(maxlen=self.config.M)
+        self._u: deque[np.ndarray] = deque(maxlen=self.config.M - 1)
+        self._xbar = np.zeros(12)
+        self._pbar = self.prior_p / self.nominal
+        self.estimate = self.prior_p.copy()
+        self.xhat = np.zeros(12)
+        self._primed = False
+
+    def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
+        """Fold in the 12-state ``measurement`` at ``t`` (s) and the ``command`` applied since
+        the previous sample (``[Omega_1..3 (rad/s), mu (rad)]``)."""
+        meas = np.asarray(measurement, dtype=float)
+        cmd = np.asarray(command, dtype=float)
+        if meas.shape != (12,) or cmd.shape != (4,):
+            raise ShapeError(
+                f"measurement/command: expected (12,) and (4,), got {meas.shape}, {cmd.shape}"
+            )
+        if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
+            self._z.clear()
+            self._u.clear()
+            self._primed = False
+            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
+        if self._z:
+            self._u.append(cmd)
+        self._z.append(meas)
+        if len(self._z) < self.config.M:
+            self.xhat = meas.copy()
+            return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
+        Z, U = np.array(self._z), np.array(self._u)
+        n = len(Z) - 1
+        if not self._primed:
+            X0 = np.column_stack([Z, np.tile(self._pbar, (n + 1, 1))])
+            self.solver.set_initial_guess(X0, np.column_stack([U, np.zeros((n, 14))]))
+            self._primed = True
+        yref = np.column_stack([Z[:n], U, np.zeros((n, 14))])
+        self.solver.set_reference(yref, Z[n], np.concatenate([yref[0], self._xbar, self._pbar]))
+        info = self.solver.solve(None)
+        X = self.solver.solution[0] if info.ok else None
+        if X is None or not np.all(np.isfinite(X)):
+            self.solver.reset()
+            self._primed = False
+            if info.ok:
+                info = SolveInfo(
+                    SolveStatus.NAN_DETECTED,
+                    time_prep_ms=info.time_prep_ms,
+                    time_feedback_ms=info.time_feedback_ms,
+                )
+            return self._output(info, skipped=False)
+        lo, hi = self.lbp / self.nominal, self.ubp / self.nominal
+        self.estimate = np.clip(X[-1, 12:], lo, hi) * self.nominal
+        self.xhat = X[-1, :12].copy()
+        self._xbar, self._pbar = X[1, :12].copy(), np.clip(X[1, 12:], lo, hi)
+        self.solver.shift()
+        return self._output(info, skipped=False)
+
+    def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
+        record = info.as_dict()
+        record["skipped"] = 1.0 if skipped else 0.0
+        record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
+        est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
+        est = np.clip(est, self.lbp, self.ubp)
+        for i, n in enumerate(self.names):
+            record[f"est_{n}"] = float(est[i])
+        for i in range(12):
+            record[f"xhat_{i}"] = float(self.xhat[i])
+        return EstimateOutput(params=est.copy(), names=self.names, info=record)

@@ -1,0 +1,320 @@
+"""Thesis §3.4.2: learning-based cascade NMPC on the Talon tricopter (``nmhe/cascade-square``).
+
+Run labels ``cascade`` (H-NMPC + L-NMPC with the nominal ``K_F, K_tau``) and ``cascade-nmhe``
+(the 12-state NMHE feeding its estimates to both loops). The Talon starts on the ground with zero
+state, climbs to the first corner of a 1.5 m square and flies it while ``K_F`` and ``K_tau``
+jump by ±20 % in square waves (:class:`~aerolearn.sim.disturbances.CoefficientDrift`), with the
+measurement noise of §3.4.2.2 (:data:`~aerolearn.sim.sensors.CASCADE_NOISE`), controller and
+NMHE at 100 Hz.
+
+Documented deviation: the shipped Talon's ``omega_max = 1000 rad/s`` is not in Table 3.3; at
+``K_F - 20 %`` the hover speed is 918 rad/s, which leaves the attitude loop almost no authority
+(the thesis's constraints (3.9)-(3.11) allow combined speeds of ~1100-1250 rad/s, "without
+saturating the rotors"). The experiment flies the Talon with ``omega_max = 1300 rad/s``
+(``omega_max`` option). Backend ``acados`` must run in a process where casadi's HPIPM was not
+loaded (``aerolearn run nmhe/cascade-square`` in a fresh process; see docs/ocp.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from aerolearn.config import require
+from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
+from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
+from aerolearn.experiments import metrics
+from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
+from aerolearn.experiments.flight import check_labels
+from aerolearn.models import load_vehicle
+from aerolearn.parallel import derive_seed
+from aerolearn.references import Square
+from aerolearn.sim.disturbances import CoefficientDrift
+from aerolearn.sim.log import Log
+from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.sensors import CASCADE_NOISE, SensorConfig
+
+LABELS = ("cascade", "cascade-nmhe")
+#: §3.4.2.3: mean absolute errors x, y, z and mean Euclidean error (m), with NMHE
+THESIS_ERRORS = (0.2204, 0.1202, 0.2639, 0.4278)
+#: §3.4.2.3: L-NMPC mean absolute attitude errors phi, theta, psi (deg)
+THESIS_ATTITUDE_DEG = (2.32, 4.05, 1.34)
+#: §3.4.2.3: mean execution times NMHE, H-NMPC, L-NMPC, combined (ms, i7 3.4 GHz, ACADO)
+THESIS_TIMES_MS = (2.0, 0.6, 0.7, 3.3)
+
+
+@dataclass(frozen=True)
+class CascadeSquareConfig:
+    """``nmhe/cascade-square`` (thesis §3.4.2.3, Fig. 3.13).
+
+    Attributes
+    ----------
+    vehicle : shipped parameter set (Table 3.3: ``tricopter-talon``)
+    omega_max : rotor speed limit of the flown vehicle, rad/s (see the module docstring)
+    controllers : run labels, ``cascade`` and/or ``cascade-nmhe``
+    backend : OCP backend of the three solvers (``casadi-rti``, ``acados``, ``ipopt``)
+    side, z, speed : square side (m), height (m), cruise speed (m/s)
+    laps : laps of the square; t_start : hover time at the first corner before the square, s
+    drift_amplitude : relative K_F and K_tau amplitude (thesis: 0.2)
+    drift_period : square-wave period, s (K_tau lags by a quarter period)
+    noise : measurement noise of §3.4.2.2 (else exact measurements)
+    use_state_estimate : ``cascade-nmhe`` feeds back the NMHE's filtered state
+    settle_s : estimation errors are averaged from this long after each switch, s
+    """
+
+    vehicle: str = "tricopter-talon"
+    omega_max: float = 1300.0
+    controllers: tuple[str, ...] = LABELS
+    backend: str = "casadi-rti"
+    side: float = 1.5
+    z: float = 1.0
+    speed: float = 0.5
+    laps: int = 2
+    t_start: float = 3.0
+    drift_amplitude: float = 0.2
+    drift_period: float = 8.0
+    noise: bool = True
+    use_state_estimate: bool = False
+    settle_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_labels(self.controllers, LABELS)
+        require(
+            self.backend in ("casadi-rti", "acados", "ipopt"),
+            "backend",
+            "casadi-rti, acados or ipopt",
+        )
+        require(self.omega_max > 0, "omega_max", "must be positive (rad/s)")
+        require(self.side > 0 and self.speed > 0, "side", "side and speed must be positive")
+        require(self.z > 0, "z", "must be positive (m)")
+        require(self.laps >= 1, "laps", "must be >= 1")
+        require(self.t_start >= 0, "t_start", "must be >= 0 (s)")
+        require(0 <= self.drift_amplitude < 0.4, "drift_amplitude", "must be in [0, 0.4)")
+        require(self.drift_period > 0, "drift_period", "must be positive (s)")
+        require(self.settle_s >= 0, "settle_s", "must be >= 0 (s)")
+
+    def reference(self) -> Square:
+        """The square; its first corner is above the start point (0, 0)."""
+        h = self.side / 2
+        return Square(
+            side=self.side,
+            center=(h, h),
+            z=self.z,
+            speed=self.speed,
+            laps=self.laps,
+            t_start=self.t_start,
+        )
+
+
+def coefficient_errors(log: Log, name: str, settle_s: float) -> float:
+    """Mean relative error of estimate ``name`` from ``settle_s`` s after each truth switch."""
+    truth, est = log.truth_of(name), log.estimate_of(name)
+    switches = np.r_[log.t[0], log.t[1:][np.diff(truth) != 0]]
+    last = switches[np.searchsorted(switches, log.t, side="right") - 1]
+    mask = (log.t - last >= settle_s) & np.isfinite(est)
+    if not mask.any():
+        return float("nan")
+    return float(np.mean(np.abs(est[mask] / truth[mask] - 1.0)))
+
+
+def nominal_errors(log: Log, name: str, nominal: float, settle_s: float) -> float:
+    """The same error for a constant (nominal) coefficient."""
+    truth = log.truth_of(name)
+    switches = np.r_[log.t[0], log.t[1:][np.diff(truth) != 0]]
+    last = switches[np.searchsorted(switches, log.t, side="right") - 1]
+    mask = log.t - last >= settle_s
+    return float(np.mean(np.abs(nominal / truth[mask] - 1.0)))
+
+
+def _median(x: np.ndarray) -> float | None:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if x.size else None
+
+
+def cascade_metrics(log: Log, settle_s: float, nominal: tuple[float, float]) -> dict[str, Any]:
+    """Timings, L-NMPC attitude errors and coefficient errors of one run."""
+    out: dict[str, Any] = {}
+    ok = np.isfinite(log.ctrl["phi_star"])
+    att = np.degrees(
+        np.abs(
+            log.state[ok, 6:9]
+            - np.column_stack([log.ctrl[k][ok] for k in ("phi_star", "theta_star", "psi_star")])
+        )
+    )
+    out["attitude_error_mean_deg"] = [float(v) for v in att.mean(axis=0)] if ok.any() else None
+    times = {
+        "h_nmpc": _median(log.ctrl["h_solve_time_ms"]),
+        "l_nmpc": _median(log.ctrl["l_solve_time_ms"]),
+    }
+    total = log.ctrl["h_solve_time_ms"] + log.ctrl["l_solve_time_ms"]
+    if "solve_time_ms" in log.est:
+        times["nmhe"] = _median(log.est["solve_time_ms"])
+        total = total + np.nan_to_num(log.est["solve_time_ms"])
+        out["nmhe_failures"] = int(np.sum(log.est["status"] != 0))
+    times["combined"] = _median(total)
+    out["solve_time_median_ms"] = times
+    out["fallback_steps"] = int(np.sum(log.ctrl["fallback"] > 0))
+    rel: dict[str, float] = {}
+    for i, name in enumerate(("KF", "Ktau")):
+        if name in log.meta.get("estimate_names", []):
+            rel[name] = coefficient_errors(log, name, settle_s)
+        else:
+            rel[name] = nominal_errors(log, name, nominal[i], settle_s)
+    out["coefficient_rel_error_mean"] = rel
+    return out
+
+
+def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
+    """One seeded flight of run label ``label``."""
+    vehicle = load_vehicle(cfg.vehicle, omega_max=cfg.omega_max)
+    learn = label == "cascade-nmhe"
+    ctrl = CascadeNmpc(
+        vehicle,
+        CascadeNmpcConfig(backend=cfg.backend, use_state_estimate=learn and cfg.use_state_estimate),
+        name=label,
+    )
+    est = CascadeNmhe(CascadeNmheConfig(backend=cfg.backend), vehicle=vehicle) if learn else None
+    ref = cfg.reference()
+    noise = CASCADE_NOISE if cfg.noise else (0.0,) * 12
+    drift = CoefficientDrift(
+        amplitude_kf=cfg.drift_amplitude,
+        amplitude_ktau=cfg.drift_amplitude,
+        period=cfg.drift_period,
+    )
+    return simulate(
+        vehicle,
+        ctrl,
+        ref,
+        ref.duration,
+        x0=np.zeros(12),
+        estimator=est,
+        disturbances=(drift,),
+        config=RunnerConfig(sensors=SensorConfig(noise_std=noise)),
+        seed=seed,
+        command_bounds=([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu]),
+        estimate_bounds=est.bounds if est else None,
+        meta={"label": label, "experiment": CascadeSquareExperiment.name},
+        initial_command=np.zeros(4),
+        progress=progress,
+    )
+
+
+def coefficients_figure(logs: dict[str, Log]) -> Figure:
+    """Estimated and true ``K_F, K_tau`` relative to nominal, with the bounds (3.12)."""
+    fig = Figure(figsize=(8.0, 4.4), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    nominal = {"KF": 6.85e-6, "Ktau": 3.35e-7}
+    for ax, name in zip(axes, ("KF", "Ktau"), strict=True):
+        done = False
+        for label, log in logs.items():
+            if not done:
+                ax.plot(log.t, log.truth_of(name) / nominal[name], "k--", lw=1.0, label="truth")
+                done = True
+            if name in log.meta.get("estimate_names", []):
+                ax.plot(log.t, log.estimate_of(name) / nominal[name], lw=1.0, label=label)
+                for b in log.meta["estimate_bounds"][name]:
+                    ax.axhline(b / nominal[name], color="k", ls=":", lw=0.8)
+        ax.set_ylabel(f"{name} / nominal")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    axes[0].set_title("NMHE coefficient estimates (dotted: bounds (3.12))")
+    axes[-1].set_xlabel("t [s]")
+    return fig
+
+
+def _f(v: Any, scale: float = 1.0, digits: int = 4) -> str:
+    return "–" if v is None else f"{scale * v:.{digits}g}"
+
+
+@register
+class CascadeSquareExperiment(Experiment):
+    """``nmhe/cascade-square``."""
+
+    name = "nmhe/cascade-square"
+    description = (
+        "Cascade H-/L-NMPC with and without the K_F/K_tau NMHE, Talon tricopter on a 1.5 m "
+        "square with ±20 % coefficient square waves (thesis §3.4.2, Fig. 3.13)."
+    )
+    config_cls = CascadeSquareConfig
+
+    def quick_config(self, cfg: CascadeSquareConfig) -> CascadeSquareConfig:
+        return replace(cfg, laps=1, speed=1.0, t_start=1.5)
+
+    def run(self, cfg: CascadeSquareConfig, ctx: RunContext) -> ExperimentResult:
+        seed = derive_seed(ctx.seed, "flight")
+        vehicle = load_vehicle(cfg.vehicle)
+        nominal = (vehicle.KF, vehicle.Ktau)
+        ref = cfg.reference()
+        logs, runs = {}, {}
+        for label in cfg.controllers:
+            log = fly_cascade(label, cfg, seed, ctx.progress)
+            logs[label] = log
+            runs[label] = metrics.summary(log, reference=ref, transient_s=cfg.settle_s)
+            runs[label] |= cascade_metrics(log, cfg.settle_s, nominal)
+        rows = self._rows(runs)
+        extra: dict[str, Any] = {"duration_s": ref.duration, "omega_max": cfg.omega_max}
+        if all(lab in runs for lab in LABELS):
+            a, b = (runs[lab]["euclidean_error_mean_m"] for lab in LABELS)
+            extra["euclidean_improvement_pct"] = 100.0 * (1.0 - b / a)
+        notes = [
+            "Actuator command: Omega_i = sqrt(Omega*_i^2 + Omega+_i^2) (thrusts add; a sum of "
+            "speeds would give ~2 m g at the references).",
+            f"Flown with omega_max = {cfg.omega_max:g} rad/s (shipped Talon: 1000 rad/s, not in "
+            "Table 3.3; too little margin at K_F - 20 %).",
+            "Timings: this machine, backend " + cfg.backend + "; the thesis's are ACADO C code "
+            "on a 3.4 GHz i7.",
+        ]
+        figures = {"coefficients": coefficients_figure(logs)} if "cascade-nmhe" in logs else {}
+        return ExperimentResult(
+            runs=runs, logs=logs, figures=figures, extra=extra, thesis=rows, notes=notes
+        )
+
+    @staticmethod
+    def _rows(runs: dict[str, dict[str, Any]]) -> list[ThesisRow]:
+        rows: list[ThesisRow] = []
+        for label in runs:
+            r = runs[label]
+            ax = r["abs_error_mean_m"]
+            for i, c in enumerate("xyz"):
+                rows.append(
+                    ThesisRow(f"{label}: mean |{c} error| [m]", f"{THESIS_ERRORS[i]}", _f(ax[i]))
+                )
+            rows.append(
+                ThesisRow(
+                    f"{label}: mean Euclidean error [m]",
+                    f"{THESIS_ERRORS[3]}",
+                    _f(r["euclidean_error_mean_m"]),
+                )
+            )
+            att = r.get("attitude_error_mean_deg") or [None] * 3
+            for i, c in enumerate(("phi", "theta", "psi")):
+                rows.append(
+                    ThesisRow(
+                        f"{label}: L-NMPC mean |{c} - {c}*| [deg]",
+                        f"{THESIS_ATTITUDE_DEG[i]}",
+                        _f(att[i], digits=3),
+                    )
+                )
+            t = r["solve_time_median_ms"]
+            for key, th in (("nmhe", 0), ("h_nmpc", 1), ("l_nmpc", 2), ("combined", 3)):
+                if key in t:
+                    rows.append(
+                        ThesisRow(
+                            f"{label}: {key} solve time, median [ms]",
+                            f"{THESIS_TIMES_MS[th]} (mean)",
+                            _f(t[key], digits=3),
+                        )
+                    )
+            for name in ("KF", "Ktau"):
+                rows.append(
+                    ThesisRow(
+                        f"{label}: {name} mean relative error (>= 1 s after switches)",
+                        "well assessed (Fig. 3.13d)",
+                        f"{100 * r['coefficient_rel_error_mean'][name]:.2f} %",
+                    )
+                )
+        return rows
