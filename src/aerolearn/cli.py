@@ -72,6 +72,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _print_headline(metrics_path: Path) -> None:
     doc = json.loads(metrics_path.read_text())
+    if any(
+        run.get("metrics", run).get("euclidean_error_mean_m") is None
+        for run in doc["runs"].values()
+    ):
+        print(
+            "runs: " + ", ".join(doc["runs"]) + " (per-run metrics in report.md and metrics.json)"
+        )
+        return
     print(f"{'run':14s} {'Euclidean [cm]':>15s} {'z [cm]':>8s} {'exit':>10s}")
     for label, run in doc["runs"].items():
         m = run.get("metrics", run)

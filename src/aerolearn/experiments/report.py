@@ -175,6 +175,63 @@ def _metric(run: dict[str, Any], key: str) -> Any:
     return run.get(key)
 
 
+def _tracking_table(runs: dict[str, dict[str, Any]]) -> list[str]:
+    """The standard table of a tracking experiment: errors, exit status, solver statistics."""
+    lines: list[str] = []
+    head = [
+        "run",
+        *[h for _, h, _ in _TABLE],
+        "exit",
+        "solve median [ms]",
+        "solve p99 [ms]",
+        "failures",
+    ]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, run in runs.items():
+        row = [label, *[_fmt(_metric(run, k), s) for k, _, s in _TABLE]]
+        status = _metric(run, "exit_status")
+        row.append(
+            status if isinstance(status, str) else json.dumps((status or {}).get("counts", status))
+        )
+        st = run.get("solve_time_ms") if "metrics" not in run else None
+        if st:
+            row += [f"{st['median']:.3f}", f"{st['p99']:.3f}"]
+        elif "metrics" in run and run["metrics"].get("solve_time_ms.median"):
+            row += [
+                _fmt(run["metrics"]["solve_time_ms.median"]),
+                _fmt(run["metrics"]["solve_time_ms.p99"]),
+            ]
+        else:
+            row += ["–", "–"]
+        fails = _metric(run, "solver_failures")
+        row.append(str(fails) if isinstance(fails, int) else _fmt(fails))
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    return lines
+
+
+def _scalar_table(runs: dict[str, dict[str, Any]]) -> list[str]:
+    """A run-by-metric table of every scalar metric (experiments without tracking errors)."""
+    keys: list[str] = []
+    for run in runs.values():
+        keys += [k for k, v in run.items() if isinstance(v, int | float) and k not in keys]
+    if not keys:
+        return ["(see metrics.json)", ""]
+    lines = ["| run | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 1)]
+    for label, run in runs.items():
+        cells = [_fmt_scalar(run.get(k)) for k in keys]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def _fmt_scalar(v: Any) -> str:
+    if isinstance(v, bool) or v is None:
+        return "–" if v is None else str(v)
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.4g}"
+
+
 def write_report(
     name: str,
     description: str,
@@ -220,35 +277,10 @@ def write_report(
         lines += [f"Command: `{cmd}`", ""]
     lines += [f"Seed {seed}, quick mode {'on' if quick else 'off'}, repeats {repeats}.", ""]
     lines += ["## Results", ""]
-    head = [
-        "run",
-        *[h for _, h, _ in _TABLE],
-        "exit",
-        "solve median [ms]",
-        "solve p99 [ms]",
-        "failures",
-    ]
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for label, run in result.runs.items():
-        row = [label, *[_fmt(_metric(run, k), s) for k, _, s in _TABLE]]
-        status = _metric(run, "exit_status")
-        row.append(
-            status if isinstance(status, str) else json.dumps((status or {}).get("counts", status))
-        )
-        st = run.get("solve_time_ms") if "metrics" not in run else None
-        if st:
-            row += [f"{st['median']:.3f}", f"{st['p99']:.3f}"]
-        elif "metrics" in run and run["metrics"].get("solve_time_ms.median"):
-            row += [
-                _fmt(run["metrics"]["solve_time_ms.median"]),
-                _fmt(run["metrics"]["solve_time_ms.p99"]),
-            ]
-        else:
-            row += ["–", "–"]
-        fails = _metric(run, "solver_failures")
-        row.append(str(fails) if isinstance(fails, int) else _fmt(fails))
-        lines.append("| " + " | ".join(row) + " |")
-    lines.append("")
+    if any(_metric(run, "euclidean_error_mean_m") is None for run in result.runs.values()):
+        lines += _scalar_table(result.runs)
+    else:
+        lines += _tracking_table(result.runs)
     if result.thesis:
         lines += ["## The thesis beside ours", "", "| quantity | thesis | ours |", "|---|---|---|"]
         lines += [f"| {r.quantity} | {r.thesis} | {r.ours} |" for r in result.thesis]
