@@ -23,7 +23,8 @@ from aerolearn.config import require
 from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
 from aerolearn.experiments.flight import FlightConfig, check_labels, fly
-from aerolearn.parallel import derive_seed, pmap
+from aerolearn.experiments.studies import level_grid
+from aerolearn.parallel import derive_seed
 from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
 from aerolearn.sim.disturbances import (
     FanGust,
@@ -603,26 +604,16 @@ class _LevelStudy(Experiment):
         return replace(cfg, repeats=2, duration=min(cfg.duration, 6.0))
 
     def run(self, cfg: LevelStudyConfig, ctx: RunContext) -> ExperimentResult:
-        jobs = [
-            (self.kind, label, i, cfg, derive_seed(ctx.seed, "level", i, "repeat", r))
-            for i in range(len(self.levels))
-            for label in cfg.controllers
-            for r in range(cfg.repeats)
-        ]
-        errs = pmap(
+        grid = level_grid(
             _level_job,
-            jobs,
-            workers=ctx.workers,
-            address=ctx.address,
-            desc=self.name,
-            progress=ctx.progress,
-            checkpoint_dir=ctx.checkpoint_dir,
+            len(self.levels),
+            cfg.controllers,
+            cfg.repeats,
+            ctx,
+            lambda i, label, seed: (self.kind, label, i, cfg, seed),
+            self.name,
         )
-        table: dict[str, dict[str, list[float]]] = {
-            lv: {lab: [] for lab in cfg.controllers} for lv in self.levels
-        }
-        for (_, label, i, _, _), e in zip(jobs, errs, strict=True):
-            table[self.levels[i]][label].append(e)
+        table = {lv: grid[i] for i, lv in enumerate(self.levels)}
         runs: dict[str, dict[str, Any]] = {}
         slopes: dict[str, float] = {}
         for label in cfg.controllers:

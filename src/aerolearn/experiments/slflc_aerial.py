@@ -41,8 +41,9 @@ from aerolearn.experiments.base import (
     register,
 )
 from aerolearn.experiments.flight import FlightConfig, check_labels, fly
+from aerolearn.experiments.studies import level_grid
 from aerolearn.models import GRAVITY
-from aerolearn.parallel import derive_seed, pmap
+from aerolearn.parallel import derive_seed
 from aerolearn.references import FigureEight, Hover, SinusoidalHover, TwoHeightCircle
 from aerolearn.sim.disturbances import (
     FanGust,
@@ -592,40 +593,29 @@ def _level_study(
     layout.
     """
     d0 = _d_hat0(cfg)
-    jobs = []
-    keys = []
-    for i, (gname, ref, duration, dist_of, steady_from) in enumerate(groups):
-        for j in range(repeats):
-            seed = derive_seed(ctx.seed, "level", i, "repeat", j)
-            for label in cfg.controllers:
-                jobs.append(
-                    _Job(
-                        name,
-                        label,
-                        cfg.flight,
-                        ref,
-                        duration,
-                        dist_of(seed),
-                        seed,
-                        tuple(initial_state(x0)),
-                        tuple(_options(label, case, d0).items()),
-                        steady_from,
-                    )
-                )
-                keys.append((gname, label))
-    results = pmap(
-        _fly_job,
-        jobs,
-        workers=ctx.workers,
-        address=ctx.address,
-        desc=name,
-        progress=ctx.progress,
-        checkpoint_dir=ctx.checkpoint_dir,
-    )
+
+    def make_job(i: int, label: str, seed: int) -> _Job:
+        _, ref, duration, dist_of, steady_from = groups[i]
+        return _Job(
+            name,
+            label,
+            cfg.flight,
+            ref,
+            duration,
+            dist_of(seed),
+            seed,
+            tuple(initial_state(x0)),
+            tuple(_options(label, case, d0).items()),
+            steady_from,
+        )
+
+    grid = level_grid(_fly_job, len(groups), cfg.controllers, repeats, ctx, make_job, name)
     raw: dict[str, dict[str, dict[str, list[Any]]]] = {}
-    for (gname, label), res in zip(keys, results, strict=True):
-        for k, v in res.items():
-            raw.setdefault(k, {}).setdefault(gname, {}).setdefault(label, []).append(v)
+    for (gname, *_), per_label in zip(groups, grid, strict=True):
+        for label, results in per_label.items():
+            for res in results:
+                for k, v in res.items():
+                    raw.setdefault(k, {}).setdefault(gname, {}).setdefault(label, []).append(v)
     runs: dict[str, dict[str, Any]] = {}
     for gname, *_ in groups:
         for label in cfg.controllers:
