@@ -76,6 +76,7 @@ class AcadosOptions:
     cost : cost module; LINEAR_LS requires residuals that are linear in ``x`` and ``u``; AUTO
         picks it when they are
     qp_max_iter : HPIPM iteration limit
+    hpipm_mode : HPIPM's mode (acados' default BALANCE; SPEED trades robustness for time)
     cond_N : horizon of the partially condensed QP; None picks ``N // 6`` when the problem has no
         more inputs than states (the tracking NMPC: 0.32 -> 0.29 ms per step on the benchmark) and
         no condensing otherwise (the NMHE, whose "inputs" include the process noise: condensing
@@ -85,6 +86,7 @@ class AcadosOptions:
     cost: AcadosCost = AcadosCost.AUTO
     qp_max_iter: int = 50
     cond_N: int | None = None
+    hpipm_mode: str = "BALANCE"
 
     def __post_init__(self) -> None:
         if not isinstance(self.cost, AcadosCost):
@@ -93,6 +95,8 @@ class AcadosOptions:
             raise ConfigError("qp_max_iter: must be >= 1")
         if self.cond_N is not None and self.cond_N < 1:
             raise ConfigError("cond_N: must be >= 1")
+        if self.hpipm_mode not in ("SPEED_ABS", "SPEED", "BALANCE", "ROBUST"):
+            raise ConfigError("hpipm_mode: one of SPEED_ABS, SPEED, BALANCE, ROBUST")
 
 
 def hpipm_owner() -> str | None:
@@ -251,6 +255,7 @@ def _build_ocp(desc: OcpDescription, options: AcadosOptions, code_dir: Path, mod
         cond_N = max(1, d.N // 6)
     if cond_N is not None:
         opts.qp_solver_cond_N = min(cond_N, d.N)
+    opts.hpipm_mode = options.hpipm_mode
     opts.integrator_type = "ERK"
     opts.sim_method_num_stages = 4
     opts.sim_method_num_steps = d.rk4_steps
@@ -307,7 +312,7 @@ class AcadosSolver(OcpSolver):
         self.options = options or AcadosOptions()
         lib = load_acados()
         key = desc.structure_hash(
-            f"acados-v0.2|{self.options.cost.value}|{self.options.qp_max_iter}|{self.options.cond_N}"
+            f"acados-v0.2|{self.options.cost.value}|{self.options.qp_max_iter}|{self.options.cond_N}|{self.options.hpipm_mode}"
         )
         code_dir = cache_dir("acados", key)
         model_name = f"{desc.name}_{key[:8]}"
