@@ -73,6 +73,8 @@ class CascadeNmheConfig:
     param_arrival_std : arrival-cost standard deviation of ``K_F, K_tau``, relative
     prior : ``p_L`` at the start, ``[K_F (N s^2), K_tau (N m s^2)]``
     KF_bounds, Ktau_bounds : (3.12), N s^2 and N m s^2
+    noise_states : which of ``[x (12); K_F, K_tau]`` carry process noise (default: all 14, as the
+        thesis's 14-entry W_omega)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -89,9 +91,17 @@ class CascadeNmheConfig:
     prior: tuple[float, float] = (5e-6, 3e-7)
     KF_bounds: tuple[float, float] = (4.11e-6, 9.59e-6)
     Ktau_bounds: tuple[float, float] = (2.47e-7, 5.75e-7)
+    noise_states: tuple[int, ...] = tuple(range(14))
 
     def __post_init__(self) -> None:
         require(self.M >= 2, "M", "must be >= 2")
+        require(
+            len(set(self.noise_states)) == len(self.noise_states)
+            and all(0 <= i < 14 for i in self.noise_states)
+            and len(self.noise_states) > 0,
+            "noise_states",
+            "distinct indices into [x (12); K_F, K_tau]",
+        )
         require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
         require(self.rk4_steps >= 1, "rk4_steps", "must be >= 1")
         for name, n in (
@@ -146,7 +156,8 @@ class CascadeNmhe:
         self.lbp = np.array([c.KF_bounds[0], c.Ktau_bounds[0]])
         self.ubp = np.array([c.KF_bounds[1], c.Ktau_bounds[1]])
         self.prior_p = np.asarray(c.prior, dtype=float)
-        std_o = np.r_[c.state_process_std, c.param_process_std]
+        self._noise = c.noise_states
+        std_o = np.r_[c.state_process_std, c.param_process_std][list(self._noise)]
         std_a = np.r_[c.state_arrival_std, c.param_arrival_std]
         self.desc = mhe_ocp(
             "cascade_nmhe",
@@ -160,6 +171,7 @@ class CascadeNmhe:
             (self.lbp / self.nominal, self.ubp / self.nominal),
             np.array([v.mass, 1.0, 1.0, 0, 0, 0, 0, 0, 0]),
             rk4_steps=c.rk4_steps,
+            noise_idx=self._noise,
         )
         if Backend(c.backend) is Backend.CASADI_RTI:
             # casadi's HPIPM (mode "speed") often stops at its iteration limit on this QP
@@ -204,9 +216,9 @@ class CascadeNmhe:
         n = len(Z) - 1
         if not self._primed:
             X0 = np.column_stack([Z, np.tile(self._pbar, (n + 1, 1))])
-            self.solver.set_initial_guess(X0, np.column_stack([U, np.zeros((n, 14))]))
+            self.solver.set_initial_guess(X0, np.column_stack([U, np.zeros((n, len(self._noise)))]))
             self._primed = True
-        yref = np.column_stack([Z[:n], U, np.zeros((n, 14))])
+        yref = np.column_stack([Z[:n], U, np.zeros((n, len(self._noise)))])
         self.solver.set_reference(yref, Z[n], np.concatenate([yref[0], self._xbar, self._pbar]))
         info = self.solver.solve(None)
         X = self.solver.solution[0] if info.ok else None

@@ -107,6 +107,7 @@ def mhe_ocp(
     p_nominal: np.ndarray,
     x_bounds: tuple[np.ndarray | None, np.ndarray | None] = (None, None),
     rk4_steps: int = 2,
+    noise_idx: tuple[int, ...] | None = None,
 ) -> OcpDescription:
     """NMHE (3.2) over ``M`` measurements (see the module docstring for the formulation).
 
@@ -122,6 +123,9 @@ def mhe_ocp(
     p_bounds : bounds of the estimated parameters (3.2d)
     p_nominal : full parameter vector; its non-estimated entries are the default online data
     x_bounds : optional state bounds (3.2c)
+    noise_idx : indices into ``[x; p_est]`` that carry process noise (default: all, as (3.2b));
+        ``W_omega`` then has one entry per index. Restricting the noise to where the model is
+        uncertain (e.g. velocities, rates, parameters, not the exact kinematics) shrinks the QP.
     """
     nx, nu, npar = (f.size1_in(i) for i in range(3))
     ne = len(est_idx)
@@ -133,8 +137,14 @@ def mhe_ocp(
     p_nominal = np.asarray(p_nominal, dtype=float).reshape(-1)
     if p_nominal.shape != (npar,):
         raise ConfigError(f"p_nominal: expected shape ({npar},)")
+    noise = tuple(range(nx + ne)) if noise_idx is None else tuple(noise_idx)
+    if len(set(noise)) != len(noise) or any(i < 0 or i >= nx + ne for i in noise) or not noise:
+        raise ConfigError(f"noise_idx: invalid indices {noise_idx} for {nx + ne} augmented states")
+    k = len(noise)
+    E = np.zeros((nx + ne, k))
+    E[list(noise), list(range(k))] = 1.0
     X = ca.SX.sym("X", nx + ne)
-    U = ca.SX.sym("U", nu + nx + ne)
+    U = ca.SX.sym("U", nu + k)
     q = ca.SX.sym("q", len(known_idx))
     x, pe = X[:nx], X[nx:]
     u, om = U[:nu], U[nu:]
@@ -147,13 +157,15 @@ def mhe_ocp(
     # omega enters as a constant rate omega/Ts over the interval: for dynamics that do not depend
     # on x (the NMHE's velocity model) the RK4 step is then exactly x+ = F(x, u, p) + omega
     fa = ca.Function(
-        f"{name}_f", [X, U, q], [ca.vertcat(f(x, u, pfull), ca.SX.zeros(ne)) + om / Ts]
+        f"{name}_f",
+        [X, U, q],
+        [ca.vertcat(f(x, u, pfull), ca.SX.zeros(ne)) + ca.DM(E) @ om / Ts],
     )
     res = ca.Function(f"{name}_y", [X, U, q], [ca.vertcat(x, u, om)])
     res0 = ca.Function(f"{name}_y0", [X, U, q], [ca.vertcat(x, u, om, X)])
     res_e = ca.Function(f"{name}_ye", [X, q], [x])
     Wn = covariance_free(W_nu, nx + nu, "W_nu")
-    Wo = covariance_free(W_omega, nx + ne, "W_omega")
+    Wo = covariance_free(W_omega, k, "W_omega")
     PL = covariance_free(P_L, nx + ne, "P_L")
     W = _blk(Wn, Wo)
     lbp, ubp = (np.asarray(b, float).reshape(-1) for b in p_bounds)
