@@ -492,6 +492,7 @@ class _WindBase(Experiment):
         return replace(cfg, duration=min(cfg.duration, 8.0))
 
     def reference(self, cfg: WindConfig) -> Any:
+        """The reference trajectory of this case (overridden per case)."""
         raise NotImplementedError
 
     def run(self, cfg: WindConfig, ctx: RunContext) -> ExperimentResult:
