@@ -7,7 +7,9 @@ and calls :meth:`Disturbance.apply` at the disturbance rate (default 200 Hz) to 
 time-varying effects into an :class:`Effect`: the true mass, the true rotor coefficients, and an
 extra world-frame force and body-frame torque. Effects are held constant between two updates.
 
-Disturbances never see the controller; they see the time and the true 12-state.
+Disturbances never see the controller; they see the time and the true 12-state. A disturbance's
+fields are its configuration (frozen, hashable, TOML-able); a random realisation drawn by ``reset``
+lives in a private ``_run`` table that takes no part in equality or serialisation.
 """
 
 from __future__ import annotations
@@ -216,6 +218,8 @@ class FanGust(Disturbance):
     gust_tau: float = 0.5
     t_start: float = 0.0
     speed_range: tuple[float, float] | None = None
+    #: this run's realisation (drawn by :meth:`reset`; not part of the configuration)
+    _run: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         require(self.cda > 0, "FanGust.cda", "must be positive (m^2)")
@@ -242,26 +246,31 @@ class FanGust(Disturbance):
         g = np.zeros((steps, n))
         for k in range(1, steps):
             g[k] = a * g[k - 1] + noise[k]
-        object.__setattr__(self, "_speeds", speeds)
-        object.__setattr__(self, "_gust", 1.0 + self.turbulence * g)
-        object.__setattr__(self, "_gust_dt", dt)
+        self._run["speeds"] = speeds
+        self._run["gust"] = 1.0 + self.turbulence * g
+        self._run["gust_dt"] = dt
         pos = np.array([f.position for f in self.fans], dtype=float)
         d = np.array([f.direction for f in self.fans], dtype=float)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        object.__setattr__(self, "_pos", pos)
-        object.__setattr__(self, "_dir", d)
+        self._run["pos"] = pos
+        self._run["dir"] = d
 
     def wind_velocity(self, t: float, p: np.ndarray) -> np.ndarray:
         """World wind velocity (3,) at time ``t`` (s) and position ``p`` (m)."""
         if t < self.t_start:
             return np.zeros(3)
-        k = min(int(t / self._gust_dt), self._gust.shape[0] - 1)
-        rel = p[None, :] - self._pos
-        axial = np.einsum("ij,ij->i", rel, self._dir)
-        radial = np.linalg.norm(rel - axial[:, None] * self._dir, axis=1)
-        speed = self._speeds * self._gust[k] * self.reference_distance / np.maximum(axial, 0.5)
+        k = min(int(t / self._run["gust_dt"]), self._run["gust"].shape[0] - 1)
+        rel = p[None, :] - self._run["pos"]
+        axial = np.einsum("ij,ij->i", rel, self._run["dir"])
+        radial = np.linalg.norm(rel - axial[:, None] * self._run["dir"], axis=1)
+        speed = (
+            self._run["speeds"]
+            * self._run["gust"][k]
+            * self.reference_distance
+            / np.maximum(axial, 0.5)
+        )
         speed *= np.exp(-((radial / self.jet_radius) ** 2)) * (axial > 0)
-        return (speed[:, None] * self._dir).sum(axis=0)
+        return (speed[:, None] * self._run["dir"]).sum(axis=0)
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         v_world = rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
@@ -284,15 +293,15 @@ class OutdoorWind(Disturbance):
     f_m: float = 3.0
     period: float = 10.0
     sigma_w: float = 0.3
+    #: this run's realisation (drawn by :meth:`reset`; not part of the configuration)
+    _run: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         require(self.period > 0, "OutdoorWind.period", "must be positive (s)")
         require(self.sigma_w >= 0, "OutdoorWind.sigma_w", "must be >= 0")
 
     def reset(self, rng: np.random.Generator, duration: float) -> None:
-        object.__setattr__(
-            self, "_noise", rng.standard_normal(int(duration / 0.01) + 2) * self.sigma_w
-        )
+        self._run["noise"] = rng.standard_normal(int(duration / 0.01) + 2) * self.sigma_w
 
     def force(self, t: float) -> np.ndarray:
         """The force (3,) at time ``t`` (s), N."""
@@ -303,7 +312,7 @@ class OutdoorWind(Disturbance):
             + math.sin(2 * math.pi * t / T) ** 2
             + math.sin(2 * math.pi * t / T)
         )
-        w = self._noise[min(int(t / 0.01), len(self._noise) - 1)]
+        w = self._run["noise"][min(int(t / 0.01), len(self._run["noise"]) - 1)]
         return np.asarray(self.delta) * (self.f_m * shape + w)
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
