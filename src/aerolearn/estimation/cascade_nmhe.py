@@ -20,8 +20,12 @@ Documented choices:
   coefficients (K_F drifted to its bound at K_tau switches); the defaults are the thesis's values
   / 50 (tuned). The thesis's parameter entries (process 0.89, arrival 0.032) have no meaning in N s^2 units; in
   relative units the arrival 0.032 is kept and the random-walk standard deviation of the
-  parameters per sample is a tuned value (``param_process_std``), chosen so that a ±20 % step is
-  tracked within about 1 s without the noise leaking into the estimate.
+  parameters per sample is a tuned value (``param_process_std``). Measured on the full
+  ``nmhe/cascade-square`` run (acados, seed 0), mean relative error from 1 s after each switch /
+  95th percentile / share of samples beyond 5 %: 0.02 -> 3.9 / 10 / 30 % (K_F); 0.005 -> 2.6 /
+  6.8 / 11 %; 0.001 (default) -> 1.8 / 4.7 / 4.6 % (K_tau 2.0 / 5.5 / 6.7 %); smaller values
+  filter the measurement noise better at the same tracking error (14.9 cm) but take 2-4 s after
+  a ±20 % switch before the estimate stays inside 5 %.
 * **Input pairing.** The runner passes the command applied *since the previous sample*; it is
   the input of the interval that ends at the new measurement.
 
@@ -85,7 +89,7 @@ class CascadeNmheConfig:
     rk4_steps: int = 1
     meas_std: tuple[float, ...] = (*CASCADE_NOISE, 0.003, 0.003, 0.003, 0.002)
     state_process_std: tuple[float, ...] = (0.002,) * 2 + (0.0028,) * 7 + (0.0034,) * 3
-    param_process_std: tuple[float, float] = (0.02, 0.02)
+    param_process_std: tuple[float, float] = (0.001, 0.001)
     state_arrival_std: tuple[float, ...] = (0.1,) * 12
     param_arrival_std: tuple[float, float] = (0.032, 0.032)
     prior: tuple[float, float] = (5e-6, 3e-7)
