@@ -47,6 +47,7 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
+from aerolearn.estimation.window import solve_window
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode
 from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
@@ -224,17 +225,9 @@ class CascadeNmhe:
             self._primed = True
         yref = np.column_stack([Z[:n], U, np.zeros((n, len(self._noise)))])
         self.solver.set_reference(yref, Z[n], np.concatenate([yref[0], self._xbar, self._pbar]))
-        info = self.solver.solve(None)
-        X = self.solver.solution[0] if info.ok else None
-        if X is None or not np.all(np.isfinite(X)):
-            self.solver.reset()
+        info, X = solve_window(self.solver)
+        if X is None:
             self._primed = False
-            if info.ok:
-                info = SolveInfo(
-                    SolveStatus.NAN_DETECTED,
-                    time_prep_ms=info.time_prep_ms,
-                    time_feedback_ms=info.time_feedback_ms,
-                )
             return self._output(info, skipped=False)
         lo, hi = self.lbp / self.nominal, self.ubp / self.nominal
         self.estimate = np.clip(X[-1, 12:], lo, hi) * self.nominal

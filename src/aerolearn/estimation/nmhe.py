@@ -28,6 +28,7 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
+from aerolearn.estimation.window import solve_window
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
 from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.sim.interfaces import EstimateOutput
@@ -169,17 +170,9 @@ class Nmhe:
         yref = np.column_stack([Z[:n], np.zeros((n, nx + ne))])
         y0 = np.concatenate([yref[0], self._xbar, self._pbar])
         self.solver.set_reference(yref, Z[n, :3], y0)
-        info = self.solver.solve(None)
-        X = self.solver.solution[0] if info.ok else None
-        if X is None or not np.all(np.isfinite(X)):
-            self.solver.reset()
+        info, X = solve_window(self.solver)
+        if X is None:
             self._primed = False
-            if info.ok:
-                info = SolveInfo(
-                    SolveStatus.NAN_DETECTED,
-                    time_prep_ms=info.time_prep_ms,
-                    time_feedback_ms=info.time_feedback_ms,
-                )
             return self._output(info, skipped=False)
         self.estimate = np.clip(X[-1, nx:], self.lbp, self.ubp)
         self._xbar, self._pbar = X[1, :nx].copy(), np.clip(X[1, nx:], self.lbp, self.ubp)
