@@ -53,18 +53,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from aerolearn.experiments.report import run_experiment
 
     config = _override_controllers(args)
-    report = run_experiment(
-        args.name,
-        config_file=config,
-        seed=args.seed,
-        quick=args.quick,
-        repeats=args.repeats,
-        out=args.out,
-        workers=args.workers,
-        address=args.address,
-        progress=not args.no_progress,
-        resume=args.resume,
-    )
+    try:
+        report = run_experiment(
+            args.name,
+            config_file=config,
+            seed=args.seed,
+            quick=args.quick,
+            repeats=args.repeats,
+            out=args.out,
+            workers=args.workers,
+            address=args.address,
+            progress=not args.no_progress,
+            resume=args.resume,
+        )
+    finally:
+        if config is not None and config != args.config:
+            os.unlink(config)  # the temporary overlay written for --controllers
     print(f"report: {report.resolve()}")
     _print_headline(report.parent / "metrics.json")
     return 0
