@@ -203,6 +203,21 @@ def estimation_log() -> Log:
     )
 
 
+def test_at_bound_fraction_is_relative_to_the_range() -> None:
+    # K_tau-sized numbers (N m s^2): an absolute tolerance of 1e-6 would call every sample a bound
+    t = np.linspace(0.0, 1.0, 10)
+    est = np.column_stack([np.r_[np.full(8, 3.0e-7), np.full(2, 5.75e-7)]])
+    log = make_log(
+        t,
+        np.zeros((10, 3)),
+        np.zeros((10, 3)),
+        estimate=est,
+        estimate_names=("Ktau",),
+        estimate_bounds={"Ktau": [2.47e-7, 5.75e-7]},
+    )
+    assert metrics.estimate_at_bound_fraction(log, "Ktau") == pytest.approx(0.2)
+
+
 def test_estimation_errors_and_bounds() -> None:
     log = estimation_log()
     assert metrics.estimation_error_mean(log, "m") == pytest.approx(0.02)

@@ -54,7 +54,15 @@ from aerolearn.models import (
     translational_ode,
 )
 from aerolearn.models.dynamics import rigid_body_from_wrench, wrench_expr
-from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
+from aerolearn.ocp import (
+    Backend,
+    HpipmMode,
+    OcpSolver,
+    SolveInfo,
+    SolveStatus,
+    build_solver,
+    tracking_ocp,
+)
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 
@@ -104,6 +112,8 @@ class CascadeNmpcConfig:
     Attributes
     ----------
     backend : OCP backend of both loops
+    hpipm_mode : HPIPM mode of both loops (SPEED: the same plans as BALANCE on
+        ``nmhe/cascade-square``, 15 % faster)
     Ts : sample interval of both loops, s; rk4_steps : RK4 steps per interval
     N_high, N_low : horizons (intervals) of H-NMPC and L-NMPC (thesis: 30, 30)
     W_x_high, W_u_high, W_N_high : H-NMPC diagonal weights ((3.9) text)
@@ -122,6 +132,7 @@ class CascadeNmpcConfig:
     """
 
     backend: Backend = Backend.CASADI_RTI
+    hpipm_mode: HpipmMode = HpipmMode.SPEED
     Ts: float = 0.01
     rk4_steps: int = 1
     N_high: int = 30
@@ -225,8 +236,8 @@ class CascadeNmpc:
             rk4_steps=c.rk4_steps,
             u_guess=np.asarray(c.u_ref_low, float) / self.su_low,
         )
-        self.high: OcpSolver = build_solver(self.desc_high, c.backend)
-        self.low: OcpSolver = build_solver(self.desc_low, c.backend)
+        self.high: OcpSolver = build_solver(self.desc_high, c.backend, c.hpipm_mode)
+        self.low: OcpSolver = build_solver(self.desc_low, c.backend, c.hpipm_mode)
         self.reset()
 
     # ------------------------------------------------------------------ state

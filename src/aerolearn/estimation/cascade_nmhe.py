@@ -49,7 +49,7 @@ from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
 from aerolearn.estimation.window import solve_window
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode
-from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
+from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.sim.interfaces import EstimateOutput
 from aerolearn.sim.sensors import CASCADE_NOISE
@@ -65,6 +65,8 @@ class CascadeNmheConfig:
     Attributes
     ----------
     backend : OCP backend
+    hpipm_mode : HPIPM mode of the acados backend (SPEED: the same estimates as BALANCE on
+        ``nmhe/cascade-square``, 0.78 -> 0.67 ms per step)
     casadi_qp : QP solver of the ``casadi-rti`` backend (QRQP: casadi's HPIPM in "speed" mode
         stops at its iteration limit on about half of these QPs)
     vehicle : shipped parameter set whose model (and nominal coefficients) the NMHE uses
@@ -83,6 +85,7 @@ class CascadeNmheConfig:
     """
 
     backend: Backend = Backend.CASADI_RTI
+    hpipm_mode: HpipmMode = HpipmMode.SPEED
     casadi_qp: QpSolver = QpSolver.QRQP
     vehicle: str = "tricopter-talon"
     M: int = 30
@@ -183,7 +186,7 @@ class CascadeNmhe:
             qp = CasadiRtiOptions(qp_solver=QpSolver(c.casadi_qp))
             self.solver = CasadiRtiSolver(self.desc, qp)
         else:
-            self.solver = build_solver(self.desc, c.backend)
+            self.solver = build_solver(self.desc, c.backend, c.hpipm_mode)
         self.reset()
 
     def reset(self) -> None:

@@ -301,7 +301,9 @@ def estimate_at_bound_fraction(
     """Fraction of (finite) samples where the estimate ``name`` sits at a bound.
 
     Bounds come from ``log.meta["estimate_bounds"][name] = [lo, hi]``; an estimate is at a bound
-    when within ``tol * max(1, hi - lo)`` of it (or beyond). None if the log has no such bounds.
+    when within ``tol * (hi - lo)`` of it (or beyond; ``tol * max(1, |bound|)`` for a one-sided
+    range), relative so that parameters of any scale (``K_tau ~ 3e-7 N m s^2``) are judged alike.
+    None if the log has no such bounds.
     """
     bounds = log.meta.get("estimate_bounds", {}) or {}
     if name not in bounds:
@@ -318,9 +320,12 @@ def estimate_at_bound_fraction(
     x = x[np.isfinite(x)]
     if x.size == 0:
         return math.nan
-    width = hi - lo if math.isfinite(hi - lo) else 1.0
-    eps = tol * max(1.0, width)
-    return _f(np.mean((x <= lo + eps) | (x >= hi - eps)))
+    if math.isfinite(hi - lo):
+        eps_lo = eps_hi = tol * (hi - lo)
+    else:
+        eps_lo = tol * max(1.0, abs(lo)) if math.isfinite(lo) else 0.0
+        eps_hi = tol * max(1.0, abs(hi)) if math.isfinite(hi) else 0.0
+    return _f(np.mean((x <= lo + eps_lo) | (x >= hi - eps_hi)))
 
 
 def estimation_summary(

@@ -13,7 +13,7 @@ from aerolearn.ocp.builders import covariance_weight, mhe_ocp, tracking_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.ocp.info import INFO_KEYS, SolveInfo, SolveStatus
 from aerolearn.ocp.ipopt import IpoptOptions, IpoptSolver
-from aerolearn.ocp.problem import Backend, InitialState, OcpDescription
+from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
 from aerolearn.ocp.solver import OcpSolver
 
 __all__ = [
@@ -21,6 +21,7 @@ __all__ = [
     "Backend",
     "CasadiRtiOptions",
     "CasadiRtiSolver",
+    "HpipmMode",
     "InitialState",
     "IpoptOptions",
     "IpoptSolver",
@@ -49,8 +50,15 @@ def acados_available() -> tuple[bool, str]:
     return True, ""
 
 
-def build_solver(desc: OcpDescription, backend: Backend | str = Backend.CASADI_RTI) -> OcpSolver:
+def build_solver(
+    desc: OcpDescription,
+    backend: Backend | str = Backend.CASADI_RTI,
+    hpipm_mode: HpipmMode | None = None,
+) -> OcpSolver:
     """Build a ready solver of ``desc`` with ``backend`` (default options).
+
+    ``hpipm_mode`` overrides the backend's HPIPM mode (acados: BALANCE, casadi-rti: SPEED); IPOPT
+    ignores it.
 
     Raises
     ------
@@ -64,10 +72,11 @@ def build_solver(desc: OcpDescription, backend: Backend | str = Backend.CASADI_R
     except ValueError:
         allowed = ", ".join(b.value for b in Backend)
         raise ConfigError(f"backend: {backend!r} is not one of {allowed}") from None
+    mode = {} if hpipm_mode is None else {"hpipm_mode": HpipmMode(hpipm_mode)}
     if backend is Backend.CASADI_RTI:
-        return CasadiRtiSolver(desc)
+        return CasadiRtiSolver(desc, CasadiRtiOptions(**mode))
     if backend is Backend.IPOPT:
         return IpoptSolver(desc)
-    from aerolearn.ocp.acados import AcadosSolver
+    from aerolearn.ocp.acados import AcadosOptions, AcadosSolver
 
-    return AcadosSolver(desc)
+    return AcadosSolver(desc, AcadosOptions(**mode))

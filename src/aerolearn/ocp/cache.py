@@ -1,34 +1,18 @@
-"""Cache directory for generated and compiled solver code, keyed by a hash of the problem.
+"""Cache of generated and compiled solver code, keyed by a hash of the problem.
 
-The root is ``$AEROLEARN_CACHE`` when set, else ``~/.cache/aerolearn``; generated code never lands
-in the working directory.
+The directories and the compiler call are :mod:`aerolearn.cbuild`'s; this module adds the CasADi
+code generation.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
-from pathlib import Path
 
 import casadi as ca
 
-from aerolearn.errors import SolverError
+from aerolearn.cbuild import cache_dir, cache_root, compile_shared
 
-
-def cache_root() -> Path:
-    """Root directory of aerolearn's cache (created on demand)."""
-    env = os.environ.get("AEROLEARN_CACHE")
-    root = Path(env) if env else Path.home() / ".cache" / "aerolearn"
-    root.mkdir(parents=True, exist_ok=True)
-    return root
-
-
-def cache_dir(kind: str, key: str) -> Path:
-    """``<cache_root>/<kind>/<key>`` (created on demand)."""
-    path = cache_root() / kind / key
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+__all__ = ["cache_dir", "cache_root", "compiled_function"]
 
 
 def compiled_function(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
@@ -43,19 +27,9 @@ def compiled_function(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2
     directory = cache_dir("casadi", key)
     lib = directory / f"{fun.name()}.so"
     if not lib.exists():
-        compiler = shutil.which("gcc") or shutil.which("cc")
-        if compiler is None:
-            raise SolverError("compiled_function: no C compiler (gcc/cc) found on PATH")
         src = f"{fun.name()}.c"
         gen = ca.CodeGenerator(src, {"with_header": False})
         gen.add(fun)
         gen.generate(str(directory) + os.sep)
-        tmp = directory / f"{fun.name()}.{os.getpid()}.so"
-        cmd = [compiler, *flags, "-fPIC", "-shared", str(directory / src), "-o", str(tmp), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise SolverError(
-                f"compiled_function: gcc failed for {fun.name()}: {proc.stderr[:500]}"
-            )
-        tmp.replace(lib)
+        compile_shared([directory / src], lib, flags)
     return ca.external(fun.name(), str(lib))

@@ -23,7 +23,7 @@ from aerolearn.errors import BackendUnavailableError, ConfigError
 from aerolearn.ocp.acados import hpipm_owner
 from aerolearn.ocp.cache import compiled_function
 from aerolearn.ocp.info import SolveStatus
-from aerolearn.ocp.problem import Backend, InitialState, OcpDescription
+from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
 from aerolearn.ocp.solver import OcpSolver
 
 
@@ -44,21 +44,21 @@ class CasadiRtiOptions:
     qp_solver : preferred QP solver; when its plugin is missing the others are tried in order
     compile : code-generate and gcc-compile the linearization (cached by problem hash)
     qp_max_iter : QP iteration limit
-    hpipm_mode : HPIPM's mode (``speed_abs``, ``speed``, ``balance``, ``robust``)
+    hpipm_mode : HPIPM's mode
     """
 
     qp_solver: QpSolver = QpSolver.HPIPM
     compile: bool = True
     qp_max_iter: int = 100
-    hpipm_mode: str = "speed"
+    hpipm_mode: HpipmMode = HpipmMode.SPEED
 
     def __post_init__(self) -> None:
         if not isinstance(self.qp_solver, QpSolver):
             raise ConfigError("qp_solver: expected a QpSolver")
         if self.qp_max_iter < 1:
             raise ConfigError("qp_max_iter: must be >= 1")
-        if self.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
-            raise ConfigError("hpipm_mode: one of speed_abs, speed, balance, robust")
+        if not isinstance(self.hpipm_mode, HpipmMode):
+            raise ConfigError("hpipm_mode: expected an HpipmMode")
 
 
 def _stage_slices(desc: OcpDescription) -> tuple[list[slice], list[slice]]:
@@ -117,11 +117,15 @@ def linearization(desc: OcpDescription) -> ca.Function:
 
 
 def _make_qp(
-    qp: QpSolver, H: ca.Sparsity, A: ca.Sparsity, max_iter: int, hpipm_mode: str = "speed"
+    qp: QpSolver,
+    H: ca.Sparsity,
+    A: ca.Sparsity,
+    max_iter: int,
+    hpipm_mode: HpipmMode = HpipmMode.SPEED,
 ) -> ca.Function:
     opts: dict = {"error_on_fail": False, "print_time": False}
     if qp is QpSolver.HPIPM:
-        opts["hpipm"] = {"iter_max": max_iter, "mode": hpipm_mode}
+        opts["hpipm"] = {"iter_max": max_iter, "mode": hpipm_mode.value}
     elif qp is QpSolver.OSQP:
         opts["osqp"] = {
             "verbose": False,

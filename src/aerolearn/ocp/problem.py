@@ -29,6 +29,17 @@ import numpy as np
 from aerolearn.errors import ConfigError
 
 
+class HpipmMode(enum.Enum):
+    """HPIPM's interior-point mode (both acados and casadi's HPIPM plugin take it)."""
+
+    #: fewest safeguards, absolute tolerances only
+    SPEED_ABS = "speed_abs"
+    SPEED = "speed"
+    #: acados' default
+    BALANCE = "balance"
+    ROBUST = "robust"
+
+
 class Backend(enum.Enum):
     """Solver backend for an OCP."""
 

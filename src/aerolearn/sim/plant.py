@@ -22,8 +22,6 @@ import ctypes
 import hashlib
 import math
 import os
-import shutil
-import subprocess
 import tempfile
 import warnings
 from dataclasses import dataclass, field
@@ -33,7 +31,9 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
+from aerolearn.cbuild import c_compiler, cache_dir, compile_shared
 from aerolearn.config import require
+from aerolearn.errors import SolverError
 from aerolearn.models.allocation import allocation_matrix
 from aerolearn.models.dynamics import NX, rigid_body_ode
 from aerolearn.models.params import VehicleKind, VehicleParams
@@ -44,14 +44,6 @@ from aerolearn.sim.lowlevel import LowLevelConfig, attitude_pid_expr
 EXT_SIZE = NX + 3 + 3 + 4 + 1
 #: size of the per-chunk effect vector [m, KF, Ktau, fx, fy, fz, tx, ty, tz]
 EFFECT_SIZE = 9
-
-
-def cache_dir() -> Path:
-    """Directory for compiled artefacts (``$AEROLEARN_CACHE`` or ``~/.cache/aerolearn``)."""
-    root = os.environ.get("AEROLEARN_CACHE") or os.path.join(
-        os.path.expanduser("~"), ".cache", "aerolearn"
-    )
-    return Path(root)
 
 
 @dataclass(frozen=True)
@@ -187,8 +179,7 @@ int aerolearn_advance(casadi_real* z, const casadi_real* cmd, const casadi_real*
 
 def _compile(att: ca.Function, act: ca.Function):
     """Compile both tick functions and a C loop over ticks; returns the ctypes function or None."""
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
+    if c_compiler() is None:
         return None
     cg = ca.CodeGenerator("aerolearn_plant.c", {"with_header": False})
     cg.add(att)
@@ -203,33 +194,12 @@ def _compile(att: ca.Function, act: ca.Function):
         wrapper = Path(tmp) / "aerolearn_advance.c"
         wrapper.write_text(_WRAPPER % sizes)
         digest = hashlib.sha256(gen.read_bytes() + wrapper.read_bytes() + ca.__version__.encode())
-        out_dir = cache_dir() / "plant"
-        so = out_dir / f"plant_{digest.hexdigest()[:20]}.so"
-        if not so.exists():
-            out_dir.mkdir(parents=True, exist_ok=True)
-            tmp_so = out_dir / f".{so.name}.{os.getpid()}"
-            try:
-                subprocess.run(
-                    [
-                        cc,
-                        "-O2",
-                        "-fPIC",
-                        "-shared",
-                        "-I",
-                        tmp,
-                        str(wrapper),
-                        "-o",
-                        str(tmp_so),
-                        "-lm",
-                    ],
-                    check=True,
-                    capture_output=True,
-                    timeout=300,
-                )
-            except (subprocess.SubprocessError, OSError) as exc:
-                warnings.warn(f"plant compilation failed ({exc}); using CasADi's VM", stacklevel=3)
-                return None
-            os.replace(tmp_so, so)
+        so = cache_dir("plant") / f"plant_{digest.hexdigest()[:20]}.so"
+        try:
+            compile_shared([wrapper], so, include=[Path(tmp)])
+        except SolverError as exc:
+            warnings.warn(f"plant compilation failed ({exc}); using CasADi's VM", stacklevel=3)
+            return None
     lib = ctypes.CDLL(str(so))
     fn = lib.aerolearn_advance
     dp = ctypes.POINTER(ctypes.c_double)
