@@ -91,6 +91,20 @@ print(json.dumps(out))
 """
 
 
+def test_discrete_and_erk_integrators_agree():
+    # the DISCRETE model is the same RK4 map as acados' ERK: the same iterates, step by step
+    out = run_isolated(
+        SHARED.replace("print(json.dumps(out))", "")
+        + """
+from aerolearn.ocp.acados import AcadosIntegrator, AcadosOptions, AcadosSolver
+e = AcadosSolver(d, AcadosOptions(integrator=AcadosIntegrator.ERK)); run(e)
+out["U_erk"] = e.solution[1].tolist()
+print(json.dumps(out))
+"""
+    )
+    assert np.max(np.abs(np.array(out["U"]) - np.array(out["U_erk"]))) <= 1e-9
+
+
 def test_acados_and_casadi_rti_closed_loops_agree():
     out = run_isolated("""
         from aerolearn.bench.ocp import closed_loop

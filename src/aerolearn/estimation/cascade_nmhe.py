@@ -17,15 +17,20 @@ Documented choices:
   (12 states) and the thesis's 0.003 rad/s (rotor speeds) and 0.002 rad (tilt) for the inputs; the
   state arrival cost uses the thesis's 0.1. The thesis's state process noise (0.1, 0.14, 0.17 per
   sample) lets the window absorb a 20 % thrust error in the velocity noise instead of the
-  coefficients (K_F drifted to its bound at K_tau switches); the defaults are the thesis's values
-  / 50 (tuned). The thesis's parameter entries (process 0.89, arrival 0.032) have no meaning in N s^2 units; in
-  relative units the arrival 0.032 is kept and the random-walk standard deviation of the
-  parameters per sample is a tuned value (``param_process_std``). Measured on the full
-  ``nmhe/cascade-square`` run (acados, seed 0), mean relative error from 1 s after each switch /
-  95th percentile / share of samples beyond 5 %: 0.02 -> 3.9 / 10 / 30 % (K_F); 0.005 -> 2.6 /
-  6.8 / 11 %; 0.001 (default) -> 1.8 / 4.7 / 4.6 % (K_tau 2.0 / 5.5 / 6.7 %); smaller values
-  filter the measurement noise better at the same tracking error (14.9 cm) but take 2-4 s after
-  a ±20 % switch before the estimate stays inside 5 %.
+  coefficients (K_F drifted to its bound at K_tau switches). The simulated plant has no process
+  noise (the model is exact: without measurement noise the estimates are exact 1 s after a
+  switch), so the defaults are the thesis's values / 500, which leaves room for the discretisation
+  error only. The thesis's parameter entries (process 0.89, arrival 0.032) have no meaning in
+  N s^2 units; in relative units the arrival and random-walk standard deviations are tuned
+  (``param_arrival_std = 0.01``, ``param_process_std = (0.0003, 0.0002)``). What limits the
+  estimates is the rate noise (0.224 rad/s): on one lap with the previous tuning, with only that
+  noise K_F / K_tau stayed within 5.2 / 5.8 % from 1 s after any switch, with only the
+  position/velocity noise within 3.2 / 2.8 %, with only the angle noise within 0.1 / 0.5 %.
+  Measured on the full ``nmhe/cascade-square`` run (acados, default seed), relative error from
+  1 s after any switch, mean / max: previous tuning (thesis process noise / 50, random walk 0.001,
+  arrival 0.032) K_F 1.5 / 7.6 %, K_tau 1.7 / 7.8 %; the defaults K_F 0.86 / 3.9 %, K_tau
+  1.1 / 5.8 % (6 samples beyond 5 %). ``M = 35`` trims K_tau's worst samples a little (5.3 %) at
+  ~15 % more time.
 * **Input pairing.** The runner passes the command applied *since the previous sample*; it is
   the input of the interval that ends at the new measurement.
 
@@ -92,10 +97,10 @@ class CascadeNmheConfig:
     rate_hz: float = 100.0
     rk4_steps: int = 1
     meas_std: tuple[float, ...] = (*CASCADE_NOISE, 0.003, 0.003, 0.003, 0.002)
-    state_process_std: tuple[float, ...] = (0.002,) * 2 + (0.0028,) * 7 + (0.0034,) * 3
-    param_process_std: tuple[float, float] = (0.001, 0.001)
+    state_process_std: tuple[float, ...] = (0.0002,) * 2 + (0.00028,) * 7 + (0.00034,) * 3
+    param_process_std: tuple[float, float] = (0.0003, 0.0002)
     state_arrival_std: tuple[float, ...] = (0.1,) * 12
-    param_arrival_std: tuple[float, float] = (0.032, 0.032)
+    param_arrival_std: tuple[float, float] = (0.01, 0.01)
     prior: tuple[float, float] = (5e-6, 3e-7)
     KF_bounds: tuple[float, float] = (4.11e-6, 9.59e-6)
     Ktau_bounds: tuple[float, float] = (2.47e-7, 5.75e-7)

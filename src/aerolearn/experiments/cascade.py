@@ -7,11 +7,10 @@ jump by ±20 % in square waves (:class:`~aerolearn.sim.disturbances.CoefficientD
 measurement noise of §3.4.2.2 (:data:`~aerolearn.sim.sensors.CASCADE_NOISE`), controller and
 NMHE at 100 Hz.
 
-Documented deviation: the shipped Talon's ``omega_max = 1000 rad/s`` is not in Table 3.3; at
-``K_F - 20 %`` the hover speed is 918 rad/s, which leaves the attitude loop almost no authority
-(the thesis's constraints (3.9)-(3.11) allow combined speeds of ~1100-1250 rad/s, "without
-saturating the rotors"). The experiment flies the Talon with ``omega_max = 1300 rad/s``
-(``omega_max`` option). Backend ``acados`` must run in a process where casadi's HPIPM was not
+Table 3.3 gives no rotor limit; the shipped Talon's ``omega_max = 1300 rad/s`` follows from
+(3.9)-(3.11): the L-NMPC's 700 rad/s on top of the climb command at ``F_z* = m g`` and
+``K_F - 20 %`` (918 rad/s) needs 1154 rad/s "without saturating the rotors" (the option
+``omega_max`` overrides it; at 1000 rad/s the Talon crashes at the first K_F-low corner). Backend ``acados`` must run in a process where casadi's HPIPM was not
 loaded (``aerolearn run nmhe/cascade-square`` in a fresh process; see docs/ocp.md).
 """
 
@@ -29,7 +28,7 @@ from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
 from aerolearn.experiments import metrics
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
 from aerolearn.experiments.flight import check_labels
-from aerolearn.models import load_vehicle
+from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.parallel import derive_seed
 from aerolearn.references import Square
 from aerolearn.sim.disturbances import CoefficientDrift
@@ -53,7 +52,8 @@ class CascadeSquareConfig:
     Attributes
     ----------
     vehicle : shipped parameter set (Table 3.3: ``tricopter-talon``)
-    omega_max : rotor speed limit of the flown vehicle, rad/s (see the module docstring)
+    omega_max : rotor speed limit of the flown vehicle, rad/s; None = the parameter set's (see the
+        module docstring)
     controllers : run labels, ``cascade`` and/or ``cascade-nmhe``
     backend : OCP backend of the three solvers (``casadi-rti``, ``acados``, ``ipopt``)
     side, z, speed : square side (m), height (m), cruise speed (m/s)
@@ -66,7 +66,7 @@ class CascadeSquareConfig:
     """
 
     vehicle: str = "tricopter-talon"
-    omega_max: float = 1300.0
+    omega_max: float | None = None
     controllers: tuple[str, ...] = LABELS
     backend: str = "casadi-rti"
     side: float = 1.5
@@ -87,7 +87,9 @@ class CascadeSquareConfig:
             "backend",
             "casadi-rti, acados or ipopt",
         )
-        require(self.omega_max > 0, "omega_max", "must be positive (rad/s)")
+        require(
+            self.omega_max is None or self.omega_max > 0, "omega_max", "must be positive (rad/s)"
+        )
         require(self.side > 0 and self.speed > 0, "side", "side and speed must be positive")
         require(self.z > 0, "z", "must be positive (m)")
         require(self.laps >= 1, "laps", "must be >= 1")
@@ -109,24 +111,47 @@ class CascadeSquareConfig:
         )
 
 
-def coefficient_errors(log: Log, name: str, settle_s: float) -> float:
-    """Mean relative error of estimate ``name`` from ``settle_s`` s after each truth switch."""
-    truth, est = log.truth_of(name), log.estimate_of(name)
-    switches = np.r_[log.t[0], log.t[1:][np.diff(truth) != 0]]
-    last = switches[np.searchsorted(switches, log.t, side="right") - 1]
-    mask = (log.t - last >= settle_s) & np.isfinite(est)
-    if not mask.any():
-        return float("nan")
-    return float(np.mean(np.abs(est[mask] / truth[mask] - 1.0)))
+#: the issue's band: estimates within 5 % of the truth from ``settle_s`` after a switch
+BAND = 0.05
 
 
-def nominal_errors(log: Log, name: str, nominal: float, settle_s: float) -> float:
-    """The same error for a constant (nominal) coefficient."""
+def switch_times(log: Log, names: tuple[str, ...]) -> np.ndarray:
+    """Start of the log and every instant at which one of the truth columns ``names`` jumps, s."""
+    t = log.t
+    jumps = [t[1:][np.diff(log.truth_of(n)) != 0] for n in names]
+    return np.unique(np.r_[t[0], *jumps])
+
+
+def coefficient_errors(
+    log: Log, name: str, settle_s: float, estimate: np.ndarray | None = None
+) -> dict[str, dict[str, float]]:
+    """Relative error of coefficient ``name`` from ``settle_s`` s after each switch.
+
+    Two readings of "after each switch": ``own`` (switches of ``name`` only; the other coefficient's
+    switches then fall inside the window and their cross-coupling transients count) and ``any``
+    (switches of either coefficient: every change of the plant restarts the settling time). Each
+    gives ``mean``, ``p95`` and ``max`` of ``|estimate / truth - 1|`` and ``outside_band``, the share
+    of samples beyond :data:`BAND`. ``estimate`` defaults to the logged estimate (a constant array
+    scores the nominal value).
+    """
     truth = log.truth_of(name)
-    switches = np.r_[log.t[0], log.t[1:][np.diff(truth) != 0]]
-    last = switches[np.searchsorted(switches, log.t, side="right") - 1]
-    mask = log.t - last >= settle_s
-    return float(np.mean(np.abs(nominal / truth[mask] - 1.0)))
+    est = log.estimate_of(name) if estimate is None else np.broadcast_to(estimate, truth.shape)
+    out: dict[str, dict[str, float]] = {}
+    for reading, names in (("own", (name,)), ("any", ("KF", "Ktau"))):
+        sw = switch_times(log, names)
+        last = sw[np.searchsorted(sw, log.t, side="right") - 1]
+        mask = (log.t - last >= settle_s) & np.isfinite(est)
+        r = np.abs(est[mask] / truth[mask] - 1.0)
+        if r.size == 0:
+            out[reading] = dict.fromkeys(("mean", "p95", "max", "outside_band"), float("nan"))
+            continue
+        out[reading] = {
+            "mean": float(np.mean(r)),
+            "p95": float(np.percentile(r, 95)),
+            "max": float(np.max(r)),
+            "outside_band": float(np.mean(r > BAND)),
+        }
+    return out
 
 
 def _median(x: np.ndarray) -> float | None:
@@ -158,19 +183,27 @@ def cascade_metrics(log: Log, settle_s: float, nominal: tuple[float, float]) -> 
     times["combined"] = _median(total)
     out["solve_time_median_ms"] = times
     out["fallback_steps"] = int(np.sum(log.ctrl["fallback"] > 0))
-    rel: dict[str, float] = {}
+    detail: dict[str, dict[str, dict[str, float]]] = {}
     for i, name in enumerate(("KF", "Ktau")):
-        if name in log.meta.get("estimate_names", []):
-            rel[name] = coefficient_errors(log, name, settle_s)
-        else:
-            rel[name] = nominal_errors(log, name, nominal[i], settle_s)
-    out["coefficient_rel_error_mean"] = rel
+        learned = name in log.meta.get("estimate_names", [])
+        detail[name] = coefficient_errors(
+            log, name, settle_s, None if learned else np.asarray(nominal[i])
+        )
+    out["coefficient_rel_error"] = detail
+    out["coefficient_rel_error_mean"] = {n: d["own"]["mean"] for n, d in detail.items()}
     return out
+
+
+def flown_vehicle(cfg: CascadeSquareConfig) -> VehicleParams:
+    """The parameter set ``cfg.vehicle``, with ``cfg.omega_max`` when given."""
+    if cfg.omega_max is None:
+        return load_vehicle(cfg.vehicle)
+    return load_vehicle(cfg.vehicle, omega_max=cfg.omega_max)
 
 
 def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
     """One seeded flight of run label ``label``."""
-    vehicle = load_vehicle(cfg.vehicle, omega_max=cfg.omega_max)
+    vehicle = flown_vehicle(cfg)
     learn = label == "cascade-nmhe"
     ctrl = CascadeNmpc(
         vehicle,
@@ -256,15 +289,18 @@ class CascadeSquareExperiment(Experiment):
             runs[label] = metrics.summary(log, reference=ref, transient_s=cfg.settle_s)
             runs[label] |= cascade_metrics(log, cfg.settle_s, nominal)
         rows = self._rows(runs)
-        extra: dict[str, Any] = {"duration_s": ref.duration, "omega_max": cfg.omega_max}
+        extra: dict[str, Any] = {
+            "duration_s": ref.duration,
+            "omega_max": flown_vehicle(cfg).omega_max,
+        }
         if all(lab in runs for lab in LABELS):
             a, b = (runs[lab]["euclidean_error_mean_m"] for lab in LABELS)
             extra["euclidean_improvement_pct"] = 100.0 * (1.0 - b / a)
         notes = [
             "Actuator command: Omega_i = sqrt(Omega*_i^2 + Omega+_i^2) (thrusts add; a sum of "
             "speeds would give ~2 m g at the references).",
-            f"Flown with omega_max = {cfg.omega_max:g} rad/s (shipped Talon: 1000 rad/s, not in "
-            "Table 3.3; too little margin at K_F - 20 %).",
+            f"Flown with omega_max = {flown_vehicle(cfg).omega_max:g} rad/s (not in Table 3.3; "
+            "(3.9)-(3.11) need >= 1154 rad/s at K_F - 20 %).",
             "Timings: this machine, backend " + cfg.backend + "; the thesis's are ACADO C code "
             "on a 3.4 GHz i7.",
         ]
@@ -310,11 +346,15 @@ class CascadeSquareExperiment(Experiment):
                         )
                     )
             for name in ("KF", "Ktau"):
-                rows.append(
-                    ThesisRow(
-                        f"{label}: {name} mean relative error (>= 1 s after switches)",
-                        "well assessed (Fig. 3.13d)",
-                        f"{100 * r['coefficient_rel_error_mean'][name]:.2f} %",
+                for reading, what in (("own", "its own switches"), ("any", "any switch")):
+                    e = r["coefficient_rel_error"][name][reading]
+                    rows.append(
+                        ThesisRow(
+                            f"{label}: {name} relative error >= 1 s after {what}: "
+                            "mean / p95 / max, share > 5 %",
+                            "well assessed (Fig. 3.13d)",
+                            f"{100 * e['mean']:.2f} / {100 * e['p95']:.1f} / {100 * e['max']:.1f} %,"
+                            f" {100 * e['outside_band']:.1f} %",
+                        )
                     )
-                )
         return rows
