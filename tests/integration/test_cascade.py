@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import warnings
+from dataclasses import replace
 
 import pytest
 
@@ -11,14 +15,18 @@ from aerolearn.config import from_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
+from aerolearn.ocp import Backend
 
 
 @pytest.fixture(scope="module")
 def result():
+    # in-process: casadi-rti (acados must not be loaded beside casadi's hpipm; the default acados
+    # run is exercised in a subprocess below)
     exp = base.get("nmhe/cascade-square")
+    cfg = replace(exp.quick_config(exp.default_config()), backend=Backend.CASADI_RTI)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return exp.run(exp.quick_config(exp.default_config()), RunContext(seed=0, progress=False))
+        return exp.run(cfg, RunContext(seed=0, progress=False))
 
 
 def test_quick_runs_ok_within_bounds(result):
@@ -46,3 +54,26 @@ def test_config_is_toml_loadable():
         from_mapping(cascade.CascadeSquareConfig, {"controllers": ["pid"]})
     with pytest.raises(ConfigError):
         from_mapping(cascade.CascadeSquareConfig, {"lapz": 1})
+
+
+@pytest.mark.acados
+def test_default_acados_run_in_a_fresh_process(tmp_path):
+    # `aerolearn run nmhe/cascade-square --quick` as a user runs it: acados by default
+    cmd = [sys.executable, "-m", "aerolearn.cli", "run", "nmhe/cascade-square", "--quick"]
+    proc = subprocess.run(
+        [*cmd, "--out", str(tmp_path), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    assert doc["config"]["backend"] == "acados"
+    learned = doc["runs"]["cascade-nmhe"]
+    if any("acados unavailable" in n for n in doc["notes"]):
+        pytest.skip("acados unavailable on this machine")
+    assert learned["exit_status"] == "ok" and learned["nmhe_failures"] == 0
+    assert learned["euclidean_error_mean_m"] < doc["runs"]["cascade"]["euclidean_error_mean_m"]
+    for name in ("KF", "Ktau"):
+        assert learned["coefficient_rel_error"][name]["any"]["mean"] < 0.05

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerolearn.experiments.cascade import coefficient_errors, switch_times
+from aerolearn.experiments.cascade import band_entry_s, coefficient_errors, switch_times
 from aerolearn.sim.log import TRUTH_NAMES, Log
 
 
@@ -57,3 +57,16 @@ def test_own_and_any_switch_readings() -> None:
     nom = coefficient_errors(coefficient_log(), "KF", 1.0, estimate=np.asarray(6.5e-6))
     assert nom["own"]["max"] == pytest.approx(0.3)
     assert nom["own"]["mean"] == pytest.approx((0.1875 + 2 * 0.3) / 3)
+
+
+def test_band_entry_time() -> None:
+    log = coefficient_log()
+    # K_F switches once (2 s) and is within 5 % from then until the K_tau switch at 3 s
+    assert band_entry_s(log, "KF") == 0.0
+    # K_tau's switches at 1 s and 3 s: exact estimates
+    assert band_entry_s(log, "Ktau") == 0.0
+    late = log.estimate_of("KF").copy()
+    late[(log.t >= 2.0) & (log.t < 2.3)] *= 1.2  # 20 % off for 0.3 s after the switch
+    assert band_entry_s(log, "KF", late) == pytest.approx(0.3)
+    never = np.full_like(late, 6.5e-6)  # the nominal value never enters the band
+    assert band_entry_s(log, "KF", never) == np.inf

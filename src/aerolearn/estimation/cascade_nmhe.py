@@ -22,15 +22,17 @@ Documented choices:
   switch), so the defaults are the thesis's values / 500, which leaves room for the discretisation
   error only. The thesis's parameter entries (process 0.89, arrival 0.032) have no meaning in
   N s^2 units; in relative units the arrival and random-walk standard deviations are tuned
-  (``param_arrival_std = 0.01``, ``param_process_std = (0.0003, 0.0002)``). What limits the
+  (``param_arrival_std = 0.001``, ``param_process_std = (0.0003, 0.0002)``). What limits the
   estimates is the rate noise (0.224 rad/s): on one lap with the previous tuning, with only that
   noise K_F / K_tau stayed within 5.2 / 5.8 % from 1 s after any switch, with only the
   position/velocity noise within 3.2 / 2.8 %, with only the angle noise within 0.1 / 0.5 %.
   Measured on the full ``nmhe/cascade-square`` run (acados, default seed), relative error from
   1 s after any switch, mean / max: previous tuning (thesis process noise / 50, random walk 0.001,
-  arrival 0.032) K_F 1.5 / 7.6 %, K_tau 1.7 / 7.8 %; the defaults K_F 0.86 / 3.9 %, K_tau
-  1.1 / 5.8 % (6 samples beyond 5 %). ``M = 35`` trims K_tau's worst samples a little (5.3 %) at
-  ~15 % more time.
+  arrival 0.032) K_F 1.5 / 7.6 %, K_tau 1.7 / 7.8 %; process / 500 with arrival 0.01: K_F
+  0.86 / 3.9 %, K_tau 1.1 / 5.8 %; the defaults (arrival 0.001) K_F 0.72 / 4.0 %, K_tau
+  0.74 / 4.8 %, each estimate inside 5 % at most 0.29 s (K_F) / 0.41 s (K_tau) after its switch
+  (arrival 0.0005: 0.64 % mean, 0.55 s). A switch of one coefficient still pulls the other off by
+  up to 12 % for ~0.3 s (the tail tilt couples K_F into the yaw torque).
 * **Input pairing.** The runner passes the command applied *since the previous sample*; it is
   the input of the interval that ends at the new measurement.
 
@@ -100,7 +102,7 @@ class CascadeNmheConfig:
     state_process_std: tuple[float, ...] = (0.0002,) * 2 + (0.00028,) * 7 + (0.00034,) * 3
     param_process_std: tuple[float, float] = (0.0003, 0.0002)
     state_arrival_std: tuple[float, ...] = (0.1,) * 12
-    param_arrival_std: tuple[float, float] = (0.01, 0.01)
+    param_arrival_std: tuple[float, float] = (0.001, 0.001)
     prior: tuple[float, float] = (5e-6, 3e-7)
     KF_bounds: tuple[float, float] = (4.11e-6, 9.59e-6)
     Ktau_bounds: tuple[float, float] = (2.47e-7, 5.75e-7)

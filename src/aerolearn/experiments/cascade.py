@@ -29,6 +29,7 @@ from aerolearn.experiments import metrics
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
 from aerolearn.experiments.flight import check_labels
 from aerolearn.models import VehicleParams, load_vehicle
+from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
 from aerolearn.references import Square
 from aerolearn.sim.disturbances import CoefficientDrift
@@ -55,7 +56,8 @@ class CascadeSquareConfig:
     omega_max : rotor speed limit of the flown vehicle, rad/s; None = the parameter set's (see the
         module docstring)
     controllers : run labels, ``cascade`` and/or ``cascade-nmhe``
-    backend : OCP backend of the three solvers (``casadi-rti``, ``acados``, ``ipopt``)
+    backend : OCP backend of the three solvers (default acados, the fastest; where it cannot be
+        loaded the run falls back to ``casadi-rti`` and the report says so)
     side, z, speed : square side (m), height (m), cruise speed (m/s)
     laps : laps of the square; t_start : hover time at the first corner before the square, s
     drift_amplitude : relative K_F and K_tau amplitude (thesis: 0.2)
@@ -68,7 +70,7 @@ class CascadeSquareConfig:
     vehicle: str = "tricopter-talon"
     omega_max: float | None = None
     controllers: tuple[str, ...] = LABELS
-    backend: str = "casadi-rti"
+    backend: Backend = Backend.ACADOS
     side: float = 1.5
     z: float = 1.0
     speed: float = 0.5
@@ -82,11 +84,7 @@ class CascadeSquareConfig:
 
     def __post_init__(self) -> None:
         check_labels(self.controllers, LABELS)
-        require(
-            self.backend in ("casadi-rti", "acados", "ipopt"),
-            "backend",
-            "casadi-rti, acados or ipopt",
-        )
+        require(isinstance(self.backend, Backend), "backend", "expected a Backend")
         require(
             self.omega_max is None or self.omega_max > 0, "omega_max", "must be positive (rad/s)"
         )
@@ -120,6 +118,27 @@ def switch_times(log: Log, names: tuple[str, ...]) -> np.ndarray:
     t = log.t
     jumps = [t[1:][np.diff(log.truth_of(n)) != 0] for n in names]
     return np.unique(np.r_[t[0], *jumps])
+
+
+def band_entry_s(log: Log, name: str, estimate: np.ndarray | None = None) -> float:
+    """Longest time after a switch of ``name`` until its estimate stays within :data:`BAND` up to
+    the next switch of either coefficient, s (NaN without a switch)."""
+    t, truth = log.t, log.truth_of(name)
+    est = log.estimate_of(name) if estimate is None else np.broadcast_to(estimate, truth.shape)
+    every = switch_times(log, ("KF", "Ktau"))
+    worst = float("nan")
+    for s in switch_times(log, (name,))[1:]:
+        later = every[every > s]
+        seg = (t >= s) & (t < (later[0] if later.size else np.inf))
+        bad = np.flatnonzero(~(np.abs(est[seg] / truth[seg] - 1.0) <= BAND))
+        if not bad.size:
+            entry = 0.0
+        elif bad[-1] + 1 < seg.sum():
+            entry = float(t[seg][bad[-1] + 1] - s)
+        else:
+            entry = float("inf")
+        worst = entry if np.isnan(worst) else max(worst, entry)
+    return worst
 
 
 def coefficient_errors(
@@ -191,6 +210,14 @@ def cascade_metrics(log: Log, settle_s: float, nominal: tuple[float, float]) -> 
         )
     out["coefficient_rel_error"] = detail
     out["coefficient_rel_error_mean"] = {n: d["own"]["mean"] for n, d in detail.items()}
+    out["coefficient_band_entry_s"] = {
+        name: band_entry_s(
+            log,
+            name,
+            None if name in log.meta.get("estimate_names", []) else np.asarray(nominal[i]),
+        )
+        for i, name in enumerate(("KF", "Ktau"))
+    }
     return out
 
 
@@ -279,6 +306,12 @@ class CascadeSquareExperiment(Experiment):
 
     def run(self, cfg: CascadeSquareConfig, ctx: RunContext) -> ExperimentResult:
         seed = derive_seed(ctx.seed, "flight")
+        fallback: list[str] = []
+        if cfg.backend is Backend.ACADOS:
+            ok, why = acados_available()
+            if not ok:
+                fallback.append(f"acados unavailable ({why}): flown with casadi-rti.")
+                cfg = replace(cfg, backend=Backend.CASADI_RTI)
         vehicle = load_vehicle(cfg.vehicle)
         nominal = (vehicle.KF, vehicle.Ktau)
         ref = cfg.reference()
@@ -301,8 +334,11 @@ class CascadeSquareExperiment(Experiment):
             "speeds would give ~2 m g at the references).",
             f"Flown with omega_max = {flown_vehicle(cfg).omega_max:g} rad/s (not in Table 3.3; "
             "(3.9)-(3.11) need >= 1154 rad/s at K_F - 20 %).",
-            "Timings: this machine, backend " + cfg.backend + "; the thesis's are ACADO C code "
+            "Timings: this machine, backend "
+            + cfg.backend.value
+            + "; the thesis's are ACADO C code "
             "on a 3.4 GHz i7.",
+            *fallback,
         ]
         figures = {"coefficients": coefficients_figure(logs)} if "cascade-nmhe" in logs else {}
         return ExperimentResult(
@@ -357,4 +393,12 @@ class CascadeSquareExperiment(Experiment):
                             f" {100 * e['outside_band']:.1f} %",
                         )
                     )
+                rows.append(
+                    ThesisRow(
+                        f"{label}: {name} longest time after its switch until within 5 % up to "
+                        "the next switch [s]",
+                        "–",
+                        _f(r["coefficient_band_entry_s"][name], digits=3),
+                    )
+                )
         return rows
