@@ -1,4 +1,4 @@
-"""acados backend: SQP_RTI, PARTIAL_CONDENSING_HPIPM, ERK, GAUSS_NEWTON.
+"""acados backend: SQP_RTI, PARTIAL_CONDENSING_HPIPM, GAUSS_NEWTON, the RK4 map as a DISCRETE model.
 
 Works with an official acados install (``ACADOS_SOURCE_DIR`` set, ``acados_template`` importable)
 and with the ``comma-deps-acados`` wheel (acados v0.2.2), whose quirks are handled here:
@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from aerolearn.cbuild import compile_shared
-from aerolearn.errors import BackendUnavailableError, ConfigError
+from aerolearn.errors import BackendUnavailableError, ConfigError, SolverError
 from aerolearn.ocp.cache import cache_dir
 from aerolearn.ocp.info import SolveStatus
 from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
@@ -94,6 +94,10 @@ class AcadosOptions:
         more inputs than states (the tracking NMPC: 0.32 -> 0.29 ms per step on the benchmark) and
         no condensing otherwise (the NMHE, whose "inputs" include the process noise: condensing
         made it slower, 0.49 -> 0.66 ms)
+    integrator : :class:`AcadosIntegrator`; DISCRETE (default) made the benchmark NMPC step
+        0.203 -> 0.160 ms and the NMHE step 0.417 -> 0.364 ms against ERK, with the same iterates
+    compile_flags : flags for the generated model functions (``-O3 -march=native`` measured no
+        faster than ``-O2`` on the cascade)
     """
 
     cost: AcadosCost = AcadosCost.AUTO
@@ -337,8 +341,14 @@ def _shim() -> ctypes.CDLL:
         directory = cache_dir("acados-shim", key)
         src = directory / "aerolearn_acados_shim.c"
         if not src.exists():
-            src.write_text(_SHIM_SOURCE)
-        lib = ctypes.CDLL(str(compile_shared([src], directory / "aerolearn_acados_shim.so")))
+            tmp = directory / f".shim.{os.getpid()}.c"
+            tmp.write_text(_SHIM_SOURCE)
+            os.replace(tmp, src)
+        try:
+            so = compile_shared([src], directory / "aerolearn_acados_shim.so")
+        except SolverError as exc:
+            raise BackendUnavailableError(f"acados backend: {exc}") from exc
+        lib = ctypes.CDLL(str(so))
         vp, ci, cp = ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p
         lib.al_model_set.argtypes = [vp, vp, vp, vp, ci, ci, cp, vp, ci]
         lib.al_out.argtypes = [vp, vp, vp, vp, ci, ci, cp, vp, ci]
