@@ -281,3 +281,20 @@ def test_aggregate_repeats() -> None:
     assert m["exit_status"]["counts"] == {"completed": 2, "diverged": 1}
     one = metrics.aggregate(sums[:1])["metrics"]["z_error_mean_m"]
     assert one["std"] == 0.0
+
+
+def test_report_escapes_pipes_in_table_cells(tmp_path) -> None:
+    from aerolearn.experiments.base import ExperimentResult, ThesisRow
+    from aerolearn.experiments.report import write_report
+
+    result = ExperimentResult(
+        runs={"a": {"k": 1.0}},
+        logs={},
+        figures={},
+        extra={},
+        thesis=[ThesisRow("mean |z error| [m]", "0.1", "0.2")],
+        notes=[],
+    )
+    write_report("x/y", "d", {"seed": 0}, result, tmp_path, seed=0, quick=True)
+    rows = [ln for ln in (tmp_path / "report.md").read_text().splitlines() if "z error" in ln]
+    assert rows == ["| mean \\|z error\\| [m] | 0.1 | 0.2 |"]

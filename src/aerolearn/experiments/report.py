@@ -224,6 +224,11 @@ def _scalar_table(runs: dict[str, dict[str, Any]]) -> list[str]:
     return [*lines, ""]
 
 
+def _cell(text: str) -> str:
+    """A Markdown table cell: ``|`` (as in ``mean |z error|``) would end the cell."""
+    return str(text).replace("|", "\\|")
+
+
 def _fmt_scalar(v: Any) -> str:
     if isinstance(v, bool) or v is None:
         return "–" if v is None else str(v)
@@ -283,7 +288,9 @@ def write_report(
         lines += _tracking_table(result.runs)
     if result.thesis:
         lines += ["## The thesis beside ours", "", "| quantity | thesis | ours |", "|---|---|---|"]
-        lines += [f"| {r.quantity} | {r.thesis} | {r.ours} |" for r in result.thesis]
+        lines += [
+            f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |" for r in result.thesis
+        ]
         lines.append("")
     if result.extra:
         lines += [
