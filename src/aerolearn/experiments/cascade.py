@@ -120,11 +120,18 @@ def switch_times(log: Log, names: tuple[str, ...]) -> np.ndarray:
     return np.unique(np.r_[t[0], *jumps])
 
 
+def _series(log: Log, name: str, estimate: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Truth and estimate of coefficient ``name`` (``estimate``: a constant, e.g. the nominal)."""
+    truth = log.truth_of(name)
+    est = log.estimate_of(name) if estimate is None else np.broadcast_to(estimate, truth.shape)
+    return truth, est
+
+
 def band_entry_s(log: Log, name: str, estimate: np.ndarray | None = None) -> float:
     """Longest time after a switch of ``name`` until its estimate stays within :data:`BAND` up to
     the next switch of either coefficient, s (NaN without a switch)."""
-    t, truth = log.t, log.truth_of(name)
-    est = log.estimate_of(name) if estimate is None else np.broadcast_to(estimate, truth.shape)
+    t = log.t
+    truth, est = _series(log, name, estimate)
     every = switch_times(log, ("KF", "Ktau"))
     worst = float("nan")
     for s in switch_times(log, (name,))[1:]:
@@ -153,8 +160,7 @@ def coefficient_errors(
     of samples beyond :data:`BAND`. ``estimate`` defaults to the logged estimate (a constant array
     scores the nominal value).
     """
-    truth = log.truth_of(name)
-    est = log.estimate_of(name) if estimate is None else np.broadcast_to(estimate, truth.shape)
+    truth, est = _series(log, name, estimate)
     out: dict[str, dict[str, float]] = {}
     for reading, names in (("own", (name,)), ("any", ("KF", "Ktau"))):
         sw = switch_times(log, names)
@@ -203,21 +209,15 @@ def cascade_metrics(log: Log, settle_s: float, nominal: tuple[float, float]) -> 
     out["solve_time_median_ms"] = times
     out["fallback_steps"] = int(np.sum(log.ctrl["fallback"] > 0))
     detail: dict[str, dict[str, dict[str, float]]] = {}
+    entry: dict[str, float] = {}
     for i, name in enumerate(("KF", "Ktau")):
         learned = name in log.meta.get("estimate_names", [])
-        detail[name] = coefficient_errors(
-            log, name, settle_s, None if learned else np.asarray(nominal[i])
-        )
+        est = None if learned else np.asarray(nominal[i])
+        detail[name] = coefficient_errors(log, name, settle_s, est)
+        entry[name] = band_entry_s(log, name, est)
     out["coefficient_rel_error"] = detail
     out["coefficient_rel_error_mean"] = {n: d["own"]["mean"] for n, d in detail.items()}
-    out["coefficient_band_entry_s"] = {
-        name: band_entry_s(
-            log,
-            name,
-            None if name in log.meta.get("estimate_names", []) else np.asarray(nominal[i]),
-        )
-        for i, name in enumerate(("KF", "Ktau"))
-    }
+    out["coefficient_band_entry_s"] = entry
     return out
 
 
@@ -312,7 +312,7 @@ class CascadeSquareExperiment(Experiment):
             if not ok:
                 fallback.append(f"acados unavailable ({why}): flown with casadi-rti.")
                 cfg = replace(cfg, backend=Backend.CASADI_RTI)
-        vehicle = load_vehicle(cfg.vehicle)
+        vehicle = flown_vehicle(cfg)
         nominal = (vehicle.KF, vehicle.Ktau)
         ref = cfg.reference()
         logs, runs = {}, {}
@@ -324,7 +324,7 @@ class CascadeSquareExperiment(Experiment):
         rows = self._rows(runs)
         extra: dict[str, Any] = {
             "duration_s": ref.duration,
-            "omega_max": flown_vehicle(cfg).omega_max,
+            "omega_max": vehicle.omega_max,
         }
         if all(lab in runs for lab in LABELS):
             a, b = (runs[lab]["euclidean_error_mean_m"] for lab in LABELS)
@@ -332,7 +332,7 @@ class CascadeSquareExperiment(Experiment):
         notes = [
             "Actuator command: Omega_i = sqrt(Omega*_i^2 + Omega+_i^2) (thrusts add; a sum of "
             "speeds would give ~2 m g at the references).",
-            f"Flown with omega_max = {flown_vehicle(cfg).omega_max:g} rad/s (not in Table 3.3; "
+            f"Flown with omega_max = {vehicle.omega_max:g} rad/s (not in Table 3.3; "
             "(3.9)-(3.11) need >= 1154 rad/s at K_F - 20 %).",
             "Timings: this machine, backend "
             + cfg.backend.value
