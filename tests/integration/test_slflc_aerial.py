@@ -1,4 +1,4 @@
-"""The §4.5.3 aerial SL-FLC experiments in quick mode, on the plant simulator."""
+"""The §4.5.3 aerial SL-FLC experiments on the plant simulator (quick mode unless named full)."""
 
 from __future__ import annotations
 
@@ -108,6 +108,23 @@ def test_ground_effect_raises_thrust_and_sl_flc_tracks_z_closer():
     t0, t1 = r.extra["low_sections_s"][0]
     inside = (log.t > t0) & (log.t < t1)
     assert np.mean(log.pos[inside, 2] - log.ref_pos[inside, 2]) > 0.005
+
+
+def test_ground_effect_full_length_reproduces_case_ii():
+    # the full flight (about 5 s of CPU): the issue's target and the calibration of the airframe's
+    # ground-effect body factor against the thesis's FLC (~7 cm above the 0.125-m circle)
+    exp = base.get("slflc/ground-effect")
+    r = exp.run(exp.default_config(), RunContext(seed=0, quick=False, progress=False))
+    flc, sl = r.runs["flc"], r.runs["sl-flc"]
+    assert r.extra["z_improvement_pct"] >= 30.0
+    assert r.extra["z_improvement_pct"] == pytest.approx(
+        100 * (1 - sl["z_error_mean_m"] / flc["z_error_mean_m"])
+    )
+    assert 0.05 < flc["z_error_max_low_m"] < 0.09
+    assert sl["z_error_mean_low_m"] < 0.5 * flc["z_error_mean_low_m"]
+    # areas II and IV end with the climbs at about 15 s and 30 s (Fig. 3.9)
+    (_, a), (_, b) = r.extra["low_sections_s"]
+    assert a + 1.0 == pytest.approx(15.0, abs=0.2) and b + 1.0 == pytest.approx(30.0, abs=0.3)
 
 
 def test_wind_hover_flc_is_pushed_downwind_and_sl_flc_compensates():

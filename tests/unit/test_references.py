@@ -132,8 +132,10 @@ def test_circle_ramp_starts_and_ends_at_rest_and_covers_the_laps() -> None:
 
 def test_two_height_circle_sections() -> None:
     ref = TwoHeightCircle()  # ch. 3: r = 1 m, 0.7 m <-> 0.15 m, half-lap sections, 2 low
-    half = math.pi * 1.0 / 0.5
+    half = math.pi * 1.0 / 0.42
     assert ref.section_time == pytest.approx(half)
+    # the climbs end areas II and IV near 15 s and 30 s, as in Fig. 3.9
+    assert 2 * half == pytest.approx(15.0, abs=0.1) and 4 * half == pytest.approx(30.0, abs=0.2)
     assert ref.duration == pytest.approx(5 * half)
     lows = ref.low_sections()
     assert len(lows) == 2
@@ -153,7 +155,7 @@ def test_two_height_circle_sections() -> None:
     assert np.all((s.pos[:, 2] >= 0.15 - 1e-12) & (s.pos[:, 2] <= 0.7 + 1e-12))
     ch4 = TwoHeightCircle.chapter4(section=HeightSection.LAP, n_low=1)
     assert (ch4.z_high, ch4.z_low) == (0.8, 0.125)
-    assert ch4.duration == pytest.approx(3 * 2 * math.pi / 0.5)
+    assert ch4.duration == pytest.approx(3 * 2 * math.pi / 0.42)
 
 
 def test_slanted_circle_lies_in_a_tilted_plane() -> None:

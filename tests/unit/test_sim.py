@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from aerolearn.errors import ConfigError, ShapeError
+from aerolearn.errors import ConfigError, ParameterError, ShapeError
 from aerolearn.models import GRAVITY, hover_trim, load_vehicle, nominal_params, rigid_body_ode
 from aerolearn.references import Hover
 from aerolearn.sim.disturbances import (
@@ -135,6 +135,27 @@ def test_ground_effect_models():
     mr = GroundEffect()
     assert mr.ratio(0.15, V) > cb.ratio(0.15, V) > 1.0
     assert mr.ratio(5.0, V) == pytest.approx(1.0, abs=2e-3)
+
+
+def test_ground_effect_body_factor_is_the_vehicles_unless_given():
+    # K_b belongs to the airframe: the 3D-printed tricopter's is calibrated (0.1), the default 2
+    assert V.ground_effect_body_factor == pytest.approx(0.1)
+    assert load_vehicle("quad-micro").ground_effect_body_factor == pytest.approx(2.0)
+    for z in (0.125, 0.3, 0.8):
+        assert GroundEffect().ratio(z, V) == pytest.approx(
+            GroundEffect(body_factor=0.1).ratio(z, V)
+        )
+        heavy = load_vehicle("tricopter-3dp", ground_effect_body_factor=2.0)
+        assert GroundEffect().ratio(z, heavy) == pytest.approx(
+            GroundEffect(body_factor=2.0).ratio(z, V)
+        )
+        assert GroundEffect(body_factor=0.0).ratio(z, V) < GroundEffect().ratio(z, V)
+    # Fig. 4.7: "negligible" ground effect at 0.8 m, a few per cent at 0.125 m
+    assert GroundEffect().ratio(0.8, V) < 1.01 < 1.05 < GroundEffect().ratio(0.125, V)
+    with pytest.raises(ParameterError, match="ground_effect_body_factor"):
+        load_vehicle("tricopter-3dp", ground_effect_body_factor=-1.0)
+    with pytest.raises(ConfigError, match=r"GroundEffect\.body_factor"):
+        GroundEffect(body_factor=-0.5)
 
 
 def test_ground_effect_raises_thrust_near_ground():

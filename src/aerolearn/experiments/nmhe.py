@@ -7,7 +7,7 @@ most of its size.
 
 Deviation (documented): the thesis's NMHE bounds (3.7) allow 1.35 <= m <= 2.0 kg, but its own
 payload-drop case ends at 1.442 - 0.457 = 0.985 kg, and in ground effect the apparent mass
-(m over the thrust ratio, 1.29 at 0.15 m with the multirotor model) falls below 1.35 kg too;
+(m over the thrust ratio, 1.075 at 0.15 m with the multirotor model) falls below 1.35 kg too;
 aerolearn's payload and ground-effect experiments use 0.8 <= m <= 2.0 kg.
 """
 
@@ -378,12 +378,14 @@ class GroundEffectConfig:
 
     flight: FlightConfig = field(default_factory=FlightConfig)
     controllers: tuple[str, ...] = ("nmpc", "nmpc-nmhe")
-    # in ground effect the apparent mass falls to m / 1.29 at 0.15 m: below (3.7)'s 1.35 kg
+    # in ground effect the apparent mass falls to m / 1.075 = 1.34 kg at 0.15 m: below (3.7)'s
+    # 1.35 kg lower bound
     learning: LearningOptions = field(
         default_factory=lambda: LearningOptions(mass_bounds=(0.8, 2.0))
     )
     radius: float = 1.0
-    speed: float = 0.5
+    # one lap per 15 s: Fig. 3.9's climbs are at ~15 s and ~30 s (half a lap per section)
+    speed: float = 0.42
     z_high: float = 0.7
     z_low: float = 0.15
     n_low: int = 2

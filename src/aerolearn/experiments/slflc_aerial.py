@@ -403,7 +403,8 @@ class GroundEffectConfig(AerialBaseConfig):
 
     flight: FlightConfig = field(default_factory=lambda: FlightConfig(mass=1.41))
     radius: float = 1.0
-    speed: float = 0.5
+    # one lap per 15 s: Fig. 3.9's climbs are at ~15 s and ~30 s (half a lap per section)
+    speed: float = 0.42
     z_high: float = 0.8
     z_low: float = 0.125
     n_low: int = 2

@@ -60,6 +60,9 @@ class VehicleParams:
     mu_max : maximum tilt of the tricopter's back rotor, rad
     rotor_time_constant : first-order rotor lag, s (0 = ideal rotors)
     max_torque : torque authority used to scale the Pixhawk rate-loop gains, [x, y, z] N m
+    ground_effect_body_factor : K_b of the multirotor ground-effect model (dimensionless), the
+        airframe's own contribution to the in-ground-effect thrust; 2 is the published value for a
+        quadrotor with a large central body (Sanchez-Cuevas et al. 2017)
     note : free text (provenance of the values)
     """
 
@@ -81,6 +84,7 @@ class VehicleParams:
     mu_max: float = math.radians(30.0)
     rotor_time_constant: float = 0.0
     max_torque: tuple[float, float, float] = (1.0, 1.0, 0.3)
+    ground_effect_body_factor: float = 2.0
     note: str = ""
 
     def __post_init__(self) -> None:
@@ -102,11 +106,12 @@ class VehicleParams:
                 raise ParameterError(
                     f"{self.name}: {f} must be a finite positive number, got {v!r}"
                 )
-        for f in ("l3", "Jp", "mu_max", "rotor_time_constant", "Ixz"):
+        nonneg = ("l3", "Jp", "mu_max", "rotor_time_constant", "ground_effect_body_factor")
+        for f in (*nonneg, "Ixz"):
             v = getattr(self, f)
             if not math.isfinite(v):
                 raise ParameterError(f"{self.name}: {f} must be finite, got {v!r}")
-        for f in ("l3", "Jp", "mu_max", "rotor_time_constant"):
+        for f in nonneg:
             if getattr(self, f) < 0:
                 raise ParameterError(f"{self.name}: {f} must be >= 0, got {getattr(self, f)!r}")
         if self.kind is VehicleKind.TRICOPTER and self.l3 <= 0:

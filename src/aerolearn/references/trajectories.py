@@ -16,8 +16,9 @@ position is held at its boundary value with zero velocity and acceleration. Inva
 * :class:`SlantedCircle` — circle r = 1 m in a tilted plane (ch. 3 wind gust);
 * :class:`FigureEight` — lemniscate of Gerono, 2.6 m × 1.3 m (ch. 4 mass variation).
 
-Speeds and periods the thesis does not state (two-height and slanted circles 0.5 m/s, figure-8
-12 s per lap, sinusoid period 10 s) are choices of aerolearn; every one is a field.
+Speeds and periods the thesis does not state (slanted circle 0.5 m/s, figure-8 12 s per lap,
+sinusoid period 10 s) are choices of aerolearn; every one is a field. The two-height circle's
+0.42 m/s (a 15-s lap) is read off Fig. 3.9, whose climbs come at about 15 s and 30 s.
 
 Piecewise-linear paths (:class:`~aerolearn.references.paths.Square`,
 :class:`~aerolearn.references.paths.WallSurvey`) live in :mod:`aerolearn.references.paths`.
@@ -498,7 +499,8 @@ class TwoHeightCircle(_TimedReference):
     """
 
     radius: float = 1.0
-    speed: float = 0.5
+    # one lap per 15 s: Fig. 3.9's climbs are at ~15 s and ~30 s (half a lap per section)
+    speed: float = 0.42
     center: tuple[float, float] = (0.0, 0.0)
     z_high: float = 0.7
     z_low: float = 0.15

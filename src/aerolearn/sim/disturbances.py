@@ -124,18 +124,24 @@ class GroundEffect(Disturbance):
     ----------
     model : which published model
     z_min_ratio : heights below ``z_min_ratio * R`` are clamped (the models are singular near z = R/4)
-    body_factor : K_b of the multirotor model (2 in the published quadrotor experiments)
+    body_factor : K_b of the multirotor model; ``None`` (default) takes the vehicle's
+        ``ground_effect_body_factor`` (2 in the published quadrotor experiments; 0.1 for the
+        3D-printed tricopter, calibrated on the thesis's FLC flight, see docs/slflc.md)
     """
 
     model: GroundEffectModel = GroundEffectModel.MULTIROTOR
     z_min_ratio: float = 0.5
-    body_factor: float = 2.0
+    body_factor: float | None = None
 
     def __post_init__(self) -> None:
         require(
             self.z_min_ratio > 0.25, "GroundEffect.z_min_ratio", "must exceed 0.25 (singularity)"
         )
-        require(self.body_factor >= 0, "GroundEffect.body_factor", "must be >= 0")
+        require(
+            self.body_factor is None or self.body_factor >= 0,
+            "GroundEffect.body_factor",
+            "must be >= 0 or None (the vehicle's)",
+        )
 
     def static(self) -> StaticEffect:
         return StaticEffect(ground_effect=self)
@@ -143,6 +149,7 @@ class GroundEffect(Disturbance):
     def ratio(self, z, vehicle):
         """T_IGE / T_OGE at height ``z`` (m, NumPy or CasADi) for ``vehicle``'s rotors."""
         R = vehicle.rotor_radius
+        kb = vehicle.ground_effect_body_factor if self.body_factor is None else self.body_factor
         lib = _lib(z)
         zc = (
             lib.fmax(z, self.z_min_ratio * R)
@@ -160,7 +167,7 @@ class GroundEffect(Disturbance):
                         d2 = float(np.sum((pos[i] - pos[j]) ** 2))
                         extra = extra + (R**2 / 2) * zc / (d2 + 4 * zc**2) ** 1.5
                 b2 = float(np.sum(pos[i] ** 2))
-                extra = extra + 2 * self.body_factor * R**2 * zc / (b2 + 4 * zc**2) ** 1.5
+                extra = extra + 2 * kb * R**2 * zc / (b2 + 4 * zc**2) ** 1.5
             loss = loss + extra / n
         return 1.0 / (1.0 - loss)
 
