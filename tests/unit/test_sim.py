@@ -141,11 +141,11 @@ def test_ground_effect_body_factor_is_the_vehicles_unless_given():
     # K_b belongs to the airframe: the 3D-printed tricopter's is calibrated (0.1), the default 2
     assert V.ground_effect_body_factor == pytest.approx(0.1)
     assert load_vehicle("quad-micro").ground_effect_body_factor == pytest.approx(2.0)
+    heavy = load_vehicle("tricopter-3dp", ground_effect_body_factor=2.0)
     for z in (0.125, 0.3, 0.8):
         assert GroundEffect().ratio(z, V) == pytest.approx(
             GroundEffect(body_factor=0.1).ratio(z, V)
         )
-        heavy = load_vehicle("tricopter-3dp", ground_effect_body_factor=2.0)
         assert GroundEffect().ratio(z, heavy) == pytest.approx(
             GroundEffect(body_factor=2.0).ratio(z, V)
         )

@@ -384,8 +384,7 @@ class GroundEffectConfig:
         default_factory=lambda: LearningOptions(mass_bounds=(0.8, 2.0))
     )
     radius: float = 1.0
-    # one lap per 15 s: Fig. 3.9's climbs are at ~15 s and ~30 s (half a lap per section)
-    speed: float = 0.42
+    speed: float = TwoHeightCircle.speed  # the 15-s lap read off Fig. 3.9
     z_high: float = 0.7
     z_low: float = 0.15
     n_low: int = 2
