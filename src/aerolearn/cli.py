@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from aerolearn.errors import AerolearnError
+from aerolearn.errors import AerolearnError, ConfigError
 
 DEMO_EXPERIMENT_CANDIDATES = ("nmhe/payload-drop", "pid/circle")
 
@@ -32,8 +32,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _override_controllers(args: argparse.Namespace) -> str | None:
-    """Write a temporary TOML overlay for --controllers on top of --config."""
-    if not args.controllers:
+    """Write a temporary TOML overlay for --controllers and --scenario on top of --config."""
+    scenario = getattr(args, "scenario", None)
+    if not args.controllers and not scenario:
         return args.config
     import tempfile
 
@@ -42,7 +43,11 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
     from aerolearn.config import load_toml
 
     data = load_toml(args.config) if args.config else {}
-    data["controllers"] = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if args.controllers:
+        data["controllers"] = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if scenario:
+        path = Path(scenario)
+        data["scenario"] = str(path.resolve()) if path.exists() else scenario
     fd, path = tempfile.mkstemp(suffix=".toml", prefix="aerolearn-")
     with os.fdopen(fd, "wb") as fh:
         tomli_w.dump(data, fh)
@@ -51,6 +56,13 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from aerolearn.experiments.report import run_experiment
+
+    if getattr(args, "scenario", None):
+        if args.name not in (None, "scenario"):
+            raise ConfigError(f"--scenario flies the 'scenario' experiment, not {args.name!r}")
+        args.name = "scenario"
+    elif args.name is None:
+        raise ConfigError("run: name an experiment (aerolearn list) or give --scenario FILE.toml")
 
     config = _override_controllers(args)
     try:
@@ -110,6 +122,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     args.name = name
     args.config, args.seed, args.repeats, args.workers, args.address = None, 0, 1, 1, None
     args.controllers, args.no_progress, args.resume = None, False, False
+    args.scenario = None
     args.quick = bool(getattr(args, "quick", False))
     print(f"aerolearn demo: running {name}")
     return _cmd_run(args)
@@ -145,7 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("name")
     s.set_defaults(fn=_cmd_show)
     r = sub.add_parser("run", help="run an experiment and write its report")
-    r.add_argument("name")
+    r.add_argument("name", nargs="?", help="experiment name (omit with --scenario)")
+    r.add_argument(
+        "--scenario",
+        help="fly a scenario TOML file (or a shipped scenario name) with --controllers",
+    )
     r.add_argument("--config", help="TOML file overriding any default (unknown keys are errors)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--quick", action="store_true", help="a shortened run (for tests)")

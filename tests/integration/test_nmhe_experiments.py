@@ -49,7 +49,7 @@ def test_ground_effect_learning_cuts_z_error_in_the_low_sections():
     res = _run("nmhe/ground-effect")
     _check_common(res)
     nmpc, learn = res.runs["nmpc"], res.runs["nmpc-nmhe"]
-    assert learn["z_error_low_sections_m"] < 0.6 * nmpc["z_error_low_sections_m"]
+    assert learn["z_error_mean_low_m"] < 0.6 * nmpc["z_error_mean_low_m"]
     assert (
         1.0
         < res.extra["thrust_ratio_at_0_15_m_cheeseman_bennett"]

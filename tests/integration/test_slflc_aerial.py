@@ -10,7 +10,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from aerolearn.control.flc import FlcMode
-from aerolearn.control.flc_aerial import AerialFlc, build_for_experiment
+from aerolearn.control.flc_aerial import AerialFlc, ThesisCase
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
@@ -19,9 +19,10 @@ from aerolearn.experiments.slflc_aerial import (
     GroundEffectConfig,
     InitialDisturbance,
     MassVariationConfig,
-    hover_trim,
+    flc_trim_disturbance,
 )
 from aerolearn.models import GRAVITY, load_vehicle
+from aerolearn.recipes import FlcOptions, FlightSetting, LabelSettings, build
 from aerolearn.references import Hover
 from aerolearn.sim.runner import initial_state
 
@@ -44,30 +45,42 @@ def test_all_aerial_experiments_are_registered():
         assert f"slflc/{n}" in names
 
 
-def test_build_for_experiment_maps_labels_and_validates_options():
+def test_flc_recipes_map_labels_and_validate_options():
     veh = load_vehicle("tricopter-3dp")
-    built = build_for_experiment("sl-flc", veh, {"case": "wind-gust", "d_hat0": (0, 0, 0)})
+    opts = LabelSettings(flc=FlcOptions(case=ThesisCase.WIND_GUST, d_hat0=(0, 0, 0)))
+    built = build("sl-flc", FlightSetting(veh), opts)
     ctl = built.controller
     assert isinstance(ctl, AerialFlc) and ctl.name == "sl-flc"
     assert ctl.config.mode is FlcMode.SL_FLC and ctl.config.z.alpha_d == 0.4
     assert ctl.config.mass == veh.mass  # the flown vehicle's mass, not the thesis's 1.410
     lo, hi = built.command_bounds
     assert hi[3] == pytest.approx(1.7 * veh.mass * GRAVITY) and lo[0] == -math.radians(20)
-    assert build_for_experiment("flc", veh, {}).controller.config.mode is FlcMode.FLC
-    with pytest.raises(ConfigError, match="unknown key"):
-        build_for_experiment("flc", veh, {"gain": 1})
-    with pytest.raises(ConfigError, match=r"options\.case"):
-        build_for_experiment("flc", veh, {"case": "storm"})
+    assert build("flc", FlightSetting(veh)).controller.config.mode is FlcMode.FLC
+    with pytest.raises(ConfigError, match=r"flc\.case"):
+        FlcOptions(case="storm")
+    with pytest.raises(ConfigError, match="unknown run label"):
+        build("flc-x", FlightSetting(veh))
 
 
-def test_hover_trim_makes_the_flc_hover_offset_free():
+def test_flc_trim_disturbance_makes_the_flc_hover_offset_free():
     flight = FlightConfig(noise_std=(0.0,) * 12)
-    trim = hover_trim(flight, 10.0)
+    trim = flc_trim_disturbance(flight, 10.0)
     assert trim[1] < -0.2  # the tilted tail rotor pushes the tricopter sideways
     ref = Hover(point=(0.0, 0.0, 1.5), duration=8.0)
     x0 = initial_state((0.0, 0.0, 1.5))
-    with_trim = fly("flc", flight, ref, 8.0, (), 0, x0=x0, options={"d_hat0": trim})
-    without = fly("flc", flight, ref, 8.0, (), 0, x0=x0, options={"d_hat0": (0, 0, 0)})
+    with_trim = fly(
+        "flc", flight, ref, 8.0, (), 0, x0=x0, settings=LabelSettings(flc=FlcOptions(d_hat0=trim))
+    )
+    without = fly(
+        "flc",
+        flight,
+        ref,
+        8.0,
+        (),
+        0,
+        x0=x0,
+        settings=LabelSettings(flc=FlcOptions(d_hat0=(0, 0, 0))),
+    )
     err_trim = np.abs(with_trim.pos[-1] - ref.point)
     err_zero = np.abs(without.pos[-1] - ref.point)
     assert np.all(err_trim < 0.01)

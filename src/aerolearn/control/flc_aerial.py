@@ -41,9 +41,7 @@ from __future__ import annotations
 import enum
 import math
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 
@@ -56,8 +54,8 @@ from aerolearn.control.flc import (
     _validate_common,
     validate_axis,
 )
-from aerolearn.errors import ConfigError, ShapeError
-from aerolearn.models import GRAVITY, VehicleParams
+from aerolearn.errors import ShapeError
+from aerolearn.models import GRAVITY
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 
@@ -66,7 +64,6 @@ __all__ = [
     "AerialFlc",
     "AerialFlcConfig",
     "ThesisCase",
-    "build_for_experiment",
     "thesis_aerial_config",
 ]
 
@@ -390,60 +387,3 @@ class AerialFlc:
     def d_hat(self) -> tuple[float, float, float]:
         """Current ``[d_hat_u, d_hat_v, d_hat_w]`` (m/s^2; FLC-I: minus the integral action)."""
         return tuple(lp.compensated for lp in self._loops)  # type: ignore[return-value]
-
-
-#: keys accepted in the ``options`` of :func:`build_for_experiment`
-OPTION_KEYS = ("case", "d_hat0", "mass", "config")
-
-_LABEL_MODES = {"flc": FlcMode.FLC, "sl-flc": FlcMode.SL_FLC, "flc-i": FlcMode.FLC_I}
-
-
-def build_for_experiment(label: str, vehicle: VehicleParams, options: Mapping[str, Any]) -> Any:
-    """The controller of run label ``label`` (``"flc"`` or ``"sl-flc"``) for an aerial experiment.
-
-    Parameters
-    ----------
-    label : ``"flc"`` (fixed gains (4.40)), ``"sl-flc"`` ((4.41), (4.42)) or ``"flc-i"``
-    vehicle : the flown vehicle; its mass is the controller's nominal mass unless overridden
-    options : optional keys: ``case`` (a :class:`ThesisCase` value, default mass variation),
-        ``d_hat0`` (three initial/fixed disturbance estimates, m/s^2; default the thesis's),
-        ``mass`` (kg), ``config`` (a full :class:`AerialFlcConfig` or a mapping for one; its mode is
-        replaced by the label's)
-
-    Returns
-    -------
-    :class:`aerolearn.experiments.flight.Built` with the controller and its command bounds.
-    """
-    from aerolearn.config import from_mapping
-    from aerolearn.experiments.flight import Built
-
-    if label not in _LABEL_MODES:
-        raise ConfigError(f"label: {label!r} is not one of {', '.join(_LABEL_MODES)}")
-    unknown = sorted(set(options) - set(OPTION_KEYS))
-    if unknown:
-        raise ConfigError(f"options: unknown key(s) {unknown}; allowed: {', '.join(OPTION_KEYS)}")
-    mode = _LABEL_MODES[label]
-    mass = float(options.get("mass", vehicle.mass))
-    if "config" in options:
-        cfg = options["config"]
-        if isinstance(cfg, Mapping):
-            cfg = from_mapping(AerialFlcConfig, cfg, where="options.config")
-        if not isinstance(cfg, AerialFlcConfig):
-            raise ConfigError(f"options.config: expected an AerialFlcConfig, got {cfg!r}")
-        cfg = replace(cfg, mode=mode)
-    else:
-        try:
-            case = ThesisCase(options.get("case", ThesisCase.MASS_VARIATION.value))
-        except ValueError:
-            allowed = ", ".join(c.value for c in ThesisCase)
-            raise ConfigError(
-                f"options.case: {options['case']!r} is not one of {allowed}"
-            ) from None
-        d0 = options.get("d_hat0")
-        cfg = thesis_aerial_config(
-            case, mode=mode, mass=mass, d_hat0=None if d0 is None else tuple(float(v) for v in d0)
-        )
-    if "mass" in options:
-        cfg = replace(cfg, mass=mass)
-    ctl = AerialFlc(cfg, name=label)
-    return Built(ctl, command_bounds=ctl.command_bounds())

@@ -13,8 +13,9 @@ Documented choices:
   physical units; the prior ``p_L = [5e-6, 3e-7]`` becomes ``[0.730, 0.896]``.
 * **Weights.** The thesis defines every weight by (3.3), ``W = Sigma^{-1/2}``, with the true noise
   covariances: here ``W = diag(1 / std)`` from standard deviations. Measurement standard
-  deviations default to the simulated sensor noise :data:`aerolearn.sim.sensors.CASCADE_NOISE`
-  (12 states) and the thesis's 0.003 rad/s (rotor speeds) and 0.002 rad (tilt) for the inputs; the
+  deviations default to the W_nu entries of §3.4.2.2 (:data:`THESIS_MEAS_STD`: 0.032 m,
+  0.045 m/s, 0.022 rad, 0.224 rad/s for the 12 states; the simulator's cascade sensor noise uses
+  the same numbers, but the estimator's tuning is its own configuration) and the thesis's 0.003 rad/s (rotor speeds) and 0.002 rad (tilt) for the inputs; the
   state arrival cost uses the thesis's 0.1. The thesis's state process noise (0.1, 0.14, 0.17 per
   sample) lets the window absorb a 20 % thrust error in the velocity noise instead of the
   coefficients (K_F drifted to its bound at K_tau switches). The simulated plant has no process
@@ -59,10 +60,13 @@ from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode
 from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.sim.interfaces import EstimateOutput
-from aerolearn.sim.sensors import CASCADE_NOISE
 
 #: names of the estimated parameters
 NAMES = ("KF", "Ktau")
+
+
+#: measurement standard deviations of the 12 states, W_nu of thesis §3.4.2.2 (m, m/s, rad, rad/s)
+THESIS_MEAS_STD = (0.032,) * 3 + (0.045,) * 3 + (0.022,) * 3 + (0.224,) * 3
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,7 @@ class CascadeNmheConfig:
     M: int = 30
     rate_hz: float = 100.0
     rk4_steps: int = 1
-    meas_std: tuple[float, ...] = (*CASCADE_NOISE, 0.003, 0.003, 0.003, 0.002)
+    meas_std: tuple[float, ...] = (*THESIS_MEAS_STD, 0.003, 0.003, 0.003, 0.002)
     state_process_std: tuple[float, ...] = (0.0002,) * 2 + (0.00028,) * 7 + (0.00034,) * 3
     param_process_std: tuple[float, float] = (0.0003, 0.0002)
     state_arrival_std: tuple[float, ...] = (0.1,) * 12

@@ -1,139 +1,31 @@
-"""Pieces shared by the aerial experiments: flight settings, controller factory, one seeded flight.
+"""Pieces shared by the aerial experiments: flight settings and one seeded flight of a run label.
 
 Every aerial experiment accepts a list of run labels (``controllers`` in its config, or
 ``--controllers`` on the command line) so that any controller can be compared with any other on the
-identical scenario and seed. Known labels: ``pid`` (cascaded PID baseline), ``flc`` and ``sl-flc``
-(feedback linearization without/with simple learning; ``flc-i`` with integral action), ``nmpc`` and ``nmpc-nmhe`` (NMPC without/with
-online NMHE learning).
+identical scenario and seed. The labels are the typed recipes of :mod:`aerolearn.recipes`.
 """
 
 from __future__ import annotations
 
-import importlib
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+import math
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from aerolearn.config import require
-from aerolearn.errors import ConfigError
-from aerolearn.models.params import VehicleParams, load_vehicle
+from aerolearn.recipes import (
+    KNOWN_LABELS,
+    Built,
+    FlightSetting,
+    LabelSettings,
+    build,
+    check_labels,
+)
 from aerolearn.references.base import Reference
+from aerolearn.scenarios import FlightConfig, Scenario, mass_range
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.sim.log import Log
-from aerolearn.sim.lowlevel import LowLevelConfig
-from aerolearn.sim.plant import PlantConfig
-from aerolearn.sim.runner import RunnerConfig, simulate
-from aerolearn.sim.sensors import SensorConfig
-
-#: option keys each controller family understands (an experiment's options serve every label)
-_FLC_OPTIONS = ("case", "d_hat0", "mass", "config")
-_NMPC_OPTIONS = (
-    "backend",
-    "nmpc_rate_hz",
-    "nmhe_rate_hz",
-    "nmhe_params",
-    "mass_bounds",
-    "force_bound",
-    "input_reference",
-    "phi_ref",
-)
-KNOWN_LABELS = ("pid", "flc", "flc-i", "sl-flc", "nmpc", "nmpc-nmhe")
-
-
-@dataclass(frozen=True)
-class FlightConfig:
-    """Vehicle, sensors and plant settings of an aerial experiment.
-
-    Attributes
-    ----------
-    vehicle : name of a shipped parameter set (``aerolearn.models.available_vehicles()``)
-    mass : take-off mass override, kg (None: the parameter set's mass)
-    noise_std : measurement noise per state channel (12,), state units
-    sensor_delay_s : measurement delay, s
-    dropout : measurement dropout probability
-    plant_dt : plant step, s
-    low_level_rate_hz : attitude-loop rate, Hz
-    """
-
-    vehicle: str = "tricopter-3dp"
-    mass: float | None = None
-    noise_std: tuple[float, ...] = (0.002,) * 3 + (0.01,) * 3 + (0.002,) * 3 + (0.01,) * 3
-    sensor_delay_s: float = 0.0
-    dropout: float = 0.0
-    plant_dt: float = 0.001
-    low_level_rate_hz: float = 500.0
-
-    def runner_config(self) -> RunnerConfig:
-        """The runner settings these fields describe."""
-        return RunnerConfig(
-            plant=PlantConfig(
-                dt=self.plant_dt, low_level=LowLevelConfig(rate_hz=self.low_level_rate_hz)
-            ),
-            sensors=SensorConfig(
-                noise_std=self.noise_std, delay_s=self.sensor_delay_s, dropout=self.dropout
-            ),
-        )
-
-    def load_vehicle(self) -> VehicleParams:
-        """The true vehicle."""
-        if self.mass is None:
-            return load_vehicle(self.vehicle)
-        return load_vehicle(self.vehicle, mass=self.mass)
-
-
-@dataclass(frozen=True)
-class Built:
-    """A controller (and estimator) ready to fly, with the bounds metrics check."""
-
-    controller: Any
-    estimator: Any = None
-    command_bounds: tuple[list[float], list[float]] | None = None
-    estimate_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
-
-
-def check_labels(labels: Sequence[str], allowed: Sequence[str] = KNOWN_LABELS) -> tuple[str, ...]:
-    """Validate a list of run labels; unknown ones raise a :class:`ConfigError` naming them."""
-    bad = [lab for lab in labels if lab not in allowed]
-    require(not bad, "controllers", f"unknown run label(s) {bad}; known: {', '.join(allowed)}")
-    require(len(labels) > 0, "controllers", "needs at least one run label")
-    require(len(set(labels)) == len(labels), "controllers", "labels must be unique")
-    return tuple(labels)
-
-
-def _optional(module: str, label: str) -> Any:
-    try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise ConfigError(
-            f"controller {label!r} is not available in this build of aerolearn ({module}: {exc})"
-        ) from None
-
-
-def build_controller(
-    label: str, vehicle: VehicleParams, options: dict[str, Any] | None = None
-) -> Built:
-    """Build the controller (and estimator) of run label ``label`` for ``vehicle``.
-
-    ``options`` are label-specific overrides (e.g. the NMPC's u_ref or the NMHE's parameter set).
-    """
-    options = dict(options or {})
-    unknown = set(options) - set(_FLC_OPTIONS) - set(_NMPC_OPTIONS)
-    require(not unknown, "options", f"unknown controller option(s) {sorted(unknown)}")
-    if label == "pid":
-        from aerolearn.control.pid import PidConfig, PidController
-
-        cfg = PidConfig(mass=vehicle.mass)
-        return Built(PidController(cfg, name="pid"), command_bounds=cfg.bounds())
-    if label in ("flc", "flc-i", "sl-flc"):
-        mod = _optional("aerolearn.control.flc_aerial", label)
-        return mod.build_for_experiment(
-            label, vehicle, {k: v for k, v in options.items() if k in _FLC_OPTIONS}
-        )
-    if label in ("nmpc", "nmpc-nmhe"):
-        return _build_nmpc(label, vehicle, options)
-    raise ConfigError(f"controllers: unknown run label {label!r}; known: {', '.join(KNOWN_LABELS)}")
+from aerolearn.sim.runner import simulate
 
 
 def fly(
@@ -144,13 +36,18 @@ def fly(
     disturbances: Sequence[Disturbance],
     seed: int,
     x0: np.ndarray | None = None,
-    options: dict[str, Any] | None = None,
+    settings: LabelSettings | None = None,
     meta: dict[str, Any] | None = None,
     progress: bool = False,
 ) -> Log:
-    """One seeded flight of run label ``label`` (fresh controller and disturbance realisation)."""
+    """One seeded flight of run label ``label`` (fresh controller and disturbance realisation).
+
+    ``settings`` are the experiment's typed overrides of the recipes
+    (:class:`aerolearn.recipes.LabelSettings`).
+    """
     vehicle = flight.load_vehicle()
-    built = build_controller(label, vehicle, options)
+    setting = FlightSetting(vehicle, mass_range(vehicle.mass, disturbances))
+    built = build(label, setting, settings)
     return simulate(
         vehicle,
         built.controller,
@@ -168,48 +65,126 @@ def fly(
     )
 
 
-def _build_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> Built:
-    """The §3.4.1.2 NMPC (and, for ``nmpc-nmhe``, the NMHE feeding it) for ``vehicle``.
+def fly_scenario(
+    label: str,
+    scenario: Scenario,
+    seed: int,
+    settings: LabelSettings | None = None,
+    meta: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> Log:
+    """One seeded flight of run label ``label`` through ``scenario`` (see :func:`fly`)."""
+    return fly(
+        label,
+        scenario.flight,
+        scenario.reference,
+        scenario.flight_time,
+        scenario.disturbances,
+        seed,
+        x0=scenario.initial_state(),
+        settings=settings,
+        meta=meta,
+        progress=progress,
+    )
 
-    Options: ``backend`` (an :class:`aerolearn.ocp.Backend` value), ``nmpc_rate_hz`` (thesis 50),
-    ``nmhe_rate_hz`` (thesis 30), ``nmhe_params`` (``"m,Fx,Fy"`` or ``"m"``), ``mass_bounds``
-    (kg), ``force_bound`` (N), ``input_reference`` (``"feedforward"`` or the thesis's
-    ``"constant"``), ``phi_ref`` (rad; default: the vehicle's hover-trim roll — the
-    thesis's -0.0414 plays the same role for its tricopter).
+
+def learning_metrics(log: Log, transient_s: float = 3.0) -> dict[str, Any]:
+    """Estimation summary and estimator solve times of ``log`` (empty without an estimator)."""
+    from aerolearn.experiments import metrics
+
+    out: dict[str, Any] = {}
+    if log.estimate.shape[1]:
+        out["estimation"] = metrics.estimation_summary(log, None, transient_s)
+    if "solve_time_ms" in log.est:
+        st = log.est["solve_time_ms"][np.isfinite(log.est["solve_time_ms"])]
+        if st.size:
+            out["nmhe_solve_time_ms"] = {
+                "median": float(np.median(st)),
+                "p99": float(np.percentile(st, 99)),
+                "max": float(np.max(st)),
+            }
+    return out
+
+
+def fly_labels(
+    experiment: str,
+    scenario: Scenario,
+    labels: Sequence[str],
+    seed: int,
+    settings: LabelSettings | Callable[[str], LabelSettings] | None = None,
+    progress: bool = False,
+    window: tuple[float, float] | None = None,
+    transient_s: float = 3.0,
+) -> tuple[dict[str, Log], dict[str, dict[str, Any]]]:
+    """Fly every label through the identical ``scenario`` and seed; logs and standard metrics.
+
+    Parameters
+    ----------
+    experiment : experiment name recorded in each log's meta
+    scenario : the flight
+    labels : run labels (:mod:`aerolearn.recipes`)
+    seed : the flight seed shared by every label
+    settings : the recipes' overrides, or a function of the label returning them
+    progress : show a progress bar per flight
+    window : (t0, t1) evaluation window of the tracking metrics, s (None: whole flight)
+    transient_s : seconds skipped by the estimation summary
+
+    Returns
+    -------
+    logs, runs : label -> log, and label -> :func:`aerolearn.experiments.metrics.summary` plus
+        the estimation summary and ``z_error_max_m`` (m)
     """
-    nmpc_mod = _optional("aerolearn.control.nmpc", label)
-    from aerolearn.models.trim import hover_trim
+    from aerolearn.experiments import metrics
 
-    backend = options.get("backend", "casadi-rti")
-    phi_ref = options.get("phi_ref")
-    if phi_ref is None:
-        phi_ref = hover_trim(vehicle).phi
-    cfg = nmpc_mod.PositionNmpcConfig(
-        backend=backend,
-        mass=vehicle.mass,
-        phi_ref=float(phi_ref),
-        input_reference=nmpc_mod.InputReference(options.get("input_reference", "feedforward")),
-    )
-    ctrl = nmpc_mod.PositionNmpc(cfg, name=label)
-    ctrl.rate_hz = float(options.get("nmpc_rate_hz", 50.0))
-    bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
-    bounds[0][2], bounds[1][2] = -np.pi, np.pi
-    if label == "nmpc":
-        return Built(ctrl, command_bounds=bounds)
-    est, est_bounds = _build_nmhe(label, vehicle, options)
-    return Built(ctrl, estimator=est, command_bounds=bounds, estimate_bounds=est_bounds)
+    logs: dict[str, Log] = {}
+    runs: dict[str, dict[str, Any]] = {}
+    for label in labels:
+        opts = settings(label) if callable(settings) else settings
+        log = fly_scenario(
+            label, scenario, seed, opts, meta={"experiment": experiment}, progress=progress
+        )
+        logs[label] = log
+        run = metrics.summary(log, window=window, reference=scenario.reference)
+        run |= learning_metrics(log, transient_s)
+        run["z_error_max_m"] = float(np.max(np.abs(log.pos[:, 2] - log.ref_pos[:, 2])))
+        runs[label] = run
+    return logs, runs
 
 
-def _build_nmhe(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> tuple[Any, dict]:
-    """The §3.4.1.2 NMHE with the experiment's options (see :func:`_build_nmpc`)."""
-    nmhe_mod = _optional("aerolearn.estimation.nmhe", label)
-    names = tuple(options.get("nmhe_params", "m,Fx,Fy").split(","))
-    cfg = nmhe_mod.NmheConfig(
-        backend=options.get("backend", "casadi-rti"),
-        rate_hz=float(options.get("nmhe_rate_hz", 30.0)),
-        estimate=names,
-        mass_bounds=tuple(options.get("mass_bounds", (1.35, 2.0))),
-        force_bound=float(options.get("force_bound", 4.0)),
-    )
-    est = nmhe_mod.Nmhe(cfg, name="nmhe")
-    return est, {n: tuple(float(b) for b in est.bounds[n]) for n in names}
+def improvement(
+    runs: Mapping[str, Mapping[str, Any]], key: str, base: str, learned: str
+) -> tuple[float, float] | None:
+    """``(base - learned, 100 (base - learned) / base)`` of metric ``key`` (units of the metric, %).
+
+    None unless both labels ran and the base value is non-zero.
+    """
+    if base not in runs or learned not in runs or not runs[base].get(key):
+        return None
+    a, b = float(runs[base][key]), float(runs[learned][key])
+    return a - b, 100.0 * (a - b) / a
+
+
+def section_errors(log: Log, sections: Sequence[tuple[float, float]]) -> dict[str, float]:
+    """Mean and max |z error| (m) inside time ``sections`` (s), e.g. the ground-effect sections."""
+    inside = np.zeros(len(log.t), dtype=bool)
+    for t0, t1 in sections:
+        inside |= (log.t >= t0) & (log.t < t1)
+    ez = np.abs(log.pos[inside, 2] - log.ref_pos[inside, 2])
+    return {
+        "z_error_mean_low_m": float(np.mean(ez)) if ez.size else math.nan,
+        "z_error_max_low_m": float(np.max(ez)) if ez.size else math.nan,
+    }
+
+
+__all__ = [
+    "KNOWN_LABELS",
+    "Built",
+    "FlightConfig",
+    "check_labels",
+    "fly",
+    "fly_labels",
+    "fly_scenario",
+    "improvement",
+    "learning_metrics",
+    "section_errors",
+]

@@ -22,10 +22,19 @@ import numpy as np
 from aerolearn.config import require
 from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
-from aerolearn.experiments.flight import FlightConfig, check_labels, fly
+from aerolearn.experiments.flight import (
+    FlightConfig,
+    check_labels,
+    fly,
+    fly_labels,
+    improvement,
+    section_errors,
+)
 from aerolearn.experiments.studies import level_grid
 from aerolearn.parallel import derive_seed
+from aerolearn.recipes import LabelSettings, LearningOptions
 from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
+from aerolearn.scenarios import Scenario
 from aerolearn.sim.disturbances import (
     FanGust,
     GroundEffect,
@@ -34,7 +43,6 @@ from aerolearn.sim.disturbances import (
     ground_effect_ratio,
     thesis_fans,
 )
-from aerolearn.sim.log import Log
 from aerolearn.sim.runner import initial_state
 
 #: Table 3.2 (cm): case -> (Euclidean NMPC, Euclidean NMPC-NMHE, z NMPC, z NMPC-NMHE)
@@ -47,123 +55,11 @@ TABLE_3_2 = {
 PAYLOAD_DROPS = (0.086, 0.114, 0.114, 0.143)
 
 
-@dataclass(frozen=True)
-class LearningOptions:
-    """NMPC/NMHE settings shared by the chapter-3 experiments.
-
-    Attributes
-    ----------
-    backend : OCP backend of NMPC and NMHE (``casadi-rti``, ``acados``, ``ipopt``)
-    nmpc_rate_hz, nmhe_rate_hz : thesis: 50 and 30 Hz
-    nmhe_params : estimated parameters, ``"m,Fx,Fy"`` or ``"m"``
-    mass_bounds : NMHE mass bounds, kg (thesis (3.7): 1.35-2.0; see the module docstring)
-    force_bound : NMHE disturbance-force bound, N (thesis: 4)
-    input_reference : NMPC input reference: ``feedforward`` (attitude and thrust that produce the
-        reference acceleration against the estimated force) or the thesis's ``constant``
-    """
-
-    backend: str = "casadi-rti"
-    nmpc_rate_hz: float = 50.0
-    nmhe_rate_hz: float = 30.0
-    nmhe_params: str = "m,Fx,Fy"
-    mass_bounds: tuple[float, float] = (1.35, 2.0)
-    force_bound: float = 4.0
-    input_reference: str = "feedforward"
-
-    def __post_init__(self) -> None:
-        require(
-            self.input_reference in ("feedforward", "constant"),
-            "learning.input_reference",
-            "'feedforward' or 'constant'",
-        )
-        require(
-            self.backend in ("casadi-rti", "acados", "ipopt"),
-            "learning.backend",
-            "casadi-rti, acados or ipopt",
-        )
-        require(self.nmhe_params in ("m,Fx,Fy", "m"), "learning.nmhe_params", "'m,Fx,Fy' or 'm'")
-        require(
-            0 < self.mass_bounds[0] < self.mass_bounds[1],
-            "learning.mass_bounds",
-            "0 < lo < hi (kg)",
-        )
-        require(self.force_bound > 0, "learning.force_bound", "must be positive (N)")
-        require(
-            self.nmpc_rate_hz > 0 and self.nmhe_rate_hz > 0,
-            "learning.nmpc_rate_hz",
-            "rates must be positive",
-        )
-
-    def options(self) -> dict[str, Any]:
-        """Options for :func:`aerolearn.experiments.flight.build_controller`."""
-        return {
-            "backend": self.backend,
-            "nmpc_rate_hz": self.nmpc_rate_hz,
-            "nmhe_rate_hz": self.nmhe_rate_hz,
-            "nmhe_params": self.nmhe_params,
-            "mass_bounds": self.mass_bounds,
-            "force_bound": self.force_bound,
-            "input_reference": self.input_reference,
-        }
-
-
-def _learning_metrics(log: Log, transient_s: float) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    if log.estimate.shape[1]:
-        est = metrics.estimation_summary(log, None, transient_s)
-        out["estimation"] = est
-    if "solve_time_ms" in log.est:
-        st = log.est["solve_time_ms"][np.isfinite(log.est["solve_time_ms"])]
-        if st.size:
-            out["nmhe_solve_time_ms"] = {
-                "median": float(np.median(st)),
-                "p99": float(np.percentile(st, 99)),
-                "max": float(np.max(st)),
-            }
-    return out
-
-
-def _fly_all(
-    name: str,
-    labels: tuple[str, ...],
-    flight: FlightConfig,
-    ref: Any,
-    duration: float,
-    disturbances: tuple,
-    seed: int,
-    learning: LearningOptions,
-    x0: np.ndarray,
-    progress: bool,
-    transient_s: float = 3.0,
-    window: tuple[float, float] | None = None,
-) -> tuple[dict[str, Log], dict[str, dict[str, Any]]]:
-    logs, runs = {}, {}
-    for label in labels:
-        log = fly(
-            label,
-            flight,
-            ref,
-            duration,
-            disturbances,
-            seed,
-            x0=x0,
-            options=learning.options(),
-            meta={"experiment": name},
-            progress=progress,
-        )
-        logs[label] = log
-        runs[label] = metrics.summary(log, window=window, reference=ref) | _learning_metrics(
-            log, transient_s
-        )
-    return logs, runs
-
-
 def _improvement(
     runs: dict[str, dict[str, Any]], key: str, a: str = "nmpc", b: str = "nmpc-nmhe"
 ) -> float | None:
-    if a in runs and b in runs and runs[a].get(key):
-        return 100.0 * (1.0 - runs[b][key] / runs[a][key])
-    return None
+    imp = improvement(runs, key, a, b)
+    return None if imp is None else imp[1]
 
 
 def _pct(x: float | None) -> str:
@@ -291,11 +187,13 @@ class PayloadDropExperiment(Experiment):
     name = "nmhe/payload-drop"
     description = "NMPC vs NMPC-NMHE, circle with four payload drops (thesis §3.4.1.3 case 1, Fig. 3.8, Table 3.2)."
     config_cls = PayloadDropConfig
+    scenario_file = "payload-drop-circle"
 
     def quick_config(self, cfg: PayloadDropConfig) -> PayloadDropConfig:
         return replace(cfg, drops=cfg.drops[:1], first_drop_laps=0.5, laps_after=0.5)
 
-    def run(self, cfg: PayloadDropConfig, ctx: RunContext) -> ExperimentResult:
+    def scenario(self, cfg: PayloadDropConfig) -> Scenario:
+        """The circle with its drop schedule (shipped as ``scenarios/payload-drop-circle.toml``)."""
         duration, times = cfg.schedule()
         # the circle passes through the thesis's start x(0) = [0, 0, z]: centred at (-r, 0)
         ref = Circle(
@@ -305,18 +203,23 @@ class PayloadDropExperiment(Experiment):
             duration=duration,
             center=(-cfg.radius, 0.0),
         )
-        x0 = initial_state((0.0, 0.0, cfg.z))
-        dist = (PayloadDrop(times=times, drops=cfg.drops),)
-        logs, runs = _fly_all(
+        return Scenario(
+            name="circle with four payload drops (thesis §3.4.1.3 case 1)",
+            flight=cfg.flight,
+            reference=ref,
+            disturbances=(PayloadDrop(times=times, drops=cfg.drops),),
+            duration=duration,
+            x0=(0.0, 0.0, cfg.z),
+        )
+
+    def run(self, cfg: PayloadDropConfig, ctx: RunContext) -> ExperimentResult:
+        _, times = cfg.schedule()
+        logs, runs = fly_labels(
             self.name,
+            self.scenario(cfg),
             cfg.controllers,
-            cfg.flight,
-            ref,
-            duration,
-            dist,
             derive_seed(ctx.seed, "flight"),
-            cfg.learning,
-            x0,
+            LabelSettings(learning=cfg.learning),
             ctx.progress,
         )
         extra: dict[str, Any] = {"drop_times_s": list(times), "mass_after_drops_kg": []}
@@ -402,11 +305,13 @@ class GroundEffectExperiment(Experiment):
     name = "nmhe/ground-effect"
     description = "NMPC vs NMPC-NMHE on a circle dipping to 0.15 m in ground effect (thesis case 2, Fig. 3.9)."
     config_cls = GroundEffectConfig
+    scenario_file = "ground-effect-ch3"
 
     def quick_config(self, cfg: GroundEffectConfig) -> GroundEffectConfig:
         return replace(cfg, n_low=1, speed=1.0, transition=1.0)
 
-    def run(self, cfg: GroundEffectConfig, ctx: RunContext) -> ExperimentResult:
+    def scenario(self, cfg: GroundEffectConfig) -> Scenario:
+        """The two-height circle over the ground (``scenarios/ground-effect-ch3.toml``)."""
         ref = TwoHeightCircle(
             radius=cfg.radius,
             speed=cfg.speed,
@@ -415,32 +320,30 @@ class GroundEffectExperiment(Experiment):
             n_low=cfg.n_low,
             transition=cfg.transition,
         )
-        x0 = initial_state(ref.evaluate(0.0).pos[0])
-        logs, runs = _fly_all(
+        return Scenario(
+            name="two-height circle in ground effect (thesis §3.4.1.3 case 2)",
+            flight=cfg.flight,
+            reference=ref,
+            disturbances=(GroundEffect(),),
+        )
+
+    def run(self, cfg: GroundEffectConfig, ctx: RunContext) -> ExperimentResult:
+        scenario = self.scenario(cfg)
+        logs, runs = fly_labels(
             self.name,
+            scenario,
             cfg.controllers,
-            cfg.flight,
-            ref,
-            ref.duration,
-            (GroundEffect(),),
             derive_seed(ctx.seed, "flight"),
-            cfg.learning,
-            x0,
+            LabelSettings(learning=cfg.learning),
             ctx.progress,
         )
-        sections = ref.low_sections()
+        sections = scenario.reference.low_sections()
         for label, log in logs.items():
-            masks = np.zeros(len(log), bool)
-            for t0, t1 in sections:
-                masks |= (log.t >= t0) & (log.t < t1)
-            z_err = np.abs(log.state[:, 2] - log.ref_pos[:, 2])
-            runs[label]["z_error_low_sections_m"] = (
-                float(np.mean(z_err[masks])) if masks.any() else None
-            )
+            runs[label] |= section_errors(log, sections)
         vehicle = cfg.flight.load_vehicle()
         ratio = float(GroundEffect().ratio(0.15, vehicle))
         ratio_cb = float(ground_effect_ratio(0.15, vehicle.rotor_radius))
-        low = _improvement(runs, "z_error_low_sections_m")
+        low = _improvement(runs, "z_error_mean_low_m")
         rows = [
             *_table_rows("2", runs),
             ThesisRow(
@@ -496,20 +399,23 @@ class _WindBase(Experiment):
         """The reference trajectory of this case (overridden per case)."""
         raise NotImplementedError
 
+    def scenario(self, cfg: WindConfig) -> Scenario:
+        """The case's reference in the wind of the two ch.-3 fans."""
+        return Scenario(
+            name=f"{self.description.split(' (')[0]} (thesis case {self.case})",
+            flight=cfg.flight,
+            reference=self.reference(cfg),
+            disturbances=(FanGust(fans=thesis_fans(2.5, chapter=3), level=cfg.level),),
+            duration=cfg.duration,
+        )
+
     def run(self, cfg: WindConfig, ctx: RunContext) -> ExperimentResult:
-        ref = self.reference(cfg)
-        x0 = initial_state(ref.evaluate(0.0).pos[0])
-        dist = (FanGust(fans=thesis_fans(2.5, chapter=3), level=cfg.level),)
-        logs, runs = _fly_all(
+        logs, runs = fly_labels(
             self.name,
+            self.scenario(cfg),
             cfg.controllers,
-            cfg.flight,
-            ref,
-            cfg.duration,
-            dist,
             derive_seed(ctx.seed, "flight"),
-            cfg.learning,
-            x0,
+            LabelSettings(learning=cfg.learning),
             ctx.progress,
         )
         return ExperimentResult(
@@ -528,6 +434,7 @@ class WindCircleExperiment(_WindBase):
     name = "nmhe/wind-circle"
     description = "NMPC vs NMPC-NMHE on a slanted circle with two fans at level 2 (thesis case 3a, Fig. 3.10)."
     case = "3a"
+    scenario_file = "fans-slanted-circle-ch3"
 
     def reference(self, cfg: WindConfig) -> Any:
         return SlantedCircle(
@@ -542,6 +449,7 @@ class WindHoverExperiment(_WindBase):
     name = "nmhe/wind-hover"
     description = "NMPC vs NMPC-NMHE hovering with sinusoidal z, two fans at level 2 (thesis case 3b, Fig. 3.11)."
     case = "3b"
+    scenario_file = "fans-hover-ch3"
 
     def reference(self, cfg: WindConfig) -> Any:
         return SinusoidalHover(
@@ -590,7 +498,14 @@ def _level_job(job: tuple[str, str, int, LevelStudyConfig, int]) -> float:
         window = None
     x0 = initial_state(ref.evaluate(0.0).pos[0])
     log = fly(
-        label, cfg.flight, ref, cfg.duration, dist, seed, x0=x0, options=cfg.learning.options()
+        label,
+        cfg.flight,
+        ref,
+        cfg.duration,
+        dist,
+        seed,
+        x0=x0,
+        settings=LabelSettings(learning=cfg.learning),
     )
     if log.meta["exit_status"] != "ok":
         return float("nan")

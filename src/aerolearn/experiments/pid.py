@@ -7,12 +7,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from aerolearn.config import require
-from aerolearn.experiments import metrics
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register
-from aerolearn.experiments.flight import FlightConfig, check_labels, fly
+from aerolearn.experiments.flight import FlightConfig, check_labels, fly_labels
 from aerolearn.parallel import derive_seed
 from aerolearn.references import Circle
-from aerolearn.sim.runner import initial_state
+from aerolearn.scenarios import Scenario
 
 
 @dataclass(frozen=True)
@@ -50,31 +49,29 @@ class PidCircle(Experiment):
     name = "pid/circle"
     description = "Cascaded PID on the 3D-printed tricopter tracking a 1.5 m circle at 1 m/s (no disturbance)."
     config_cls = PidCircleConfig
+    scenario_file = "circle"
 
     def quick_config(self, cfg: PidCircleConfig) -> PidCircleConfig:
         return replace(cfg, laps=min(cfg.laps, 0.5))
 
-    def run(self, cfg: PidCircleConfig, ctx: RunContext) -> ExperimentResult:
+    def scenario(self, cfg: PidCircleConfig) -> Scenario:
+        """The undisturbed circle (``scenarios/circle.toml``)."""
         ref = Circle(
             radius=cfg.radius, speed=cfg.speed, z=cfg.z, laps=cfg.laps, center=(-cfg.radius, 0.0)
         )
-        x0 = initial_state(ref.evaluate(0.0).pos[0])
-        seed = derive_seed(ctx.seed, "flight")
-        logs, runs = {}, {}
-        for label in cfg.controllers:
-            log = fly(
-                label,
-                cfg.flight,
-                ref,
-                ref.duration,
-                (),
-                seed,
-                x0=x0,
-                meta={"experiment": self.name},
-                progress=ctx.progress,
-            )
-            logs[label] = log
-            runs[label] = metrics.summary(log, reference=ref)
+        return Scenario(name="circle without disturbances", flight=cfg.flight, reference=ref)
+
+    def run(self, cfg: PidCircleConfig, ctx: RunContext) -> ExperimentResult:
+        scenario = self.scenario(cfg)
+        ref = scenario.reference
+        logs, runs = fly_labels(
+            self.name,
+            scenario,
+            cfg.controllers,
+            derive_seed(ctx.seed, "flight"),
+            None,
+            ctx.progress,
+        )
         return ExperimentResult(
             runs=runs,
             logs=logs,

@@ -10,7 +10,7 @@ is allowed, so SL-FLC and NMPC-NMHE can be compared on the same seeded scenario)
 * ``slflc/wind-levels`` — three fan speed levels x repeats (Fig. 4.9).
 
 ``d_hat(0)`` of the aerial loops defaults to the simulated vehicle's hover trim
-(:func:`hover_trim`), the counterpart of the thesis's values that made the real FLC hover
+(:func:`flc_trim_disturbance`), the counterpart of the thesis's values that made the real FLC hover
 offset-free.
 """
 
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -40,11 +39,20 @@ from aerolearn.experiments.base import (
     ThesisRow,
     register,
 )
-from aerolearn.experiments.flight import FlightConfig, check_labels, fly
+from aerolearn.experiments.flight import (
+    FlightConfig,
+    check_labels,
+    fly,
+    fly_labels,
+    improvement,
+    section_errors,
+)
 from aerolearn.experiments.studies import level_grid
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
+from aerolearn.recipes import FlcOptions, LabelSettings
 from aerolearn.references import FigureEight, Hover, SinusoidalHover, TwoHeightCircle
+from aerolearn.scenarios import Scenario
 from aerolearn.sim.disturbances import (
     FanGust,
     GroundEffect,
@@ -73,12 +81,6 @@ class InitialDisturbance(enum.Enum):
     ZERO = "zero"
 
 
-def _aerial_labels() -> tuple[str, ...]:
-    from aerolearn.experiments.flight import KNOWN_LABELS
-
-    return KNOWN_LABELS
-
-
 @dataclass(frozen=True)
 class AerialBaseConfig:
     """Settings every SL-FLC aerial experiment shares.
@@ -88,7 +90,7 @@ class AerialBaseConfig:
     flight : vehicle, sensors, plant (:class:`~aerolearn.experiments.flight.FlightConfig`)
     controllers : run labels flown on the identical scenario and seed
     initial_disturbance : choice of ``d_hat(0)`` (see :class:`InitialDisturbance`)
-    trim_seconds : length of the calibration hover for ``TRIM``, s (see :func:`hover_trim`)
+    trim_seconds : length of the calibration hover for ``TRIM``, s (see :func:`flc_trim_disturbance`)
     """
 
     flight: FlightConfig = field(default_factory=FlightConfig)
@@ -97,14 +99,14 @@ class AerialBaseConfig:
     trim_seconds: float = 15.0
 
     def __post_init__(self) -> None:
-        check_labels(self.controllers, _aerial_labels())
+        check_labels(self.controllers)
         require(
             self.trim_seconds >= 4.0, "trim_seconds", f"must be >= 4 s, got {self.trim_seconds}"
         )
 
 
 @functools.lru_cache(maxsize=16)
-def hover_trim(flight: FlightConfig, seconds: float = 15.0) -> tuple[float, float, float]:
+def flc_trim_disturbance(flight: FlightConfig, seconds: float = 15.0) -> tuple[float, float, float]:
     """The disturbance (m/s^2) an FLC must cancel to hover offset-free on ``flight``'s vehicle.
 
     A noise-free SL-FLC hover at (0, 0, 1.5) m without disturbances, dead-zone or gain learning and
@@ -127,7 +129,7 @@ def hover_trim(flight: FlightConfig, seconds: float = 15.0) -> tuple[float, floa
         (),
         seed=0,
         x0=initial_state((0.0, 0.0, 1.5)),
-        options={"config": cfg},
+        settings=LabelSettings(flc=FlcOptions(config=cfg)),
     )
     tail = log.t >= 0.75 * seconds
     return tuple(float(np.mean(log.ctrl[k][tail])) for k in ("d_hat_u", "d_hat_v", "d_hat_w"))
@@ -135,16 +137,16 @@ def hover_trim(flight: FlightConfig, seconds: float = 15.0) -> tuple[float, floa
 
 def _d_hat0(cfg: AerialBaseConfig) -> tuple[float, float, float]:
     if cfg.initial_disturbance is InitialDisturbance.TRIM:
-        return hover_trim(cfg.flight, cfg.trim_seconds)
+        return flc_trim_disturbance(cfg.flight, cfg.trim_seconds)
     if cfg.initial_disturbance is InitialDisturbance.THESIS:
         return (0.15, -0.02, -0.3)
     return (0.0, 0.0, 0.0)
 
 
-def _options(label: str, case: ThesisCase, d0: tuple[float, float, float]) -> dict[str, Any]:
+def _options(label: str, case: ThesisCase, d0: tuple[float, float, float]) -> LabelSettings:
     if label in ("flc", "sl-flc"):
-        return {"case": case.value, "d_hat0": d0}
-    return {}
+        return LabelSettings(flc=FlcOptions(case=case, d_hat0=d0))
+    return LabelSettings()
 
 
 @dataclass(frozen=True)
@@ -159,7 +161,7 @@ class _Job:
     disturbances: tuple[Any, ...]
     seed: int
     x0: tuple[float, ...]
-    options: tuple[tuple[str, Any], ...]
+    settings: LabelSettings
     steady_from: float
 
 
@@ -172,7 +174,7 @@ def _fly_job(job: _Job) -> dict[str, Any]:
         job.disturbances,
         job.seed,
         x0=np.asarray(job.x0),
-        options=dict(job.options),
+        settings=job.settings,
         meta={"experiment": job.experiment},
     )
     return {
@@ -187,10 +189,7 @@ def _fly_job(job: _Job) -> dict[str, Any]:
 
 def _improvement(runs: dict[str, dict[str, Any]], key: str) -> tuple[float, float] | None:
     """``(FLC - SL-FLC, 100 (FLC - SL-FLC)/FLC)`` of metric ``key`` if both ran."""
-    if "flc" not in runs or "sl-flc" not in runs:
-        return None
-    a, b = float(runs["flc"][key]), float(runs["sl-flc"][key])
-    return a - b, (100.0 * (a - b) / a if a else math.nan)
+    return improvement(runs, key, "flc", "sl-flc")
 
 
 def _comparison_rows(
@@ -262,36 +261,18 @@ def _zerror_figure(
 
 
 def _fly_all(
-    name: str,
-    cfg: AerialBaseConfig,
-    ctx: RunContext,
-    case: ThesisCase,
-    reference: Any,
-    duration: float,
-    disturbances: tuple[Any, ...],
-    x0: Sequence[float],
+    name: str, cfg: AerialBaseConfig, ctx: RunContext, case: ThesisCase, scenario: Scenario
 ) -> tuple[dict[str, Log], dict[str, dict[str, Any]], tuple[float, float, float]]:
     """Fly every label on the identical scenario and seed; logs, standard summaries, d_hat(0)."""
     d0 = _d_hat0(cfg)
-    seed = derive_seed(ctx.seed, "flight")
-    logs: dict[str, Log] = {}
-    runs: dict[str, dict[str, Any]] = {}
-    for label in cfg.controllers:
-        log = fly(
-            label,
-            cfg.flight,
-            reference,
-            duration,
-            disturbances,
-            seed,
-            x0=initial_state(x0),
-            options=_options(label, case, d0),
-            meta={"experiment": name},
-            progress=ctx.progress,
-        )
-        logs[label] = log
-        runs[label] = metrics.summary(log, reference=reference)
-        runs[label]["z_error_max_m"] = float(np.max(np.abs(log.pos[:, 2] - log.ref_pos[:, 2])))
+    logs, runs = fly_labels(
+        name,
+        scenario,
+        cfg.controllers,
+        derive_seed(ctx.seed, "flight"),
+        lambda label: _options(label, case, d0),
+        ctx.progress,
+    )
     return logs, runs, d0
 
 
@@ -343,22 +324,31 @@ class MassVariationExperiment(Experiment):
         "case I, Fig. 4.5)"
     )
     config_cls = MassVariationConfig
+    scenario_file = "mass-variation-figure8"
 
     def quick_config(self, cfg: MassVariationConfig) -> MassVariationConfig:
         """Three 8-s laps with two drops."""
         return replace(cfg, period=8.0, laps=3, drops=cfg.drops[:2])
 
-    def run(self, cfg: MassVariationConfig, ctx: RunContext) -> ExperimentResult:
-        """Fly each label, then compare with §4.5.3 case I."""
+    def scenario(self, cfg: MassVariationConfig) -> Scenario:
+        """The figure-8 with a drop after every lap (``scenarios/mass-variation-figure8.toml``)."""
         ref = FigureEight(
             length=cfg.length, width=cfg.width, z=cfg.z, period=cfg.period, laps=float(cfg.laps)
         )
         times = tuple(cfg.period * (i + 1) for i in range(len(cfg.drops)))
-        dist = (PayloadDrop(times=times, drops=cfg.drops),)
-        x0 = (0.0, 0.0, cfg.z)
-        logs, runs, d0 = _fly_all(
-            self.name, cfg, ctx, ThesisCase.MASS_VARIATION, ref, ref.duration, dist, x0
+        return Scenario(
+            name="figure-8 with payload drops (thesis §4.5.3 case I)",
+            flight=cfg.flight,
+            reference=ref,
+            disturbances=(PayloadDrop(times=times, drops=cfg.drops),),
+            x0=(0.0, 0.0, cfg.z),
         )
+
+    def run(self, cfg: MassVariationConfig, ctx: RunContext) -> ExperimentResult:
+        """Fly each label, then compare with §4.5.3 case I."""
+        scenario = self.scenario(cfg)
+        times = scenario.disturbances[0].times
+        logs, runs, d0 = _fly_all(self.name, cfg, ctx, ThesisCase.MASS_VARIATION, scenario)
         thesis = _comparison_rows(
             runs, {"euclidean_error_mean_m": (0.1573, 0.0923), "z_error_mean_m": (0.1103, 0.0220)}
         )
@@ -420,13 +410,14 @@ class GroundEffectExperiment(Experiment):
         "§4.5.3 case II, Fig. 4.7)"
     )
     config_cls = GroundEffectConfig
+    scenario_file = "ground-effect-ch4"
 
     def quick_config(self, cfg: GroundEffectConfig) -> GroundEffectConfig:
         """One low section at 1 m/s."""
         return replace(cfg, speed=1.0, n_low=1, transition=1.5)
 
-    def run(self, cfg: GroundEffectConfig, ctx: RunContext) -> ExperimentResult:
-        """Fly each label, then compare with §4.5.3 case II (also inside the low sections)."""
+    def scenario(self, cfg: GroundEffectConfig) -> Scenario:
+        """The two-height circle 0.8 m <-> 0.125 m (``scenarios/ground-effect-ch4.toml``)."""
         ref = TwoHeightCircle(
             radius=cfg.radius,
             speed=cfg.speed,
@@ -436,18 +427,21 @@ class GroundEffectExperiment(Experiment):
             n_low=cfg.n_low,
             transition=cfg.transition,
         )
-        x0 = (0.0, 0.0, cfg.z_high)
-        logs, runs, d0 = _fly_all(
-            self.name, cfg, ctx, ThesisCase.GROUND_EFFECT, ref, ref.duration, (GroundEffect(),), x0
+        return Scenario(
+            name="two-height circle in ground effect (thesis §4.5.3 case II)",
+            flight=cfg.flight,
+            reference=ref,
+            disturbances=(GroundEffect(),),
+            x0=(0.0, 0.0, cfg.z_high),
         )
-        low = ref.low_sections()
+
+    def run(self, cfg: GroundEffectConfig, ctx: RunContext) -> ExperimentResult:
+        """Fly each label, then compare with §4.5.3 case II (also inside the low sections)."""
+        scenario = self.scenario(cfg)
+        logs, runs, d0 = _fly_all(self.name, cfg, ctx, ThesisCase.GROUND_EFFECT, scenario)
+        low = scenario.reference.low_sections()
         for lab, log in logs.items():
-            inside = np.zeros(len(log.t), dtype=bool)
-            for t0, t1 in low:
-                inside |= (log.t >= t0) & (log.t < t1)
-            ez = np.abs(log.pos[inside, 2] - log.ref_pos[inside, 2])
-            runs[lab]["z_error_max_low_m"] = float(np.max(ez)) if ez.size else math.nan
-            runs[lab]["z_error_mean_low_m"] = float(np.mean(ez)) if ez.size else math.nan
+            runs[lab] |= section_errors(log, low)
         thesis = _comparison_rows(
             runs, {"euclidean_error_mean_m": (0.0803, 0.0783), "z_error_mean_m": (0.0369, 0.0213)}
         )
@@ -534,24 +528,25 @@ class WindHoverExperiment(Experiment):
         "(thesis §4.5.3 case III, Fig. 4.8)"
     )
     config_cls = WindHoverConfig
+    scenario_file = "fans-hover-ch4"
 
     def quick_config(self, cfg: WindHoverConfig) -> WindHoverConfig:
         """10 s instead of 30 s."""
         return replace(cfg, duration=10.0)
 
+    def scenario(self, cfg: WindHoverConfig) -> Scenario:
+        """Hover with sinusoidal z in the ch.-4 fans' wind (``scenarios/wind-hover-ch4.toml``)."""
+        return Scenario(
+            name="hover with sinusoidal z in the wind of two fans (thesis §4.5.3 case III)",
+            flight=cfg.flight,
+            reference=_wind_reference(cfg),
+            disturbances=(_fan_gust(cfg),),
+            x0=tuple(cfg.point),
+        )
+
     def run(self, cfg: WindHoverConfig, ctx: RunContext) -> ExperimentResult:
         """Fly each label, then compare with §4.5.3 case III."""
-        ref = _wind_reference(cfg)
-        logs, runs, d0 = _fly_all(
-            self.name,
-            cfg,
-            ctx,
-            ThesisCase.WIND_GUST,
-            ref,
-            ref.duration,
-            (_fan_gust(cfg),),
-            cfg.point,
-        )
+        logs, runs, d0 = _fly_all(self.name, cfg, ctx, ThesisCase.WIND_GUST, self.scenario(cfg))
         thesis = _comparison_rows(runs, {"euclidean_error_mean_m": (0.1713, 0.0725)})
         for lab, log in logs.items():
             runs[lab]["mean_offset_xy_m"] = [
@@ -605,7 +600,7 @@ def _level_study(
             dist_of(seed),
             seed,
             tuple(initial_state(x0)),
-            tuple(_options(label, case, d0).items()),
+            _options(label, case, d0),
             steady_from,
         )
 

@@ -18,6 +18,7 @@ import math
 import warnings
 from dataclasses import dataclass, replace
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,10 +50,11 @@ class VehicleParams:
     name : identifier of the set
     kind : airframe type
     mass : kg
-    l1, l2, l3 : moment arms, m. Quadrotor: l1 = x-arm (pitch), l2 = y-arm (roll), l3 unused.
-        Tricopter: rotor 1 at (+l3, -l2), rotor 2 at (+l3, +l2), rotor 3 at (-l1, 0).
+    l1, l2, l3 : moment arms, m. Quadrotor: l1 = x-arm (pitch), l2 = y-arm (roll), l3 unused
+        (default 0). Tricopter: rotor 1 at (+l3, -l2), rotor 2 at (+l3, +l2), rotor 3 at (-l1, 0).
     Ixx, Iyy, Izz, Ixz : entries of the inertia tensor [[Ixx,0,Ixz],[0,Iyy,0],[Ixz,0,Izz]], kg m^2
-    Jp : propeller inertia, kg m^2 (documented; not used by the rigid-body model)
+        (Ixz defaults to 0, a symmetric airframe)
+    Jp : propeller inertia, kg m^2 (documented; not used by the rigid-body model; default 0)
     KF : rotor force coefficient, N s^2 (F_i = KF * Omega_i^2)
     Ktau : rotor drag-moment coefficient, N m s^2 (tau_i = Ktau * Omega_i^2)
     rotor_radius : m (ground-effect model)
@@ -71,16 +73,16 @@ class VehicleParams:
     mass: float
     l1: float
     l2: float
-    l3: float
     Ixx: float
     Iyy: float
     Izz: float
-    Ixz: float
-    Jp: float
     KF: float
     Ktau: float
     rotor_radius: float
     omega_max: float
+    l3: float = 0.0
+    Ixz: float = 0.0
+    Jp: float = 0.0
     mu_max: float = math.radians(30.0)
     rotor_time_constant: float = 0.0
     max_torque: tuple[float, float, float] = (1.0, 1.0, 0.3)
@@ -197,8 +199,13 @@ def load_vehicle(name: str, **overrides: Any) -> VehicleParams:
     return from_mapping(VehicleParams, data, where=name)
 
 
-def vehicle_from_toml(path: str) -> VehicleParams:
-    """Load a user's vehicle parameter set from a TOML file."""
-    data = load_toml(path)
-    data.setdefault("name", str(path))
+def vehicle_from_toml(path: str | Path, **overrides: Any) -> VehicleParams:
+    """Load a user's vehicle parameter set from a TOML file (same fields as the shipped ones).
+
+    Fields a vehicle kind does not use (``l3``, ``Ixz``, ``Jp`` of a quadrotor) may be left out;
+    ``overrides`` (e.g. ``mass``) replace fields before validation. The name defaults to the
+    file's stem.
+    """
+    data = {**load_toml(path), **overrides}
+    data.setdefault("name", Path(path).stem)
     return from_mapping(VehicleParams, data, where=str(path))

@@ -1,0 +1,534 @@
+"""Run labels as typed recipes: one registry of controllers (and their estimators).
+
+A *run label* (``pid``, ``flc``, ``flc-i``, ``sl-flc``, ``nmpc``, ``nmpc-nmhe``, or a user's
+``package.module:Class``) names one :class:`Recipe`. A recipe turns the flown vehicle and the
+scenario's known facts (:class:`FlightSetting`) plus the experiment's typed overrides
+(:class:`LabelSettings`) into a :class:`Built`: the controller, its estimator, and the bounds the
+metrics check. The same label is the same recipe wherever it flies.
+
+Rules that depend on the vehicle or the scenario live here and only here:
+
+* NMPC thrust bounds scale with the flown vehicle's take-off mass:
+  ``bound_mass = m * 1.9 / 1.442`` (the thesis's maximum take-off mass over its tricopter's mass,
+  see :data:`BOUND_MASS_RATIO`), so the shipped tricopter keeps (3.6)'s 1.9 kg.
+* The NMPC steps at ``rate_hz`` while its OCP keeps its own interval ``Ts``; see
+  :class:`NmpcRecipeOptions`.
+
+Controllers know no experiment: the recipes import controllers, never the other way round.
+"""
+
+from __future__ import annotations
+
+import enum
+import importlib
+import inspect
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from importlib import metadata
+from typing import Any, Protocol
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
+from aerolearn.control.nmpc import InputReference
+from aerolearn.errors import ConfigError
+from aerolearn.models.params import VehicleParams
+from aerolearn.ocp.problem import Backend
+
+#: maximum take-off mass over take-off mass of the thesis's tricopter (1.9 kg / 1.442 kg, (3.6))
+BOUND_MASS_RATIO = 1.9 / 1.442
+
+#: entry-point group through which installed packages add run labels
+ENTRY_POINT_GROUP = "aerolearn.controllers"
+
+
+@dataclass(frozen=True)
+class Built:
+    """A controller (and estimator) ready to fly, with the bounds metrics check.
+
+    Attributes
+    ----------
+    controller : implements :class:`aerolearn.sim.interfaces.Controller`
+    estimator : implements :class:`aerolearn.sim.interfaces.Estimator`, or None
+    command_bounds : (lower, upper) command bounds, command units, or None
+    estimate_bounds : parameter name -> (lower, upper) bound of the estimator, parameter units
+    notes : plain-words remarks about choices the recipe made for this vehicle and scenario
+    """
+
+    controller: Any
+    estimator: Any = None
+    command_bounds: tuple[list[float], list[float]] | None = None
+    estimate_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class FlightSetting:
+    """What a recipe may know of the flight it is built for.
+
+    Attributes
+    ----------
+    vehicle : the flown vehicle (its ``mass`` is the take-off mass, kg)
+    mass_range : (lowest, highest) true mass over the scenario, kg (e.g. after every payload
+        drop); None: the take-off mass throughout
+    """
+
+    vehicle: VehicleParams
+    mass_range: tuple[float, float] | None = None
+
+    @property
+    def masses(self) -> tuple[float, float]:
+        """(lowest, highest) true mass over the flight, kg."""
+        m = self.vehicle.mass
+        return self.mass_range if self.mass_range is not None else (m, m)
+
+
+# ----------------------------------------------------------------------------- typed overrides
+class NmheParams(enum.Enum):
+    """Parameter set the §3.4.1 NMHE estimates."""
+
+    #: mass and the two horizontal disturbance forces (thesis)
+    MASS_FORCES = "m,Fx,Fy"
+    #: mass only
+    MASS = "m"
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names, e.g. ``("m", "Fx", "Fy")``."""
+        return tuple(self.value.split(","))
+
+
+@dataclass(frozen=True)
+class LearningOptions:
+    """Settings of the ``nmpc`` and ``nmpc-nmhe`` recipes that an experiment may override.
+
+    Attributes
+    ----------
+    backend : OCP backend of NMPC and NMHE (``casadi-rti``, ``acados``, ``ipopt``)
+    nmpc_rate_hz, nmhe_rate_hz : thesis: 50 and 30 Hz
+    nmhe_params : estimated parameters, ``"m,Fx,Fy"`` or ``"m"``
+    mass_bounds : NMHE mass bounds, kg (thesis (3.7): 1.35-2.0)
+    force_bound : NMHE disturbance-force bound, N (thesis: 4)
+    input_reference : NMPC input reference: ``feedforward`` (attitude and thrust that produce the
+        reference acceleration against the estimated force) or the thesis's ``constant``
+    """
+
+    backend: Backend = Backend.CASADI_RTI
+    nmpc_rate_hz: float = 50.0
+    nmhe_rate_hz: float = 30.0
+    nmhe_params: NmheParams = NmheParams.MASS_FORCES
+    mass_bounds: tuple[float, float] = (1.35, 2.0)
+    force_bound: float = 4.0
+    input_reference: InputReference = InputReference.FEEDFORWARD
+
+    def __post_init__(self) -> None:
+        require(
+            isinstance(self.input_reference, InputReference),
+            "learning.input_reference",
+            "an InputReference ('feedforward' or 'constant')",
+        )
+        require(isinstance(self.backend, Backend), "learning.backend", "an OCP Backend")
+        require(
+            isinstance(self.nmhe_params, NmheParams), "learning.nmhe_params", "'m,Fx,Fy' or 'm'"
+        )
+        require(
+            0 < self.mass_bounds[0] < self.mass_bounds[1],
+            "learning.mass_bounds",
+            "0 < lo < hi (kg)",
+        )
+        require(self.force_bound > 0, "learning.force_bound", "must be positive (N)")
+        require(
+            self.nmpc_rate_hz > 0 and self.nmhe_rate_hz > 0,
+            "learning.nmpc_rate_hz",
+            "rates must be positive",
+        )
+
+
+@dataclass(frozen=True)
+class FlcOptions:
+    """Settings of the ``flc``, ``flc-i`` and ``sl-flc`` recipes that an experiment may override.
+
+    Attributes
+    ----------
+    case : the §4.5.3 scenario whose gains and learning rates are used
+        (:class:`aerolearn.control.flc_aerial.ThesisCase` value)
+    d_hat0 : initial (SL-FLC) or fixed (FLC) disturbance estimates per axis, m/s^2 (None: the
+        thesis's)
+    mass : controller's nominal mass, kg (None: the flown vehicle's take-off mass)
+    config : a full aerial FLC configuration (its mode is replaced by the label's); overrides
+        ``case`` and ``d_hat0``
+    """
+
+    case: ThesisCase = ThesisCase.MASS_VARIATION
+    d_hat0: tuple[float, float, float] | None = None
+    mass: float | None = None
+    config: AerialFlcConfig | None = None
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.case, ThesisCase), "flc.case", "a ThesisCase")
+        require(
+            self.config is None or isinstance(self.config, AerialFlcConfig),
+            "flc.config",
+            "expected an AerialFlcConfig",
+        )
+        require(self.mass is None or self.mass > 0, "flc.mass", "must be positive (kg)")
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    """An experiment's typed overrides of every recipe family.
+
+    Attributes
+    ----------
+    learning : overrides of the NMPC/NMHE recipes
+    flc : overrides of the FLC recipes
+    """
+
+    learning: LearningOptions = field(default_factory=LearningOptions)
+    flc: FlcOptions = field(default_factory=FlcOptions)
+
+
+# ----------------------------------------------------------------------------- recipes
+class Recipe(Protocol):
+    """A run label's way of building its controller (and estimator) for one flight."""
+
+    #: what the label flies, one line
+    description: str
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        """The controller (and estimator) of ``label`` for the flight ``setting``."""
+
+
+@dataclass(frozen=True)
+class PidRecipe:
+    """The cascaded PID baseline, tuned for the flown vehicle's mass."""
+
+    description: str = "cascaded PID baseline"
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        """:class:`aerolearn.control.pid.PidController` at the vehicle's take-off mass."""
+        from aerolearn.control.pid import PidConfig, PidController
+
+        cfg = PidConfig(mass=setting.vehicle.mass)
+        return Built(PidController(cfg, name=label), command_bounds=cfg.bounds())
+
+
+class FlcKind(enum.Enum):
+    """Which feedback-linearization variant an FLC recipe builds."""
+
+    FLC = "flc"
+    FLC_I = "flc-i"
+    SL_FLC = "sl-flc"
+
+
+@dataclass(frozen=True)
+class FlcRecipe:
+    """FLC (fixed gains (4.40)), FLC-I ((4.8)-(4.9)) or SL-FLC ((4.41), (4.42)) at 100 Hz.
+
+    Attributes
+    ----------
+    kind : the variant
+    description : one line for listings
+    """
+
+    kind: FlcKind
+    description: str = "feedback linearization (thesis ch. 4)"
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        """The aerial FLC of :mod:`aerolearn.control.flc_aerial` with the experiment's options."""
+        from aerolearn.control.flc import FlcMode
+        from aerolearn.control.flc_aerial import AerialFlc, thesis_aerial_config
+
+        mode = {
+            FlcKind.FLC: FlcMode.FLC,
+            FlcKind.FLC_I: FlcMode.FLC_I,
+            FlcKind.SL_FLC: FlcMode.SL_FLC,
+        }[self.kind]
+        opt = settings.flc
+        mass = setting.vehicle.mass if opt.mass is None else opt.mass
+        if opt.config is not None:
+            cfg = replace(opt.config, mode=mode)
+        else:
+            d0 = None if opt.d_hat0 is None else tuple(float(v) for v in opt.d_hat0)
+            cfg = thesis_aerial_config(opt.case, mode=mode, mass=mass, d_hat0=d0)
+        if opt.mass is not None:
+            cfg = replace(cfg, mass=mass)
+        ctl = AerialFlc(cfg, name=label)
+        return Built(ctl, command_bounds=ctl.command_bounds())
+
+
+@dataclass(frozen=True)
+class NmpcRecipe:
+    """The §3.4.1.2 position NMPC, optionally fed by the §3.4.1.2 NMHE (``nmpc-nmhe``).
+
+    Attributes
+    ----------
+    with_nmhe : fly the NMHE beside the NMPC and feed it its estimates
+    description : one line for listings
+    """
+
+    with_nmhe: bool = False
+    description: str = "position NMPC (thesis §3.4.1.2)"
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        """NMPC (and NMHE) for the flown vehicle; see the module docstring for the rules."""
+        from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
+        from aerolearn.models.trim import hover_trim
+
+        opt = settings.learning
+        vehicle = setting.vehicle
+        cfg = PositionNmpcConfig(
+            backend=opt.backend,
+            mass=vehicle.mass,
+            phi_ref=float(hover_trim(vehicle).phi),
+            input_reference=opt.input_reference,
+        )
+        ctrl = PositionNmpc(cfg, name=label)
+        ctrl.rate_hz = float(opt.nmpc_rate_hz)
+        bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
+        bounds[0][2], bounds[1][2] = -np.pi, np.pi
+        if not self.with_nmhe:
+            return Built(ctrl, command_bounds=bounds)
+        from aerolearn.estimation.nmhe import Nmhe, NmheConfig
+
+        names = opt.nmhe_params.names
+        ncfg = NmheConfig(
+            backend=opt.backend,
+            rate_hz=float(opt.nmhe_rate_hz),
+            estimate=names,
+            mass_bounds=tuple(opt.mass_bounds),
+            force_bound=float(opt.force_bound),
+        )
+        est = Nmhe(ncfg, name="nmhe")
+        est_bounds = {n: tuple(float(b) for b in est.bounds[n]) for n in names}
+        return Built(ctrl, estimator=est, command_bounds=bounds, estimate_bounds=est_bounds)
+
+
+# ----------------------------------------------------------------------------- registry
+_RECIPES: dict[str, Recipe] = {
+    "pid": PidRecipe(),
+    "flc": FlcRecipe(FlcKind.FLC, "FLC with the thesis's fixed gains (4.40)"),
+    "flc-i": FlcRecipe(FlcKind.FLC_I, "FLC with integral action (4.8)-(4.9)"),
+    "sl-flc": FlcRecipe(FlcKind.SL_FLC, "simple-learning FLC (4.41)-(4.42)"),
+    "nmpc": NmpcRecipe(False, "position NMPC (3.1), (3.6)"),
+    "nmpc-nmhe": NmpcRecipe(True, "position NMPC fed by the NMHE (3.2), (3.7)"),
+}
+
+#: the labels shipped with aerolearn (a user label is ``package.module:Class``)
+KNOWN_LABELS = tuple(_RECIPES)
+
+
+def register_label(label: str, recipe: Recipe, replace_existing: bool = False) -> None:
+    """Add a run label to the registry.
+
+    Parameters
+    ----------
+    label : the name used in ``controllers`` and ``--controllers``
+    recipe : anything with ``description`` and ``build(label, setting, settings) -> Built``
+    replace_existing : allow replacing a registered label
+    """
+    require(isinstance(label, str) and label and "," not in label, "label", "a non-empty name")
+    if label in _RECIPES and not replace_existing:
+        raise ConfigError(f"label {label!r} is already registered")
+    if not callable(getattr(recipe, "build", None)):
+        raise ConfigError(f"label {label!r}: a recipe needs a build(label, setting, settings)")
+    _RECIPES[label] = recipe
+
+
+def registered_labels() -> tuple[str, ...]:
+    """Every registered label, including those of installed entry points."""
+    _load_entry_points()
+    return tuple(_RECIPES)
+
+
+_ENTRY_POINTS_LOADED = False
+
+
+def _load_entry_points() -> None:
+    global _ENTRY_POINTS_LOADED
+    if _ENTRY_POINTS_LOADED:
+        return
+    _ENTRY_POINTS_LOADED = True
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in _RECIPES:
+            _RECIPES[ep.name] = _LazyEntryPoint(ep)
+
+
+@dataclass(frozen=True)
+class _LazyEntryPoint:
+    ep: Any
+    description: str = "controller from an installed package"
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        obj = self.ep.load()
+        return _as_recipe(obj, self.ep.value).build(label, setting, settings)
+
+
+def _is_user_label(label: str) -> bool:
+    return ":" in label
+
+
+def recipe_for(label: str) -> Recipe:
+    """The recipe of ``label``: a registered name, an entry point or ``package.module:Class``.
+
+    Raises
+    ------
+    ConfigError
+        for an unknown label (the known ones are listed) or a ``module:Class`` that does not
+        import or is not a controller.
+    """
+    if label in _RECIPES:
+        return _RECIPES[label]
+    _load_entry_points()
+    if label in _RECIPES:
+        return _RECIPES[label]
+    if _is_user_label(label):
+        module, _, attr = label.partition(":")
+        try:
+            obj = importlib.import_module(module)
+        except ImportError as exc:
+            raise ConfigError(
+                f"controllers: cannot import {module!r} for {label!r}: {exc}"
+            ) from None
+        for part in attr.split("."):
+            if not hasattr(obj, part):
+                raise ConfigError(f"controllers: {module!r} has no {attr!r} (label {label!r})")
+            obj = getattr(obj, part)
+        return _as_recipe(obj, label)
+    raise ConfigError(
+        f"controllers: unknown run label {label!r}; known: {', '.join(registered_labels())}, "
+        "or package.module:Class"
+    )
+
+
+def check_labels(labels: Sequence[str], allowed: Sequence[str] | None = None) -> tuple[str, ...]:
+    """Validate a list of run labels; unknown ones raise a :class:`ConfigError` naming them.
+
+    ``allowed`` restricts the labels to a fixed set (an experiment with labels of its own);
+    by default every registered label and any ``package.module:Class`` is accepted.
+    """
+    require(len(labels) > 0, "controllers", "needs at least one run label")
+    require(len(set(labels)) == len(labels), "controllers", "labels must be unique")
+    if allowed is not None:
+        bad = [lab for lab in labels if lab not in allowed]
+        require(not bad, "controllers", f"unknown run label(s) {bad}; known: {', '.join(allowed)}")
+        return tuple(labels)
+    known = registered_labels()
+    bad = [lab for lab in labels if lab not in known and not _is_user_label(lab)]
+    require(
+        not bad,
+        "controllers",
+        f"unknown run label(s) {bad}; known: {', '.join(known)}, or package.module:Class",
+    )
+    return tuple(labels)
+
+
+def build(label: str, setting: FlightSetting, settings: LabelSettings | None = None) -> Built:
+    """Build the controller (and estimator) of run label ``label`` for the flight ``setting``."""
+    return recipe_for(label).build(label, setting, settings or LabelSettings())
+
+
+# ----------------------------------------------------------------------------- user controllers
+PROTOCOL_HELP = (
+    "a controller needs: a `name` (str), a `rate_hz` (float, Hz, > 0), `reset()` and "
+    "`step(t, measurement, reference, estimate) -> aerolearn.sim.interfaces.ControlOutput` "
+    "(see docs/experiments.md, 'Plug in a controller')"
+)
+
+
+def check_controller(ctrl: Any, where: str) -> None:
+    """Check that ``ctrl`` follows the controller protocol; a :class:`ConfigError` says what is missing."""
+    missing = []
+    if not isinstance(getattr(ctrl, "name", None), str):
+        missing.append("name")
+    rate = getattr(ctrl, "rate_hz", None)
+    if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0:
+        missing.append("rate_hz")
+    for meth in ("reset", "step"):
+        if not callable(getattr(ctrl, meth, None)):
+            missing.append(f"{meth}()")
+    if missing:
+        raise ConfigError(f"{where}: missing or invalid {', '.join(missing)}; {PROTOCOL_HELP}")
+
+
+class CheckedController:
+    """Wraps a user's controller and checks every answer against the protocol.
+
+    A ``step`` that returns anything but a :class:`~aerolearn.sim.interfaces.ControlOutput` with a
+    finite 4-vector command raises a :class:`ConfigError` that says what the protocol wants.
+    """
+
+    def __init__(self, inner: Any, where: str) -> None:
+        check_controller(inner, where)
+        self.inner = inner
+        self.where = where
+        self.name = inner.name
+        self.rate_hz = float(inner.rate_hz)
+
+    def reset(self) -> None:
+        """Reset the wrapped controller."""
+        self.inner.reset()
+
+    def step(self, t: float, measurement: Any, reference: Any, estimate: Any) -> Any:
+        """The wrapped controller's step, checked."""
+        from aerolearn.sim.interfaces import ControlOutput
+
+        out = self.inner.step(t, measurement, reference, estimate)
+        if not isinstance(out, ControlOutput):
+            raise ConfigError(
+                f"{self.where}: step() returned {type(out).__name__}, not a ControlOutput; "
+                f"{PROTOCOL_HELP}"
+            )
+        cmd = np.asarray(out.command, dtype=float)
+        if cmd.shape != (4,):
+            raise ConfigError(
+                f"{self.where}: step() returned a command of shape {cmd.shape}; expected (4,) "
+                "([phi, theta, psi, F_z] in rad, rad, rad, N, or four actuator commands)"
+            )
+        return out
+
+
+@dataclass(frozen=True)
+class ClassRecipe:
+    """A user's controller class as a recipe: ``cls(vehicle)`` (or ``cls()``), checked each step.
+
+    The class may define ``command_bounds`` (lower, upper) and ``estimator`` attributes on its
+    instances; they are used when present.
+
+    Attributes
+    ----------
+    cls : the class (or factory)
+    where : how the user named it, for error messages
+    description : one line for listings
+    """
+
+    cls: Callable[..., Any]
+    where: str
+    description: str = "user controller"
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        """Construct the class for the flown vehicle and wrap it in :class:`CheckedController`."""
+        try:
+            params = inspect.signature(self.cls).parameters
+        except (TypeError, ValueError):
+            params = {}
+        ctrl = self.cls(setting.vehicle) if len(params) >= 1 else self.cls()
+        bounds = getattr(ctrl, "command_bounds", None)
+        if callable(bounds):
+            bounds = bounds()
+        est = getattr(ctrl, "estimator", None)
+        return Built(CheckedController(ctrl, f"controller {self.where}"), est, bounds)
+
+
+def _as_recipe(obj: Any, where: str) -> Recipe:
+    if callable(getattr(obj, "build", None)) and not inspect.isclass(obj):
+        return obj  # already a recipe
+    if inspect.isclass(obj) or callable(obj):
+        return ClassRecipe(obj, where)
+    raise ConfigError(f"controllers: {where!r} is neither a controller class nor a recipe")
+
+
+def describe_labels() -> list[tuple[str, str]]:
+    """``(label, description)`` of every registered label."""
+    return [(k, getattr(_RECIPES[k], "description", "")) for k in registered_labels()]

@@ -1,0 +1,362 @@
+"""Scenarios as data: the vehicle, reference, disturbances, sensors, duration and start of a flight.
+
+A :class:`Scenario` is everything a flight needs except the controller. It reads from and writes to
+TOML, so a reader can open a scenario file and see the whole case study::
+
+    name = "circle with four payload drops"
+    duration = 37.699111843077517     # s; omitted: the reference's duration
+    x0 = [0.0, 0.0, 1.5]              # start position, m (at rest); omitted: the reference's start
+
+    [flight]
+    vehicle = "tricopter-3dp"         # a shipped name, or a vehicle TOML (relative to this file)
+    mass = 1.442                      # optional take-off mass override, kg
+
+    [reference]
+    kind = "circle"                   # aerolearn.references.ReferenceKind
+    radius = 1.5
+    speed = 1.0
+
+    [[disturbances]]
+    kind = "payload-drop"             # DisturbanceKind
+    times = [9.42, 18.85]
+    drops = [0.086, 0.114]
+
+Unknown keys and out-of-range values raise :class:`~aerolearn.errors.ConfigError` naming them.
+Every thesis case study ships as a file in this package (:func:`shipped_scenarios`), and
+``aerolearn run --scenario FILE.toml --controllers a,b`` flies any scenario with any labels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import dumps_toml, from_mapping, load_toml, require, to_mapping
+from aerolearn.errors import ConfigError
+from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
+from aerolearn.references.base import Reference
+from aerolearn.references.factory import REFERENCE_CLASSES, ReferenceKind, reference_from_config
+from aerolearn.sim import disturbances as dist
+from aerolearn.sim.lowlevel import LowLevelConfig
+from aerolearn.sim.plant import PlantConfig
+from aerolearn.sim.runner import RunnerConfig, initial_state
+from aerolearn.sim.sensors import SensorConfig
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Vehicle, sensors and plant settings of an aerial experiment.
+
+    Attributes
+    ----------
+    vehicle : name of a shipped parameter set (``aerolearn.models.available_vehicles()``), or the
+        path of a vehicle TOML file (``*.toml``; fields a vehicle kind does not use may be left out)
+    mass : take-off mass override, kg (None: the parameter set's mass)
+    noise_std : measurement noise per state channel (12,), state units
+    sensor_delay_s : measurement delay, s
+    dropout : measurement dropout probability
+    plant_dt : plant step, s
+    low_level_rate_hz : attitude-loop rate, Hz
+    """
+
+    vehicle: str = "tricopter-3dp"
+    mass: float | None = None
+    noise_std: tuple[float, ...] = (0.002,) * 3 + (0.01,) * 3 + (0.002,) * 3 + (0.01,) * 3
+    sensor_delay_s: float = 0.0
+    dropout: float = 0.0
+    plant_dt: float = 0.001
+    low_level_rate_hz: float = 500.0
+
+    def runner_config(self) -> RunnerConfig:
+        """The runner settings these fields describe."""
+        return RunnerConfig(
+            plant=PlantConfig(
+                dt=self.plant_dt, low_level=LowLevelConfig(rate_hz=self.low_level_rate_hz)
+            ),
+            sensors=SensorConfig(
+                noise_std=self.noise_std, delay_s=self.sensor_delay_s, dropout=self.dropout
+            ),
+        )
+
+    def load_vehicle(self) -> VehicleParams:
+        """The true vehicle (a shipped name or a vehicle TOML), with the mass override."""
+        overrides = {} if self.mass is None else {"mass": self.mass}
+        if self.vehicle.endswith(".toml"):
+            return vehicle_from_toml(self.vehicle, **overrides)
+        return load_vehicle(self.vehicle, **overrides)
+
+
+class DisturbanceKind(enum.Enum):
+    """The disturbances a scenario file can name (``kind`` of a ``[[disturbances]]`` table)."""
+
+    PAYLOAD_DROP = "payload-drop"
+    GROUND_EFFECT = "ground-effect"
+    FAN_GUST = "fan-gust"
+    OUTDOOR_WIND = "outdoor-wind"
+    COEFFICIENT_DRIFT = "coefficient-drift"
+    BATTERY_SAG = "battery-sag"
+    COMMAND_DELAY = "command-delay"
+    MOTOR_LAG = "motor-lag"
+    CONSTANT_FORCE = "constant-force"
+
+
+DISTURBANCE_CLASSES: Mapping[DisturbanceKind, type] = {
+    DisturbanceKind.PAYLOAD_DROP: dist.PayloadDrop,
+    DisturbanceKind.GROUND_EFFECT: dist.GroundEffect,
+    DisturbanceKind.FAN_GUST: dist.FanGust,
+    DisturbanceKind.OUTDOOR_WIND: dist.OutdoorWind,
+    DisturbanceKind.COEFFICIENT_DRIFT: dist.CoefficientDrift,
+    DisturbanceKind.BATTERY_SAG: dist.BatterySag,
+    DisturbanceKind.COMMAND_DELAY: dist.CommandDelay,
+    DisturbanceKind.MOTOR_LAG: dist.MotorLag,
+    DisturbanceKind.CONSTANT_FORCE: dist.ConstantForce,
+}
+
+
+def _kind_of(obj: Any, classes: Mapping[Any, type], what: str) -> Any:
+    for kind, cls in classes.items():
+        if type(obj) is cls:
+            return kind
+    raise ConfigError(f"{what}: {type(obj).__name__} cannot be written to a scenario file")
+
+
+def mass_range(mass: float, disturbances: Sequence[Any]) -> tuple[float, float]:
+    """(lowest, highest) true mass, kg, of a vehicle of take-off ``mass`` through ``disturbances``.
+
+    Every :class:`~aerolearn.sim.disturbances.PayloadDrop` lowers the mass by its drops.
+    """
+    dropped = sum(sum(d.drops) for d in disturbances if isinstance(d, dist.PayloadDrop))
+    return (float(mass) - float(dropped), float(mass))
+
+
+def disturbance_from_config(kind: DisturbanceKind | str, params: Mapping[str, Any]) -> Any:
+    """Build the disturbance ``kind`` from its parameter table (unknown keys are errors)."""
+    if not isinstance(kind, DisturbanceKind):
+        try:
+            kind = DisturbanceKind(kind)
+        except ValueError:
+            allowed = ", ".join(repr(k.value) for k in DisturbanceKind)
+            raise ConfigError(f"disturbances.kind: {kind!r} is not one of {allowed}") from None
+    return from_mapping(DISTURBANCE_CLASSES[kind], params, where=f"disturbances.{kind.value}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One flight without its controller (see the module docstring for the TOML layout).
+
+    Attributes
+    ----------
+    name : a short title
+    flight : vehicle (shipped name or vehicle TOML, mass override), sensors and plant
+        (:class:`aerolearn.experiments.flight.FlightConfig`)
+    reference : the reference trajectory (a shipped :class:`~aerolearn.references.ReferenceKind`)
+    disturbances : the disturbances, each seeded per run
+    duration : flight time, s (None: the reference's duration)
+    x0 : start position, m, at rest and level (None: the reference's start point)
+    """
+
+    name: str
+    flight: Any
+    reference: Reference
+    disturbances: tuple[Any, ...] = ()
+    duration: float | None = None
+    x0: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.flight, FlightConfig), "flight", "a FlightConfig")
+        require(
+            type(self.reference) in REFERENCE_CLASSES.values(),
+            "reference",
+            "a reference of aerolearn.references.ReferenceKind",
+        )
+        for d in self.disturbances:
+            _kind_of(d, DISTURBANCE_CLASSES, "disturbances")
+        if self.duration is not None:
+            require(
+                math.isfinite(self.duration) and self.duration > 0,
+                "duration",
+                f"must be a positive number of seconds, got {self.duration!r}",
+            )
+        if self.x0 is not None:
+            require(
+                len(self.x0) == 3 and all(math.isfinite(v) for v in self.x0),
+                "x0",
+                "three finite coordinates (m)",
+            )
+
+    @property
+    def flight_time(self) -> float:
+        """The flight's duration, s."""
+        return float(self.duration if self.duration is not None else self.reference.duration)
+
+    def initial_state(self) -> np.ndarray:
+        """The 12-state start: ``x0`` (or the reference's start), at rest and level."""
+        pos = self.x0 if self.x0 is not None else self.reference.evaluate(0.0).pos[0]
+        return initial_state(tuple(float(v) for v in pos))
+
+    def mass_range(self) -> tuple[float, float]:
+        """(lowest, highest) true mass over the flight, kg (take-off mass minus every drop)."""
+        return mass_range(self.flight.load_vehicle().mass, self.disturbances)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain TOML-ready data (the layout of the module docstring)."""
+        out: dict[str, Any] = {"name": self.name}
+        if self.duration is not None:
+            out["duration"] = float(self.duration)
+        if self.x0 is not None:
+            out["x0"] = [float(v) for v in self.x0]
+        out["flight"] = to_mapping(self.flight)
+        ref_kind = _kind_of(self.reference, REFERENCE_CLASSES, "reference")
+        out["reference"] = {"kind": ref_kind.value, **to_mapping(self.reference)}
+        out["disturbances"] = [
+            {"kind": _kind_of(d, DISTURBANCE_CLASSES, "disturbances").value, **to_mapping(d)}
+            for d in self.disturbances
+        ]
+        return out
+
+    def dumps(self) -> str:
+        """The scenario as TOML text (arrays of numbers on one line)."""
+        return _compact_arrays(dumps_toml(self.to_mapping()))
+
+    def save(self, path: str | Path) -> Path:
+        """Write the scenario to ``path`` (TOML); returns the path."""
+        p = Path(path)
+        p.write_text(self.dumps())
+        return p
+
+
+_ARRAY = re.compile(r"\[\n((?:[ \t]+[^\[\]\n{}]+,\n)+)\]")
+
+
+def _compact_arrays(text: str) -> str:
+    """Put each multi-line array of scalars on one line."""
+    return _ARRAY.sub(
+        lambda m: "[" + ", ".join(v.strip().rstrip(",") for v in m.group(1).splitlines()) + "]",
+        text,
+    )
+
+
+def scenario_from_mapping(data: Mapping[str, Any], base_dir: Path | None = None) -> Scenario:
+    """Build a :class:`Scenario` from parsed TOML; a relative vehicle path is taken from ``base_dir``."""
+    allowed = {f.name for f in dataclasses.fields(Scenario)}
+    unknown = sorted(set(data) - allowed)
+    require(not unknown, ", ".join(unknown), f"unknown scenario key(s); allowed: {sorted(allowed)}")
+    require("reference" in data, "reference", "a scenario needs a [reference] table with a kind")
+    flight_data = dict(data.get("flight", {}))
+    vehicle = flight_data.get("vehicle")
+    if isinstance(vehicle, str) and vehicle.endswith(".toml") and base_dir is not None:
+        vp = Path(vehicle)
+        flight_data["vehicle"] = str(vp if vp.is_absolute() else (base_dir / vp).resolve())
+    flight = from_mapping(FlightConfig, flight_data, where="flight")
+    ref_table = dict(data["reference"])
+    require("kind" in ref_table, "reference.kind", 'missing (e.g. kind = "circle")')
+    reference = reference_from_config(ref_table.pop("kind"), ref_table)
+    dists = data.get("disturbances", [])
+    require(isinstance(dists, list), "disturbances", "an array of tables ([[disturbances]])")
+    built = []
+    for i, table in enumerate(dists):
+        require(isinstance(table, Mapping), f"disturbances[{i}]", "a table")
+        table = dict(table)
+        require("kind" in table, f"disturbances[{i}].kind", "missing")
+        built.append(disturbance_from_config(table.pop("kind"), table))
+    x0 = data.get("x0")
+    if x0 is not None:
+        require(
+            isinstance(x0, list | tuple) and len(x0) == 3,
+            "x0",
+            "three numbers (m)",
+        )
+        x0 = tuple(float(v) for v in x0)
+    duration = data.get("duration")
+    if duration is not None:
+        require(
+            isinstance(duration, int | float) and not isinstance(duration, bool),
+            "duration",
+            "a number (s)",
+        )
+    name = data.get("name", "scenario")
+    require(isinstance(name, str), "name", "a string")
+    sc = Scenario(
+        name=name,
+        flight=flight,
+        reference=reference,
+        disturbances=tuple(built),
+        duration=None if duration is None else float(duration),
+        x0=x0,
+    )
+    check_physical(sc)
+    return sc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario TOML file (a relative vehicle path is relative to the file)."""
+    p = Path(path)
+    return scenario_from_mapping(load_toml(p), base_dir=p.parent)
+
+
+def check_physical(scenario: Scenario) -> None:
+    """Reject a scenario that no vehicle could fly, naming the field (before any flight).
+
+    Today: payload drops that would leave the vehicle with no mass.
+    """
+    low, high = scenario.mass_range()
+    require(
+        low > 0.1 * high,
+        "disturbances.payload-drop.drops",
+        f"the drops ({high - low:.3f} kg in all) leave {low:.3f} kg of a {high:.3f} kg vehicle; "
+        "at least 10 % of the take-off mass must remain",
+    )
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the scenario files shipped with aerolearn (the thesis's case studies)."""
+    root = resources.files("aerolearn.scenarios")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def scenario_path(name: str) -> Path:
+    """Path of the shipped scenario ``name`` (see :func:`shipped_scenarios`)."""
+    names = shipped_scenarios()
+    if name not in names:
+        raise ConfigError(f"unknown scenario {name!r}; shipped: {', '.join(names)}")
+    return Path(str(resources.files("aerolearn.scenarios") / f"{name}.toml"))
+
+
+def load_shipped(name: str) -> Scenario:
+    """Load the shipped scenario ``name``."""
+    return load_scenario(scenario_path(name))
+
+
+def resolve(spec: str | Path) -> Scenario:
+    """A scenario from a file path or a shipped name."""
+    p = Path(spec)
+    if p.suffix == ".toml" or p.exists():
+        return load_scenario(p)
+    return load_shipped(str(spec))
+
+
+__all__ = [
+    "DISTURBANCE_CLASSES",
+    "DisturbanceKind",
+    "FlightConfig",
+    "ReferenceKind",
+    "Scenario",
+    "check_physical",
+    "disturbance_from_config",
+    "load_scenario",
+    "load_shipped",
+    "mass_range",
+    "resolve",
+    "scenario_from_mapping",
+    "scenario_path",
+    "shipped_scenarios",
+]
