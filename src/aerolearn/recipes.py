@@ -9,10 +9,14 @@ metrics check. The same label is the same recipe wherever it flies.
 Rules that depend on the vehicle or the scenario live here and only here:
 
 * NMPC thrust bounds scale with the flown vehicle's take-off mass:
-  ``bound_mass = m * 1.9 / 1.442`` (the thesis's maximum take-off mass over its tricopter's mass,
-  see :data:`BOUND_MASS_RATIO`), so the shipped tricopter keeps (3.6)'s 1.9 kg.
-* The NMPC steps at ``rate_hz`` while its OCP keeps its own interval ``Ts``; see
-  :class:`NmpcRecipeOptions`.
+  ``bound_mass = 1.9 kg * m / 1.442 kg`` (the thesis's maximum take-off mass for its tricopter,
+  :func:`mass_scale`), so the shipped tricopter keeps (3.6)'s 1.9 kg.
+* NMHE mass bounds (``learning.mass_bounds`` unset) are the thesis's (3.7) 1.35-2.0 kg scaled by
+  the take-off mass (:data:`THESIS_NMHE_MASS`, :func:`mass_scale`) and widened to cover 95-105 % of the
+  scenario's known mass range (the mass after every payload drop). Bounds an experiment sets explicitly are
+  kept; when they do not cover that range the run warns and its report names the bound.
+* The NMHE force bound (``learning.force_bound`` unset) is (3.7)'s 4 N scaled the same way, and
+  so is the NMHE's arrival prior of the mass (1.85 kg for the thesis's tricopter).
 
 Controllers know no experiment: the recipes import controllers, never the other way round.
 """
@@ -22,6 +26,7 @@ from __future__ import annotations
 import enum
 import importlib
 import inspect
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import metadata
@@ -36,11 +41,31 @@ from aerolearn.errors import ConfigError
 from aerolearn.models.params import VehicleParams
 from aerolearn.ocp.problem import Backend
 
-#: maximum take-off mass over take-off mass of the thesis's tricopter (1.9 kg / 1.442 kg, (3.6))
-BOUND_MASS_RATIO = 1.9 / 1.442
+#: take-off mass of the thesis's 3D-printed tricopter, kg: the vehicle-dependent settings of (3.6)
+#: and (3.7) scale with ``m / THESIS_MASS``
+THESIS_MASS = 1.442
+
+#: maximum take-off mass of the thesis's tricopter, kg (thrust bounds (3.6))
+THESIS_BOUND_MASS = 1.9
+
+#: (3.7)'s NMHE mass bounds and arrival prior, kg
+THESIS_NMHE_MASS = (1.35, 2.0, 1.85)
+
+#: (3.7)'s NMHE force bound, N
+THESIS_NMHE_FORCE = 4.0
+
+
+def mass_scale(vehicle: VehicleParams) -> float:
+    """``m / 1.442``: the flown vehicle's take-off mass over the thesis tricopter's."""
+    return vehicle.mass / THESIS_MASS
+
 
 #: entry-point group through which installed packages add run labels
 ENTRY_POINT_GROUP = "aerolearn.controllers"
+
+
+class BoundsWarning(UserWarning):
+    """A recipe's bound does not cover what the scenario is known to do."""
 
 
 @dataclass(frozen=True)
@@ -108,8 +133,10 @@ class LearningOptions:
     backend : OCP backend of NMPC and NMHE (``casadi-rti``, ``acados``, ``ipopt``)
     nmpc_rate_hz, nmhe_rate_hz : thesis: 50 and 30 Hz
     nmhe_params : estimated parameters, ``"m,Fx,Fy"`` or ``"m"``
-    mass_bounds : NMHE mass bounds, kg (thesis (3.7): 1.35-2.0)
-    force_bound : NMHE disturbance-force bound, N (thesis: 4)
+    mass_bounds : NMHE mass bounds, kg; unset: the rule of the module docstring (thesis (3.7):
+        1.35-2.0 kg for the 1.442 kg tricopter)
+    force_bound : NMHE disturbance-force bound, N; unset: 4 N per 1.442 kg of take-off mass
+        (thesis: 4)
     input_reference : NMPC input reference: ``feedforward`` (attitude and thrust that produce the
         reference acceleration against the estimated force) or the thesis's ``constant``
     """
@@ -118,8 +145,8 @@ class LearningOptions:
     nmpc_rate_hz: float = 50.0
     nmhe_rate_hz: float = 30.0
     nmhe_params: NmheParams = NmheParams.MASS_FORCES
-    mass_bounds: tuple[float, float] = (1.35, 2.0)
-    force_bound: float = 4.0
+    mass_bounds: tuple[float, float] | None = None
+    force_bound: float | None = None
     input_reference: InputReference = InputReference.FEEDFORWARD
 
     def __post_init__(self) -> None:
@@ -133,11 +160,37 @@ class LearningOptions:
             isinstance(self.nmhe_params, NmheParams), "learning.nmhe_params", "'m,Fx,Fy' or 'm'"
         )
         require(
-            0 < self.mass_bounds[0] < self.mass_bounds[1],
+            self.mass_bounds is None or 0 < self.mass_bounds[0] < self.mass_bounds[1],
             "learning.mass_bounds",
             "0 < lo < hi (kg)",
         )
-        require(self.force_bound > 0, "learning.force_bound", "must be positive (N)")
+        require(
+            self.force_bound is None or self.force_bound > 0,
+            "learning.force_bound",
+            "must be positive (N)",
+        )
+
+    def nmhe_mass_bounds(self, setting: FlightSetting) -> tuple[tuple[float, float], str | None]:
+        """The NMHE's mass bounds (kg) for ``setting`` and a warning when they miss its range."""
+        lo_m, hi_m = setting.masses
+        if self.mass_bounds is None:
+            k = mass_scale(setting.vehicle)
+            lo = min(THESIS_NMHE_MASS[0] * k, 0.95 * lo_m)
+            hi = max(THESIS_NMHE_MASS[1] * k, 1.05 * hi_m)
+            return (lo, hi), None
+        lo, hi = self.mass_bounds
+        if lo <= lo_m and hi_m <= hi:
+            return (lo, hi), None
+        return (lo, hi), (
+            f"learning.mass_bounds = ({lo:g}, {hi:g}) kg does not cover the scenario's true mass "
+            f"range {lo_m:.3f}-{hi_m:.3f} kg: the mass estimate will sit on its bound"
+        )
+
+    def nmhe_force_bound(self, setting: FlightSetting) -> float:
+        """The NMHE's disturbance-force bound for ``setting``, N."""
+        if self.force_bound is not None:
+            return float(self.force_bound)
+        return THESIS_NMHE_FORCE * mass_scale(setting.vehicle)
         require(
             self.nmpc_rate_hz > 0 and self.nmhe_rate_hz > 0,
             "learning.nmpc_rate_hz",
@@ -281,6 +334,7 @@ class NmpcRecipe:
         cfg = PositionNmpcConfig(
             backend=opt.backend,
             mass=vehicle.mass,
+            bound_mass=THESIS_BOUND_MASS * mass_scale(vehicle),
             phi_ref=float(hover_trim(vehicle).phi),
             input_reference=opt.input_reference,
         )
@@ -293,16 +347,24 @@ class NmpcRecipe:
         from aerolearn.estimation.nmhe import Nmhe, NmheConfig
 
         names = opt.nmhe_params.names
+        mass_bounds, warning = opt.nmhe_mass_bounds(setting)
+        notes: tuple[str, ...] = ()
+        if warning is not None:
+            warnings.warn(f"{label}: {warning}", BoundsWarning, stacklevel=2)
+            notes = (warning,)
         ncfg = NmheConfig(
             backend=opt.backend,
             rate_hz=float(opt.nmhe_rate_hz),
             estimate=names,
-            mass_bounds=tuple(opt.mass_bounds),
-            force_bound=float(opt.force_bound),
+            mass_bounds=mass_bounds,
+            force_bound=opt.nmhe_force_bound(setting),
+            mass_prior=THESIS_NMHE_MASS[2] * mass_scale(vehicle),
         )
         est = Nmhe(ncfg, name="nmhe")
         est_bounds = {n: tuple(float(b) for b in est.bounds[n]) for n in names}
-        return Built(ctrl, estimator=est, command_bounds=bounds, estimate_bounds=est_bounds)
+        return Built(
+            ctrl, estimator=est, command_bounds=bounds, estimate_bounds=est_bounds, notes=notes
+        )
 
 
 # ----------------------------------------------------------------------------- registry

@@ -54,6 +54,7 @@ class NmheConfig:
     prior_x : ``xbar_L``, m/s
     mass_bounds : bounds of ``m``, kg (3.7: 1.35-2.0)
     force_bound : bound of ``|Fx|, |Fy|``, N (3.7: 4)
+    mass_prior : arrival-cost prior of ``m`` and the OCP's nominal mass, kg (3.7: 1.85)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -67,12 +68,14 @@ class NmheConfig:
     prior_x: tuple[float, float, float] = (0.0, 0.0, 0.0)
     mass_bounds: tuple[float, float] = (1.35, 2.0)
     force_bound: float = 4.0
+    mass_prior: float = _PRIOR["m"]
 
     def __post_init__(self) -> None:
         require(
             0 < self.mass_bounds[0] < self.mass_bounds[1], "mass_bounds", "need 0 < lo < hi (kg)"
         )
         require(self.force_bound > 0, "force_bound", "must be positive (N)")
+        require(self.mass_prior > 0, "mass_prior", "must be positive (kg)")
         require(self.M >= 2, "M", "must be >= 2")
         require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
         require(
@@ -115,11 +118,12 @@ class Nmhe:
         }
         self.lbp = np.array([self.bounds[n][0] for n in c.estimate])
         self.ubp = np.array([self.bounds[n][1] for n in c.estimate])
-        self.prior_p = np.clip([_PRIOR[n] for n in c.estimate], self.lbp, self.ubp)
+        prior = {**_PRIOR, "m": c.mass_prior}
+        self.prior_p = np.clip([prior[n] for n in c.estimate], self.lbp, self.ubp)
         W_nu = np.diag(c.W_meas)
         W_om = np.diag(np.r_[c.W_process[:3], c.W_process[3 : 3 + ne]])
         P_L = np.diag(np.r_[c.P_arrival_x, [_W_ARRIVAL[n] for n in c.estimate]])
-        nominal = np.array([_PRIOR["m"], 0.0, 0.0, 0.0])
+        nominal = np.array([c.mass_prior, 0.0, 0.0, 0.0])
         self.desc = mhe_ocp(
             f"nmhe{ne}",
             velocity_ode(),

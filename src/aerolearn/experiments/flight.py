@@ -60,7 +60,7 @@ def fly(
         seed=seed,
         command_bounds=built.command_bounds,
         estimate_bounds=built.estimate_bounds,
-        meta={"label": label, **(meta or {})},
+        meta={"label": label, "recipe_notes": list(built.notes), **(meta or {})},
         progress=progress,
     )
 
@@ -147,6 +147,8 @@ def fly_labels(
         run = metrics.summary(log, window=window, reference=scenario.reference)
         run |= learning_metrics(log, transient_s)
         run["z_error_max_m"] = float(np.max(np.abs(log.pos[:, 2] - log.ref_pos[:, 2])))
+        if log.meta.get("recipe_notes"):
+            run["recipe_notes"] = list(log.meta["recipe_notes"])
         runs[label] = run
     return logs, runs
 
