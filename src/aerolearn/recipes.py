@@ -337,9 +337,9 @@ class NmpcRecipe:
             bound_mass=THESIS_BOUND_MASS * mass_scale(vehicle),
             phi_ref=float(hover_trim(vehicle).phi),
             input_reference=opt.input_reference,
+            rate_hz=float(opt.nmpc_rate_hz),
         )
         ctrl = PositionNmpc(cfg, name=label)
-        ctrl.rate_hz = float(opt.nmpc_rate_hz)
         bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
         bounds[0][2], bounds[1][2] = -np.pi, np.pi
         if not self.with_nmhe:

@@ -119,3 +119,22 @@ def test_weights_change_without_rebuild(ctrl):
 def test_quick_closed_loop_statistics():
     r = closed_loop(Backend.CASADI_RTI, 0.3)
     assert r["bound_violation"] <= 1e-6 and r["failures"] == 0
+
+
+def test_warm_start_follows_the_time_that_elapsed():
+    """At 50 Hz with Ts = 0.01 s, two OCP intervals pass per sample: the warm start skips two."""
+    from dataclasses import replace
+
+    cfg = replace(bench_config(Backend.CASADI_RTI), rate_hz=50.0)
+    ctrl50 = PositionNmpc(cfg)
+    assert ctrl50.rate_hz == 50.0 and ctrl50.intervals_per_sample() == 2
+    assert PositionNmpc(bench_config(Backend.CASADI_RTI)).intervals_per_sample() == 1
+    ref = CircleReference()
+    meas = measurement12(np.array([0.0, 0.0, 0.5, 0, 0, 0]), np.array([0, 0, 0, MASS * GRAVITY]))
+    ctrl50.step(0.0, meas, ref, None)
+    plan = ctrl50._plan  # the plan the step solved for (inside its bounds)
+    guess = ctrl50.solver.inputs()  # the warm start of the next sample, 20 ms = 2 intervals on
+    np.testing.assert_allclose(guess[:-2], plan[2:], atol=1e-9)
+    assert not np.allclose(guess[:-1], plan[1:], atol=1e-6)
+    with pytest.raises(ConfigError, match="rate_hz"):
+        PositionNmpcConfig(rate_hz=0.0)

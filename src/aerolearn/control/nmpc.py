@@ -56,6 +56,9 @@ class PositionNmpcConfig:
     max_fallback_steps : samples of shifted previous plan before the hover command
     yaw_from_reference : track the reference yaw with ``psi`` (else ``psi^r = 0``)
     input_reference : how ``u^r`` is formed (:class:`InputReference`)
+    rate_hz : control rate, Hz (None: ``1 / Ts``). The OCP keeps its interval ``Ts``; after each
+        sample the warm start and the fallback plan advance by the intervals that really elapsed,
+        ``round(1 / (rate_hz Ts))`` (2 at the thesis's 50 Hz with ``Ts = 0.01`` s)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -75,6 +78,7 @@ class PositionNmpcConfig:
     max_fallback_steps: int = 10
     yaw_from_reference: bool = True
     input_reference: InputReference = InputReference.CONSTANT
+    rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         require(self.N >= 1, "N", "must be >= 1")
@@ -92,6 +96,11 @@ class PositionNmpcConfig:
             "must contain mass",
         )
         require(self.max_fallback_steps >= 0, "max_fallback_steps", "must be >= 0")
+        require(
+            self.rate_hz is None or (math.isfinite(self.rate_hz) and self.rate_hz > 0),
+            "rate_hz",
+            "must be a positive rate (Hz)",
+        )
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PositionNmpcConfig:
@@ -108,7 +117,7 @@ class PositionNmpc:
     def __init__(self, config: PositionNmpcConfig | None = None, name: str = "nmpc") -> None:
         self.config = c = config or PositionNmpcConfig()
         self.name = name
-        self.rate_hz = 1.0 / c.Ts
+        self.rate_hz = 1.0 / c.Ts if c.rate_hz is None else float(c.rate_hz)
         tilt = math.radians(c.tilt_max_deg)
         fz = c.bound_mass * GRAVITY
         self.lbu = np.array([-tilt, -tilt, -np.inf, c.fz_min * fz])
@@ -204,6 +213,10 @@ class PositionNmpc:
             return False
         return True
 
+    def intervals_per_sample(self) -> int:
+        """OCP intervals that elapse between two control samples (>= 1)."""
+        return max(1, round(1.0 / (self.rate_hz * self.config.Ts)))
+
     def hover_command(self, psi: float) -> np.ndarray:
         """Level hover at the model mass, inside the bounds."""
         u = np.array([0.0, 0.0, psi if math.isfinite(psi) else 0.0, self.params[0] * GRAVITY])
@@ -233,12 +246,14 @@ class PositionNmpc:
                 )
                 self._cold = False
             info = self.solver.solve(x6)
+        steps = self.intervals_per_sample()
         if info.ok:
             plan = self.solver.inputs()
             if np.all(np.isfinite(plan)):
                 self._plan = np.clip(plan, self.lbu, self.ubu)
                 self._fallback = 0
-                self.solver.shift()
+                for _ in range(steps):
+                    self.solver.shift()
                 return self._output(self._plan[0], info, rejected)
             info = SolveInfo(
                 SolveStatus.NAN_DETECTED,
@@ -250,9 +265,9 @@ class PositionNmpc:
         self.solver.reset()
         self._cold = True
         if self._plan is not None and self._fallback <= min(
-            self.config.max_fallback_steps, self.config.N - 1
+            self.config.max_fallback_steps, (self.config.N - 1) // steps
         ):
-            u = self._plan[self._fallback]
+            u = self._plan[self._fallback * steps]
         else:
             u = self.hover_command(self._last_psi)
         info = SolveInfo(
