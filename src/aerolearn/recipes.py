@@ -13,7 +13,8 @@ Rules that depend on the vehicle or the scenario live here and only here:
   :func:`mass_scale`), so the shipped tricopter keeps (3.6)'s 1.9 kg.
 * NMHE mass bounds (``learning.mass_bounds`` unset) are the thesis's (3.7) 1.35-2.0 kg scaled by
   the take-off mass (:data:`THESIS_NMHE_MASS`, :func:`mass_scale`) and widened to cover 95-105 % of the
-  scenario's known mass range (the mass after every payload drop). Bounds an experiment sets explicitly are
+  scenario's known mass range (the mass after every payload drop, the apparent mass in ground
+  effect). Bounds an experiment sets explicitly are
   kept; when they do not cover that range the run warns and its report names the bound.
 * The NMHE force bound (``learning.force_bound`` unset) is (3.7)'s 4 N scaled the same way, and
   so is the NMHE's arrival prior of the mass (1.85 kg for the thesis's tricopter).
@@ -60,6 +61,10 @@ def mass_scale(vehicle: VehicleParams) -> float:
     return vehicle.mass / THESIS_MASS
 
 
+#: FLC-I integral gain over ``k1 k2`` where a configuration gives none (the thesis gives no aerial
+#: FLC-I gains; its second-order benchmark's 40 / (25 * 10), Routh-Hurwitz margin 84 %)
+FLCI_GAIN_RATIO = 40.0 / 250.0
+
 #: entry-point group through which installed packages add run labels
 ENTRY_POINT_GROUP = "aerolearn.controllers"
 
@@ -95,8 +100,9 @@ class FlightSetting:
     Attributes
     ----------
     vehicle : the flown vehicle (its ``mass`` is the take-off mass, kg)
-    mass_range : (lowest, highest) true mass over the scenario, kg (e.g. after every payload
-        drop); None: the take-off mass throughout
+    mass_range : (lowest, highest) mass a mass estimator should expect over the scenario, kg
+        (after every payload drop; the apparent mass in ground effect, see
+        :func:`aerolearn.scenarios.mass_range`); None: the take-off mass throughout
     """
 
     vehicle: VehicleParams
@@ -307,6 +313,14 @@ class FlcRecipe:
             cfg = thesis_aerial_config(opt.case, mode=mode, mass=mass, d_hat0=d0)
         if opt.mass is not None:
             cfg = replace(cfg, mass=mass)
+        if self.kind is FlcKind.FLC_I:
+            # the thesis gives no aerial FLC-I gain: the second-order benchmark's ratio
+            axes = {
+                a: replace(g, k_int=FLCI_GAIN_RATIO * g.k_des[0] * g.k_des[1])
+                for a in ("x", "y", "z")
+                if (g := getattr(cfg, a)).k_int <= 0.0
+            }
+            cfg = replace(cfg, **axes)
         ctl = AerialFlc(cfg, name=label)
         return Built(ctl, command_bounds=ctl.command_bounds())
 
@@ -493,7 +507,7 @@ def build(label: str, setting: FlightSetting, settings: LabelSettings | None = N
 
 # ----------------------------------------------------------------------------- user controllers
 PROTOCOL_HELP = (
-    "a controller needs: a `name` (str), a `rate_hz` (float, Hz, > 0), `reset()` and "
+    "the controller protocol needs a `name` (str), a `rate_hz` (float, Hz, > 0), `reset()` and "
     "`step(t, measurement, reference, estimate) -> aerolearn.sim.interfaces.ControlOutput` "
     "(see docs/experiments.md, 'Plug in a controller')"
 )

@@ -46,7 +46,7 @@ def fly(
     (:class:`aerolearn.recipes.LabelSettings`).
     """
     vehicle = flight.load_vehicle()
-    setting = FlightSetting(vehicle, mass_range(vehicle.mass, disturbances))
+    setting = FlightSetting(vehicle, mass_range(vehicle, disturbances, reference, duration))
     built = build(label, setting, settings)
     return simulate(
         vehicle,

@@ -129,13 +129,29 @@ def _kind_of(obj: Any, classes: Mapping[Any, type], what: str) -> Any:
     raise ConfigError(f"{what}: {type(obj).__name__} cannot be written to a scenario file")
 
 
-def mass_range(mass: float, disturbances: Sequence[Any]) -> tuple[float, float]:
-    """(lowest, highest) true mass, kg, of a vehicle of take-off ``mass`` through ``disturbances``.
+def mass_range(
+    vehicle: VehicleParams | float,
+    disturbances: Sequence[Any],
+    reference: Reference | None = None,
+    duration: float | None = None,
+) -> tuple[float, float]:
+    """(lowest, highest) mass, kg, that a mass estimator should expect through ``disturbances``.
 
-    Every :class:`~aerolearn.sim.disturbances.PayloadDrop` lowers the mass by its drops.
+    Every :class:`~aerolearn.sim.disturbances.PayloadDrop` lowers the true mass by its drops. With
+    a :class:`~aerolearn.sim.disturbances.GroundEffect`, a ``vehicle`` and a ``reference``, the
+    lowest mass is the *apparent* one, ``m / (T_IGE / T_OGE)`` at the reference's lowest height
+    (sampled every 0.05 s over ``duration``): extra thrust near the ground looks like less mass.
     """
+    mass = vehicle if isinstance(vehicle, int | float) else vehicle.mass
     dropped = sum(sum(d.drops) for d in disturbances if isinstance(d, dist.PayloadDrop))
-    return (float(mass) - float(dropped), float(mass))
+    low = float(mass) - float(dropped)
+    ges = [d for d in disturbances if isinstance(d, dist.GroundEffect)]
+    if ges and reference is not None and isinstance(vehicle, VehicleParams):
+        t_end = duration if duration is not None else reference.duration
+        t = np.arange(0.0, float(t_end) + 1e-9, 0.05)
+        z_min = float(np.min(reference.evaluate(t).pos[:, 2]))
+        low /= float(ges[0].ratio(max(z_min, 1e-3), vehicle))
+    return (low, float(mass))
 
 
 def disturbance_from_config(kind: DisturbanceKind | str, params: Mapping[str, Any]) -> Any:
@@ -204,8 +220,11 @@ class Scenario:
         return initial_state(tuple(float(v) for v in pos))
 
     def mass_range(self) -> tuple[float, float]:
-        """(lowest, highest) true mass over the flight, kg (take-off mass minus every drop)."""
-        return mass_range(self.flight.load_vehicle().mass, self.disturbances)
+        """(lowest, highest) mass over the flight, kg: take-off mass minus every drop, and the
+        apparent mass in ground effect (see :func:`mass_range`)."""
+        return mass_range(
+            self.flight.load_vehicle(), self.disturbances, self.reference, self.flight_time
+        )
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain TOML-ready data (the layout of the module docstring)."""
