@@ -136,6 +136,33 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from aerolearn.replay import config_from_args, replay, write_replay_report
+
+    cfg = config_from_args(args.estimator, args.config)
+    result = replay(args.log, cfg, vehicle=args.vehicle)
+    out = Path(args.out) if args.out else Path("runs") / f"replay-{Path(args.log).stem}"
+    report = write_replay_report(result, out, args.log, cfg)
+    m = result.metrics
+    px4 = m["px4_hover_thrust"]
+    print(f"report: {report.resolve()}")
+    print(
+        f"hover thrust: {m['hover_thrust']:.4f} ({m['estimator']})"
+        + (f", PX4's estimate {px4:.4f} ({100 * m['relative_difference']:+.2f} %)" if px4 else "")
+    )
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from aerolearn.compare import compare
+
+    table, figure = compare(args.dirs, out=args.out or "runs/compare")
+    print(table, end="")
+    if figure is not None:
+        print(f"figure: {figure.resolve()}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``aerolearn``."""
     p = argparse.ArgumentParser(prog="aerolearn", description=__doc__)
@@ -170,6 +197,17 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true")
     b.add_argument("--out", help="write the result as JSON")
     b.set_defaults(fn=_cmd_bench)
+    rp = sub.add_parser("replay", help="run an estimator over a recorded flight log")
+    rp.add_argument("log", help="flight log: PX4 .ulg, or .csv/.parquet in aerolearn's layout")
+    rp.add_argument("--estimator", help="nmhe (default) or ls")
+    rp.add_argument("--vehicle", help="vehicle TOML file or shipped name (adds max thrust in N)")
+    rp.add_argument("--config", help="TOML file of replay settings (ReplayConfig)")
+    rp.add_argument("--out", help="output directory (default runs/replay-<log name>)")
+    rp.set_defaults(fn=_cmd_replay)
+    c = sub.add_parser("compare", help="metrics of finished runs side by side")
+    c.add_argument("dirs", nargs="+", help="run directories holding metrics.json")
+    c.add_argument("--out", help="directory for compare.md and compare.png (default runs/compare)")
+    c.set_defaults(fn=_cmd_compare)
     return p
 
 

@@ -33,3 +33,7 @@ class BackendUnavailableError(SolverError):
 
 class UnknownExperimentError(AerolearnError, KeyError):
     """No experiment is registered under the requested name."""
+
+
+class LogFormatError(AerolearnError, ValueError):
+    """A flight log cannot be read: truncated, missing a topic or column, or bad timestamps."""

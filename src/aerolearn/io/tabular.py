@@ -1,0 +1,215 @@
+"""A documented table layout (CSV or Parquet) for flight logs from any autopilot.
+
+One row per sample, one named column per quantity, already in aerolearn's frames (world x, y, z
+with z up; body x forward, y left, z along the thrust; ZYX Euler angles) and SI units. The rows
+are the time base: ``t`` must increase strictly (duplicated or decreasing times are errors, long
+gaps are warned about and flagged in ``ctrl["gap"]``) and no value may be NaN.
+
+==============================  ======  ===================================================
+column                          unit    meaning
+==============================  ======  ===================================================
+``t``                           s       sample time
+``x``, ``y``, ``z``             m       position (world, z up)
+``vx``, ``vy``, ``vz``          m/s     velocity (world)
+``phi``, ``theta``, ``psi``     rad     attitude, ZYX Euler angles
+``p``, ``q``, ``r``             rad/s   body rates
+``thrust``                      \\-     collective thrust command, normalized (0 = none, 1 = full)
+``cmd_phi``, ``cmd_theta``,     rad     attitude setpoint
+``cmd_psi``
+``cmd_thrust``                  \\-     thrust of the attitude setpoint, normalized
+*optional* ``acc_x``,           m/s²    body specific force (accelerometer, gravity included:
+``acc_y``, ``acc_z``                    about ``+9.81`` on ``acc_z`` at rest)
+*optional* ``motor_1`` ...      \\-     normalized motor commands (as many as the vehicle has)
+*optional* ``landed``           \\-     1 on the ground, 0 airborne
+*optional* ``hover_thrust_ref`` \\-     the autopilot's own hover-thrust estimate, normalized
+==============================  ======  ===================================================
+
+Columns not listed here are an error (a typo would otherwise be dropped silently).
+:func:`write_table` writes a :class:`~aerolearn.sim.log.Log` in this layout (e.g. a converted
+ULog), :func:`read_table` reads it back. Parquet needs ``pyarrow`` (``pip install aerolearn[logs]``).
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+
+from aerolearn.errors import LogFormatError
+from aerolearn.io.timebase import assemble_log, check_timestamps, gap_mask
+from aerolearn.sim.log import Log
+
+#: required columns, in the order :func:`write_table` writes them
+REQUIRED_COLUMNS = (
+    "t",
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "phi",
+    "theta",
+    "psi",
+    "p",
+    "q",
+    "r",
+    "thrust",
+    "cmd_phi",
+    "cmd_theta",
+    "cmd_psi",
+    "cmd_thrust",
+)
+#: optional columns (besides ``motor_<i>``, i = 1, 2, ...)
+OPTIONAL_COLUMNS = ("acc_x", "acc_y", "acc_z", "landed", "hover_thrust_ref")
+_MOTOR = re.compile(r"^motor_(\d+)$")
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise LogFormatError(f"{path}: empty file (expected a header row)")
+    header = [h.strip() for h in rows[0]]
+    body = rows[1:]
+    for i, row in enumerate(body):
+        if len(row) != len(header):
+            raise LogFormatError(
+                f"{path}: row {i + 2} has {len(row)} values, the header has {len(header)} "
+                "(a truncated file?)"
+            )
+    out: dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        try:
+            out[name] = np.array([float(r[j]) if r[j].strip() else np.nan for r in body])
+        except ValueError as exc:
+            raise LogFormatError(f"{path}: column {name}: not a number ({exc})") from None
+    return out
+
+
+def _read_parquet(path: Path) -> dict[str, np.ndarray]:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError as exc:
+        raise LogFormatError(
+            "reading Parquet needs pyarrow: pip install 'aerolearn[logs]' (or use CSV)"
+        ) from exc
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # pyarrow raises its own error types on bad files
+        raise LogFormatError(f"{path}: pyarrow cannot read it: {exc}") from exc
+    return {
+        name: np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=float)
+        for name in table.column_names
+    }
+
+
+def read_table(path: str | Path, gap_factor: float = 5.0, min_gap_s: float = 0.25) -> Log:
+    """Read a CSV or Parquet flight log in the layout of this module into a :class:`Log`.
+
+    ``gap_factor``, ``min_gap_s``: see :func:`aerolearn.io.timebase.check_timestamps` (s).
+    Raises :class:`~aerolearn.errors.LogFormatError` naming the column for a missing or unknown
+    column, a NaN, or bad times.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise LogFormatError(f"{p}: no such file")
+    cols = _read_parquet(p) if p.suffix.lower() == ".parquet" else _read_csv(p)
+    missing = [c for c in REQUIRED_COLUMNS if c not in cols]
+    if missing:
+        raise LogFormatError(f"{p}: missing column(s) {', '.join(missing)}")
+    unknown = [
+        c for c in cols if c not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS and not _MOTOR.match(c)
+    ]
+    if unknown:
+        raise LogFormatError(f"{p}: unknown column(s) {', '.join(unknown)} (see docs/logs.md)")
+    for name, v in cols.items():
+        bad = ~np.isfinite(v)
+        if bad.any():
+            raise LogFormatError(
+                f"{p}: column {name}: {int(bad.sum())} missing or non-finite value(s) "
+                f"(first at data row {int(np.argmax(bad)) + 1})"
+            )
+    t = cols["t"]
+    gaps = check_timestamps(f"{p.name} (column t)", t, gap_factor, min_gap_s)
+    motors = sorted((int(_MOTOR.match(c).group(1)), c) for c in cols if _MOTOR.match(c))
+    actuators = np.column_stack([cols[c] for _, c in motors]) if motors else np.zeros((len(t), 0))
+    ctrl = {"thrust": cols["thrust"], "gap": gap_mask(t, gaps)}
+    for c in ("acc_x", "acc_y", "acc_z", "landed"):
+        if c in cols:
+            ctrl[c] = cols[c]
+    meta: dict = {
+        "experiment": "flight-log",
+        "label": p.stem,
+        "vehicle": "table",
+        "rates": {"log_hz": float(1.0 / np.median(np.diff(t)))},
+        "source": {"format": p.suffix.lower().lstrip("."), "file": p.name},
+        "actuator_units": "normalized 0..1",
+    }
+    if "hover_thrust_ref" in cols:
+        meta["px4_hover_thrust"] = {
+            "t": t.tolist(),
+            "hover_thrust": cols["hover_thrust_ref"].tolist(),
+            "valid": [1.0] * len(t),
+        }
+    return assemble_log(
+        t,
+        np.column_stack([cols["x"], cols["y"], cols["z"]]),
+        np.column_stack([cols["vx"], cols["vy"], cols["vz"]]),
+        np.column_stack([cols["phi"], cols["theta"], cols["psi"]]),
+        np.column_stack([cols["p"], cols["q"], cols["r"]]),
+        np.column_stack([cols["cmd_phi"], cols["cmd_theta"], cols["cmd_psi"], cols["cmd_thrust"]]),
+        actuators,
+        ctrl,
+        meta,
+    )
+
+
+def log_columns(log: Log) -> dict[str, np.ndarray]:
+    """The columns of the table layout for a flight :class:`Log` (as read by this package)."""
+    from aerolearn.models.dynamics import rotation_zyx
+
+    s = log.state
+    R = rotation_zyx(s[:, 6], s[:, 7], s[:, 8])  # (3, 3, n)
+    v_world = np.einsum("ijn,nj->ni", R, s[:, 3:6])
+    cols: dict[str, np.ndarray] = {"t": log.t}
+    for i, k in enumerate(("x", "y", "z")):
+        cols[k] = s[:, i]
+    for i, k in enumerate(("vx", "vy", "vz")):
+        cols[k] = v_world[:, i]
+    for i, k in enumerate(("phi", "theta", "psi", "p", "q", "r")):
+        cols[k] = s[:, 6 + i]
+    cols["thrust"] = log.ctrl["thrust"]
+    for i, k in enumerate(("cmd_phi", "cmd_theta", "cmd_psi", "cmd_thrust")):
+        cols[k] = log.command[:, i]
+    for k in ("acc_x", "acc_y", "acc_z", "landed"):
+        if k in log.ctrl:
+            cols[k] = log.ctrl[k]
+    for i in range(log.actuators.shape[1]):
+        cols[f"motor_{i + 1}"] = log.actuators[:, i]
+    return cols
+
+
+def write_table(log: Log, path: str | Path) -> Path:
+    """Write ``log`` in this module's layout as CSV (or Parquet for a ``.parquet`` path)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    cols = log_columns(log)
+    if p.suffix.lower() == ".parquet":
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError as exc:
+            raise LogFormatError(
+                "writing Parquet needs pyarrow: pip install 'aerolearn[logs]'"
+            ) from exc
+        pq.write_table(pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()}), p)
+        return p
+    with p.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        for row in np.column_stack(list(cols.values())):
+            w.writerow([repr(float(v)) for v in row])
+    return p
