@@ -24,10 +24,10 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from aerolearn.config import dumps_toml
+    from aerolearn.config_doc import dumps_commented
     from aerolearn.experiments.base import get
 
-    print(dumps_toml(get(args.name).default_config()), end="")
+    print(dumps_commented(get(args.name).default_config()), end="")
     return 0
 
 
@@ -165,7 +165,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``aerolearn``."""
+    from aerolearn import __version__
+
     p = argparse.ArgumentParser(prog="aerolearn", description=__doc__)
+    p.add_argument("--version", action="version", version=f"aerolearn {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the registered experiments").set_defaults(fn=_cmd_list)
     s = sub.add_parser("show", help="print an experiment's default configuration as TOML")
@@ -217,7 +220,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.fn(args) or 0)
     except AerolearnError as exc:
-        print(f"aerolearn: error: {exc}", file=sys.stderr)
+        # the message itself: str() of a KeyError-derived error would add quotes around it
+        msg = exc.args[0] if len(exc.args) == 1 and isinstance(exc.args[0], str) else str(exc)
+        print(f"aerolearn: error: {msg}", file=sys.stderr)
         return 2
 
 

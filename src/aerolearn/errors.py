@@ -34,6 +34,10 @@ class BackendUnavailableError(SolverError):
 class UnknownExperimentError(AerolearnError, KeyError):
     """No experiment is registered under the requested name."""
 
+    def __str__(self) -> str:
+        # KeyError's own str() wraps the message in quotes (it expects the key, not a sentence)
+        return str(self.args[0]) if len(self.args) == 1 else super().__str__()
+
 
 class LogFormatError(AerolearnError, ValueError):
     """A flight log cannot be read: truncated, missing a topic or column, or bad timestamps."""

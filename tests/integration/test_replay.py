@@ -49,9 +49,10 @@ def test_replay_ls_and_vehicle(tmp_path):
     assert abs(m["hover_thrust"] - m["px4_hover_thrust"]) / m["px4_hover_thrust"] < 0.05
     # with the vehicle's mass the full-command thrust follows: m g / T_h
     from aerolearn.models import load_vehicle
+    from aerolearn.models.params import GRAVITY
 
     assert m["max_thrust_N"] == pytest.approx(
-        load_vehicle("quad-m100").mass * 9.80665 / m["hover_thrust"], rel=1e-3
+        load_vehicle("quad-m100").mass * GRAVITY / m["hover_thrust"], rel=1e-9
     )
 
 

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from aerolearn.config import require
 from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
-from aerolearn.models.params import GRAVITY
+from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 
@@ -73,14 +74,40 @@ class PidConfig:
 
 
 class PidController:
-    """Cascaded PID position controller (satisfies :class:`aerolearn.sim.interfaces.Controller`)."""
+    """Cascaded PID position controller (satisfies :class:`aerolearn.sim.interfaces.Controller`).
 
-    def __init__(self, cfg: PidConfig | None = None, name: str = "pid"):
+    Parameters
+    ----------
+    cfg : gains and limits (default :class:`PidConfig`)
+    name : run label
+    vehicle : the flown vehicle; its mass (kg) replaces ``cfg.mass``. Without a vehicle and
+        without a ``cfg``, the controller assumes ``PidConfig.mass`` (1.442 kg, the 3D-printed
+        tricopter) and warns, since a wrong mass biases the thrust feed-forward.
+    """
+
+    def __init__(
+        self, cfg: PidConfig | None = None, name: str = "pid", vehicle: VehicleParams | None = None
+    ):
+        if vehicle is not None:
+            cfg = replace(cfg or PidConfig(), mass=float(vehicle.mass))
+        elif cfg is None:
+            warnings.warn(
+                f"PidController: no vehicle given; assuming mass {PidConfig.mass} kg "
+                "(PidConfig.mass, the 3D-printed tricopter). Pass vehicle=... or "
+                "PidConfig(mass=...)",
+                UserWarning,
+                stacklevel=2,
+            )
         self.cfg = cfg or PidConfig()
         self.name = name
         self.rate_hz = self.cfg.rate_hz
         self._lo, self._hi = (np.array(b) for b in self.cfg.bounds())
         self.reset()
+
+    @property
+    def command_bounds(self) -> tuple[list[float], list[float]]:
+        """(lower, upper) of the command ``[phi, theta, psi, F_z]`` (rad, N); see :meth:`PidConfig.bounds`."""
+        return self.cfg.bounds()
 
     def reset(self) -> None:
         """Zero the integrators."""

@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from aerolearn.errors import ConfigError
+from aerolearn.progress import progress_bar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -38,7 +38,13 @@ def derive_seed(base_seed: int, *keys: int | str) -> int:
 
 
 def _ray_init(workers: int, address: str | None) -> Any:
-    import ray
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError(
+            f"running on {workers} workers (or on a cluster) needs Ray, which is not installed: "
+            "pip install 'aerolearn[ray]', or use --workers 1"
+        ) from None
 
     if not ray.is_initialized():
         if address:
@@ -118,7 +124,9 @@ def pmap(
             out[i] = value
         else:
             todo.append(i)
-    with tqdm(total=len(items), initial=len(items) - len(todo), desc=desc, disable=not show) as bar:
+    with progress_bar(
+        total=len(items), initial=len(items) - len(todo), desc=desc, unit="run", disable=not show
+    ) as bar:
         if workers == 1 and not address:
             for i in todo:
                 out[i] = fn(items[i])

@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from aerolearn.config import require
 from aerolearn.errors import ConfigError, ShapeError
 from aerolearn.models.params import GRAVITY, VehicleParams
+from aerolearn.progress import progress_bar
 from aerolearn.references.base import Reference
 from aerolearn.sim.disturbances import Disturbance, Effect, merge_static
 from aerolearn.sim.interfaces import CommandKind, Controller, EstimateOutput, Estimator
@@ -121,6 +121,7 @@ def simulate(
     config : runner settings
     seed : base seed; the same seed gives a bitwise-identical log
     command_bounds : (lower, upper) of the controller's command, stored in the meta for metrics
+        (default: the controller's ``command_bounds`` attribute if it has one, else unbounded)
     estimate_bounds : bounds of each estimated parameter, stored in the meta for metrics/plots
     meta : extra metadata (experiment, label, ...)
     initial_command : command applied before the controller's first answer (default: hover)
@@ -195,7 +196,7 @@ def simulate(
         eff_vec[:] = (eff.mass, eff.KF, eff.Ktau, *eff.force, *eff.torque)
 
     update_effect(0.0, x)
-    bar = tqdm(
+    bar = progress_bar(
         total=round(duration), unit="s", desc=controller.name, disable=not progress, leave=False
     )
     while True:
@@ -271,6 +272,8 @@ def simulate(
 
     bar.close()
     n = i_log
+    if command_bounds is None:  # a controller that knows its bounds (PidController) gives them
+        command_bounds = getattr(controller, "command_bounds", None)
     lower, upper = command_bounds if command_bounds is not None else ([-np.inf] * 4, [np.inf] * 4)
     meta_out: dict[str, Any] = {
         "label": controller.name,
