@@ -148,7 +148,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     print(f"report: {report.resolve()}")
     print(
         f"hover thrust: {m['hover_thrust']:.4f} ({m['estimator']})"
-        + (f", PX4's estimate {px4:.4f} ({100 * m['relative_difference']:+.2f} %)" if px4 else "")
+        + (
+            f", PX4's estimate {px4:.4f} ({100 * m['relative_difference']:+.2f} %)"
+            if px4 is not None
+            else ""
+        )
     )
     return 0
 
@@ -220,9 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.fn(args) or 0)
     except AerolearnError as exc:
-        # the message itself: str() of a KeyError-derived error would add quotes around it
-        msg = exc.args[0] if len(exc.args) == 1 and isinstance(exc.args[0], str) else str(exc)
-        print(f"aerolearn: error: {msg}", file=sys.stderr)
+        print(f"aerolearn: error: {exc}", file=sys.stderr)
         return 2
 
 

@@ -357,7 +357,8 @@ def replay(
         estimate=np.column_stack([hover, a_dist]),
         ctrl=air.ctrl,
         est={
-            **{k: v for k, v in info.items()},
+            # the solver record; est_m/est_Fx/est_Fy repeat `estimate` in the NMHE's names
+            **{k: v for k, v in info.items() if not k.startswith("est_")},
             "innov_vx": innov[:, 0],
             "innov_vy": innov[:, 1],
             "innov_vz": innov[:, 2],

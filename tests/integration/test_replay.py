@@ -119,3 +119,16 @@ def test_compare_puts_runs_side_by_side(tmp_path, capsys):
     assert "a/pid" in text and "c/pid" in text
     assert (out / "compare.png").is_file() and (out / "compare.md").is_file()
     assert main(["compare", str(tmp_path / "missing")]) == 2
+
+
+@needs_log
+def test_replay_of_the_same_flight_as_a_table_agrees(tmp_path):
+    from aerolearn.io import load_flight_log
+    from aerolearn.io.tabular import write_table
+
+    csv = write_table(load_flight_log(ULG, rate_hz=50.0), tmp_path / "flight.csv")
+    cfg = ReplayConfig(estimator=ReplayEstimator.LS)
+    a, b = replay(ULG, cfg).metrics, replay(csv, cfg).metrics
+    # the table is resampled from 50 Hz rows to the 30 Hz time base: the same fit within 0.5 %
+    assert b["hover_thrust"] == pytest.approx(a["hover_thrust"], rel=5e-3)
+    assert b["px4_hover_thrust"] is None  # the table has no hover_thrust_ref column

@@ -163,8 +163,8 @@ def test_truncated_ulog_is_an_error(tmp_path):
     data = ULG.read_bytes()
     for frac in (0.004, 0.7):
         p = tmp_path / f"cut{frac}.ulg"
-        p.write_bytes(data[: int(len(data) * frac)] + b"\x10")
-        with pytest.raises(LogFormatError, match=r"truncated|corrupt"):
+        p.write_bytes(data[: int(len(data) * frac)])  # cut inside the definitions / the data
+        with pytest.raises(LogFormatError, match="the file is truncated"):
             load_flight_log(p)
     p = tmp_path / "empty.ulg"
     p.write_bytes(b"")
