@@ -5,7 +5,9 @@ Each ``DIR`` is a run directory with a ``metrics.json`` as written by
 label -> ``{"n_repeats", "metrics": {name: {"mean", "std", ...}}}``). Every run of every directory
 becomes one column, named ``DIR/label``; every scalar metric one row (nested dicts are flattened
 with dots; repeats show ``mean ± std``). The figure draws one bar chart per metric that at least
-two columns have, with the repeats' standard deviation as error bars.
+two columns have and that is not the same in all of them, with the repeats' standard deviation
+as error bars. Below the table come the configuration keys whose values differ between the
+directories (``config`` of ``metrics.json``).
 """
 
 from __future__ import annotations
@@ -41,6 +43,24 @@ def _value(v: Any) -> tuple[float, float] | None:
     if isinstance(v, dict) and isinstance(v.get("mean"), int | float):
         return float(v["mean"]), float(v.get("std") or 0.0)
     return None
+
+
+def config_differences(dirs: list[str | Path]) -> dict[str, list[Any]]:
+    """Configuration keys (flattened with dots) whose values differ between the runs of ``dirs``.
+
+    Reads each ``metrics.json``'s ``config``; a key missing from a run shows as None.
+    """
+    flat = []
+    for d in dirs:
+        doc = json.loads((Path(d) / "metrics.json").read_text())
+        cfg = doc.get("config") or {}
+        flat.append(_flatten(cfg) if isinstance(cfg, dict) else {})
+    keys: list[str] = []
+    for f in flat:
+        keys += [k for k in f if k not in keys]
+    return {
+        k: [f.get(k) for f in flat] for k in keys if len({json.dumps(f.get(k)) for f in flat}) > 1
+    }
 
 
 def load_runs(dirs: list[str | Path]) -> dict[str, dict[str, tuple[float, float]]]:
@@ -95,7 +115,10 @@ def table(cols: dict[str, dict[str, tuple[float, float]]]) -> str:
 
 
 def figure(cols: dict[str, dict[str, tuple[float, float]]]):
-    """Bar charts of the metrics at least two runs share (or all, for a single run); None if none."""
+    """Bar charts of the metrics at least two runs share and that differ (all, for a single run).
+
+    At most :data:`MAX_FIGURE_METRICS`, in table order; None when no metric qualifies.
+    """
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -105,7 +128,10 @@ def figure(cols: dict[str, dict[str, tuple[float, float]]]):
     for c in cols.values():
         keys += [k for k in c if k not in keys]
     need = min(2, len(names))
-    keys = [k for k in keys if sum(k in cols[n] for n in names) >= need][:MAX_FIGURE_METRICS]
+    keys = [k for k in keys if sum(k in cols[n] for n in names) >= need]
+    if len(names) > 1:  # a metric equal in every run says nothing in a comparison
+        keys = [k for k in keys if len({cols[n][k] for n in names if k in cols[n]}) > 1]
+    keys = keys[:MAX_FIGURE_METRICS]
     if not keys:
         return None
     ncol = 3 if len(keys) > 4 else min(2, len(keys))
@@ -135,6 +161,17 @@ def compare(dirs: list[str | Path], out: str | Path | None = None) -> tuple[str,
     """
     cols = load_runs(list(dirs))
     text = table(cols)
+    diff = config_differences(list(dirs))
+    if len(dirs) > 1:
+        names = [Path(d).resolve().name for d in dirs]
+        if diff:
+            text += "\nConfiguration differences:\n\n| key | " + " | ".join(names) + " |\n"
+            text += "|---|" + "---|" * len(names) + "\n"
+            for k, vals in diff.items():
+                cells = ["–" if v is None else json.dumps(v) for v in vals]
+                text += f"| {k} | " + " | ".join(cells) + " |\n"
+        else:
+            text += "\nThe runs' configurations are identical.\n"
     if out is None:
         return text, None
     o = Path(out)

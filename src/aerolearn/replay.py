@@ -274,6 +274,11 @@ def replay(
             f"{(cfg.M + 1) / cfg.rate_hz:.2f} s"
         )
     notes: list[str] = []
+    n_gap = int(np.sum(air.ctrl.get("gap", np.zeros(len(air))) > 0))
+    if n_gap:
+        notes.append(
+            f"{n_gap} airborne samples lie inside a topic's gap (interpolated; see the warnings)"
+        )
     metrics: dict[str, Any] = {
         "estimator": cfg.estimator.value,
         "airborne_from_s": float(air.t[0]),

@@ -104,7 +104,10 @@ def test_compare_puts_runs_side_by_side(tmp_path, capsys):
     for name, e in (("a", 0.1), ("b", 0.2)):
         d = tmp_path / name
         d.mkdir()
-        doc = {"runs": {"pid": {"euclidean_error_mean_m": e, "exit_status": "ok"}}}
+        doc = {
+            "config": {"radius": 1.5, "flight": {"vehicle": "tricopter-3dp", "dropout": e}},
+            "runs": {"pid": {"euclidean_error_mean_m": e, "exit_status": "ok"}},
+        }
         (d / "metrics.json").write_text(json.dumps(doc))
     rep = tmp_path / "c"
     rep.mkdir()
@@ -117,6 +120,10 @@ def test_compare_puts_runs_side_by_side(tmp_path, capsys):
     row = next(ln for ln in text.splitlines() if ln.startswith("| euclidean_error_mean_m"))
     assert row.split("|")[2:5] == [" 0.1 ", " 0.2 ", " 0.3 ± 0.05 "]
     assert "a/pid" in text and "c/pid" in text
+    # what differs between the configurations: only flight.dropout (c has no config: None)
+    diff = text.split("Configuration differences:")[1]
+    assert "| flight.dropout | 0.1 | 0.2 | – |" in diff
+    assert "radius" in diff and "| radius | 1.5 | 1.5 | – |" in diff
     assert (out / "compare.png").is_file() and (out / "compare.md").is_file()
     assert main(["compare", str(tmp_path / "missing")]) == 2
 
