@@ -20,17 +20,16 @@ from typing import Any
 import numpy as np
 
 from aerolearn.config import require
-from aerolearn.experiments import metrics, plots
+from aerolearn.experiments import plots
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
 from aerolearn.experiments.flight import (
     FlightConfig,
     check_labels,
-    fly,
     fly_labels,
     improvement,
     section_errors,
 )
-from aerolearn.experiments.studies import level_grid
+from aerolearn.experiments.studies import StudyGroup, level_study
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import LabelSettings, LearningOptions
 from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
@@ -43,7 +42,6 @@ from aerolearn.sim.disturbances import (
     ground_effect_ratio,
     thesis_fans,
 )
-from aerolearn.sim.runner import initial_state
 
 #: Table 3.2 (cm): case -> (Euclidean NMPC, Euclidean NMPC-NMHE, z NMPC, z NMPC-NMHE)
 TABLE_3_2 = {
@@ -483,8 +481,8 @@ class LevelStudyConfig:
         require(self.duration > 0, "duration", "must be positive (s)")
 
 
-def _level_job(job: tuple[str, str, int, LevelStudyConfig, int]) -> float:
-    kind, label, level, cfg, seed = job
+def _level_scenario(kind: str, level: int, cfg: LevelStudyConfig) -> tuple[Scenario, Any]:
+    """Level ``level`` of the payload or wind study, and its evaluation window."""
     if kind == "payload":
         drop = sum(PAYLOAD_DROPS[: level + 1])
         ref = Circle(radius=1.5, speed=1.0, z=1.5, duration=cfg.duration)
@@ -496,20 +494,8 @@ def _level_job(job: tuple[str, str, int, LevelStudyConfig, int]) -> float:
         )
         dist = (FanGust(fans=thesis_fans(2.5, chapter=3), level=list(WindLevel)[level]),)
         window = None
-    x0 = initial_state(ref.evaluate(0.0).pos[0])
-    log = fly(
-        label,
-        cfg.flight,
-        ref,
-        cfg.duration,
-        dist,
-        seed,
-        x0=x0,
-        settings=LabelSettings(learning=cfg.learning),
-    )
-    if log.meta["exit_status"] != "ok":
-        return float("nan")
-    return metrics.euclidean_error_mean_m(log, window)
+    sc = Scenario(f"{kind} level {level + 1}", cfg.flight, ref, dist, duration=cfg.duration)
+    return sc, window
 
 
 class _LevelStudy(Experiment):
@@ -521,16 +507,27 @@ class _LevelStudy(Experiment):
         return replace(cfg, repeats=2, duration=min(cfg.duration, 6.0))
 
     def run(self, cfg: LevelStudyConfig, ctx: RunContext) -> ExperimentResult:
-        grid = level_grid(
-            _level_job,
-            len(self.levels),
-            cfg.controllers,
-            cfg.repeats,
-            ctx,
-            lambda i, label, seed: (self.kind, label, i, cfg, seed),
-            self.name,
+        groups = []
+        for i, lv in enumerate(self.levels):
+            sc, window = _level_scenario(self.kind, i, cfg)
+            groups.append(StudyGroup(lv, lambda seed, sc=sc: sc, window))
+        settings = LabelSettings(learning=cfg.learning)
+        _, raw, statuses = level_study(
+            self.name, groups, cfg.controllers, cfg.repeats, ctx, lambda label: settings
         )
-        table = {lv: grid[i] for i, lv in enumerate(self.levels)}
+        # a flight that did not end well counts as missing (NaN) in the box plots
+        table = {
+            lv: {
+                lab: [
+                    v if st == "ok" else float("nan")
+                    for v, st in zip(
+                        raw["euclidean_error_mean_m"][lv][lab], statuses[lv][lab], strict=True
+                    )
+                ]
+                for lab in cfg.controllers
+            }
+            for lv in self.levels
+        }
         runs: dict[str, dict[str, Any]] = {}
         slopes: dict[str, float] = {}
         for label in cfg.controllers:

@@ -31,7 +31,7 @@ from aerolearn.control.flc import (
     FlcMode,
 )
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
-from aerolearn.experiments import metrics, plots
+from aerolearn.experiments import plots
 from aerolearn.experiments.base import (
     Experiment,
     ExperimentResult,
@@ -47,7 +47,7 @@ from aerolearn.experiments.flight import (
     improvement,
     section_errors,
 )
-from aerolearn.experiments.studies import level_grid
+from aerolearn.experiments.studies import StudyGroup, level_study
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import FlcOptions, LabelSettings
@@ -147,44 +147,6 @@ def _options(label: str, case: ThesisCase, d0: tuple[float, float, float]) -> La
     if label in ("flc", "sl-flc"):
         return LabelSettings(flc=FlcOptions(case=case, d_hat0=d0))
     return LabelSettings()
-
-
-@dataclass(frozen=True)
-class _Job:
-    """One flight of a statistics study (picklable, for :func:`aerolearn.parallel.pmap`)."""
-
-    experiment: str
-    label: str
-    flight: FlightConfig
-    reference: Any
-    duration: float
-    disturbances: tuple[Any, ...]
-    seed: int
-    x0: tuple[float, ...]
-    settings: LabelSettings
-    steady_from: float
-
-
-def _fly_job(job: _Job) -> dict[str, Any]:
-    log = fly(
-        job.label,
-        job.flight,
-        job.reference,
-        job.duration,
-        job.disturbances,
-        job.seed,
-        x0=np.asarray(job.x0),
-        settings=job.settings,
-        meta={"experiment": job.experiment},
-    )
-    return {
-        "euclidean_error_mean_m": metrics.euclidean_error_mean_m(log),
-        "euclidean_error_steady_m": metrics.euclidean_error_mean_m(
-            log, (job.steady_from, job.duration + 1.0)
-        ),
-        "z_error_mean_m": metrics.z_error_mean_m(log),
-        "exit_status": str(log.meta["exit_status"]),
-    }
 
 
 def _improvement(runs: dict[str, dict[str, Any]], key: str) -> tuple[float, float] | None:
@@ -575,49 +537,38 @@ def _level_study(
     name: str,
     cfg: AerialBaseConfig,
     ctx: RunContext,
-    groups: list[tuple[str, Any, float, tuple[Any, ...], float]],
+    groups: list[tuple[str, Any, float, Any, float]],
     repeats: int,
     case: ThesisCase,
     x0: Sequence[float],
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Any], dict[str, Any]]:
-    """Fly ``repeats`` seeded flights per group and label in parallel.
+    """:func:`aerolearn.experiments.studies.level_study` over ``groups``.
 
     ``groups`` are ``(group name, reference, duration, disturbances of repeat j (callable j ->
-    tuple), steady_from)``. Returns ``runs`` (``"label@group"`` -> aggregated metrics), the raw
-    per-repeat values ``{metric: {group: {label: [...]}}}`` and the exit statuses in the same
-    layout.
+    tuple), steady_from)``.
     """
     d0 = _d_hat0(cfg)
 
-    def make_job(i: int, label: str, seed: int) -> _Job:
-        _, ref, duration, dist_of, steady_from = groups[i]
-        return _Job(
-            name,
-            label,
-            cfg.flight,
-            ref,
-            duration,
-            dist_of(seed),
-            seed,
-            tuple(initial_state(x0)),
-            _options(label, case, d0),
-            steady_from,
-        )
+    def scenario_of(ref: Any, duration: float, dist_of: Any) -> Any:
+        def make(seed: int) -> Scenario:
+            return Scenario(
+                name=name,
+                flight=cfg.flight,
+                reference=ref,
+                disturbances=dist_of(seed),
+                duration=duration,
+                x0=tuple(float(v) for v in x0),
+            )
 
-    grid = level_grid(_fly_job, len(groups), cfg.controllers, repeats, ctx, make_job, name)
-    raw: dict[str, dict[str, dict[str, list[Any]]]] = {}
-    for (gname, *_), per_label in zip(groups, grid, strict=True):
-        for label, results in per_label.items():
-            for res in results:
-                for k, v in res.items():
-                    raw.setdefault(k, {}).setdefault(gname, {}).setdefault(label, []).append(v)
-    runs: dict[str, dict[str, Any]] = {}
-    for gname, *_ in groups:
-        for label in cfg.controllers:
-            per = [{k: raw[k][gname][label][j] for k in raw} for j in range(repeats)]
-            runs[f"{label}@{gname}"] = metrics.aggregate(per)
-    statuses = raw.pop("exit_status")
-    return runs, raw, statuses
+        return make
+
+    study = [
+        StudyGroup(g, scenario_of(ref, duration, dist_of), None, steady)
+        for g, ref, duration, dist_of, steady in groups
+    ]
+    return level_study(
+        name, study, cfg.controllers, repeats, ctx, lambda label: _options(label, case, d0)
+    )
 
 
 def _level_rows(raw: dict, key: str, thesis: str) -> list[ThesisRow]:

@@ -9,10 +9,13 @@ workers. Finished flights are checkpointed (``ctx.checkpoint_dir``), so an inter
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from aerolearn.experiments.base import RunContext
 from aerolearn.parallel import derive_seed, pmap
+from aerolearn.recipes import LabelSettings
+from aerolearn.scenarios import Scenario
 
 
 def level_grid(
@@ -49,3 +52,106 @@ def level_grid(
     for (i, label), res in zip(keys, results, strict=True):
         table[i][label].append(res)
     return table
+
+
+@dataclass(frozen=True)
+class StudyFlight:
+    """One flight of a level study (picklable: it may run as a Ray task).
+
+    Attributes
+    ----------
+    experiment : experiment name recorded in the log's meta
+    label : run label
+    scenario : the flight
+    seed : the flight's seed (shared by every label of a repeat)
+    settings : the recipes' overrides
+    window : (t0, t1) window of ``euclidean_error_mean_m``, s (None: the whole flight)
+    steady_from : start of the steady-state window of ``euclidean_error_steady_m``, s
+    """
+
+    experiment: str
+    label: str
+    scenario: Scenario
+    seed: int
+    settings: LabelSettings
+    window: tuple[float, float] | None = None
+    steady_from: float = 0.0
+
+
+def fly_study_flight(job: StudyFlight) -> dict[str, Any]:
+    """Fly ``job``; its Euclidean (window, steady state) and z errors (m) and its exit status."""
+    from aerolearn.experiments import metrics
+    from aerolearn.experiments.flight import fly_scenario
+
+    log = fly_scenario(
+        job.label, job.scenario, job.seed, job.settings, meta={"experiment": job.experiment}
+    )
+    return {
+        "euclidean_error_mean_m": metrics.euclidean_error_mean_m(log, job.window),
+        "euclidean_error_steady_m": metrics.euclidean_error_mean_m(
+            log, (job.steady_from, job.scenario.flight_time + 1.0)
+        ),
+        "z_error_mean_m": metrics.z_error_mean_m(log),
+        "exit_status": str(log.meta["exit_status"]),
+    }
+
+
+@dataclass(frozen=True)
+class StudyGroup:
+    """One level of a study.
+
+    Attributes
+    ----------
+    name : the level's name in tables and box plots
+    scenario_of : the level's scenario for a repeat's seed (draws per-repeat choices from it)
+    window : window of ``euclidean_error_mean_m``, s (None: the whole flight)
+    steady_from : start of the steady-state window, s
+    """
+
+    name: str
+    scenario_of: Callable[[int], Scenario]
+    window: tuple[float, float] | None = None
+    steady_from: float = 0.0
+
+
+def level_study(
+    experiment: str,
+    groups: Sequence[StudyGroup],
+    labels: Sequence[str],
+    repeats: int,
+    ctx: RunContext,
+    settings_of: Callable[[str], LabelSettings],
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any], dict[str, Any]]:
+    """Fly ``repeats`` seeded flights per level and label (see :func:`level_grid`).
+
+    Returns ``runs`` (``"label@level"`` -> aggregated metrics), the raw per-repeat values
+    ``{metric: {level: {label: [...]}}}`` and the exit statuses in the same layout.
+    """
+    from aerolearn.experiments import metrics
+
+    def make_job(i: int, label: str, seed: int) -> StudyFlight:
+        g = groups[i]
+        return StudyFlight(
+            experiment,
+            label,
+            g.scenario_of(seed),
+            seed,
+            settings_of(label),
+            g.window,
+            g.steady_from,
+        )
+
+    grid = level_grid(fly_study_flight, len(groups), labels, repeats, ctx, make_job, experiment)
+    raw: dict[str, dict[str, dict[str, list[Any]]]] = {}
+    for g, per_label in zip(groups, grid, strict=True):
+        for label, results in per_label.items():
+            for res in results:
+                for k, v in res.items():
+                    raw.setdefault(k, {}).setdefault(g.name, {}).setdefault(label, []).append(v)
+    runs: dict[str, dict[str, Any]] = {}
+    for g in groups:
+        for label in labels:
+            per = [{k: raw[k][g.name][label][j] for k in raw} for j in range(repeats)]
+            runs[f"{label}@{g.name}"] = metrics.aggregate(per)
+    statuses = raw.pop("exit_status")
+    return runs, raw, statuses
