@@ -6,6 +6,18 @@ rate is rounded to the nearest whole number of ticks; the rate actually used is 
 Between events the compiled plant advances in one call. Commands may be delayed
 (:class:`~aerolearn.sim.disturbances.CommandDelay`). A run never raises on a physical failure: it
 stops and records an :class:`ExitStatus` (fly-away, crash, non-finite state) in ``log.meta``.
+
+A run that flew to its end is ``ok`` only if it tracked: with the default
+:class:`RunnerConfig` thresholds, a mean position error over the run above 1 m, a peak above
+4 m (half the fly-away distance), or an altitude excursion ``max |z - z_ref|`` above 2 m makes it
+``diverged``. The errors are those of the true position relative to the logged reference, at the
+controller's rate; the figures are in ``log.meta["tracking"]``. The thresholds sit well above the
+errors of every tracking flight in the thesis (its largest mean Euclidean error, NMPC in gusty
+wind in chapter 5, is 0.55 m) and below a run that lost the reference (the PID at 25 m/s on the
+1.5 m circle: 1.82 m mean). A reference that jumps (a step of several metres) counts its jump in
+the peak: raise ``diverged_peak_m`` for such runs. Before the flight the reference is checked against the vehicle
+(:func:`reference_feasibility`); an infeasible one is flown but warned about
+(:class:`FeasibilityWarning`) and its figures are in ``log.meta["feasibility"]``.
 """
 
 from __future__ import annotations
@@ -13,6 +25,7 @@ from __future__ import annotations
 import enum
 import math
 import time
+import warnings
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,6 +52,12 @@ class ExitStatus(enum.Enum):
     FLY_AWAY = "fly-away"
     CRASH = "crash"
     NON_FINITE = "non-finite"
+    #: flew to the end without tracking (see :class:`RunnerConfig`'s ``diverged_*`` thresholds)
+    DIVERGED = "diverged"
+
+
+class FeasibilityWarning(UserWarning):
+    """The reference asks more than the vehicle can give (speed, acceleration, thrust or tilt)."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +72,12 @@ class RunnerConfig:
     fly_away_m : distance from the reference beyond which the run stops as a fly-away, m
     max_tilt_deg : roll or pitch beyond which the run stops as a crash, deg
     max_impact_speed : ground impact speed beyond which the run stops as a crash, m/s
+    diverged_mean_m : mean position error over the run above which it is ``diverged``, m
+    diverged_peak_m : peak position error above which the run is ``diverged``, m
+    diverged_altitude_m : altitude excursion ``max |z - z_ref|`` above which it is ``diverged``, m
+    feasible_speed : reference speed above which the pre-flight check warns, m/s
+    feasible_tilt_deg : tilt of the required thrust vector above which the check warns, deg
+    thrust_margin : fraction of the rotors' maximum total thrust the reference may require
     """
 
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -61,12 +86,125 @@ class RunnerConfig:
     fly_away_m: float = 8.0
     max_tilt_deg: float = 80.0
     max_impact_speed: float = 2.5
+    diverged_mean_m: float = 1.0
+    diverged_peak_m: float = 4.0
+    diverged_altitude_m: float = 2.0
+    feasible_speed: float = 20.0
+    feasible_tilt_deg: float = 60.0
+    thrust_margin: float = 0.9
 
     def __post_init__(self) -> None:
         require(self.disturbance_rate_hz > 0, "runner.disturbance_rate_hz", "must be positive")
         require(self.fly_away_m > 0, "runner.fly_away_m", "must be positive")
         require(0 < self.max_tilt_deg <= 180, "runner.max_tilt_deg", "must be in (0, 180]")
         require(self.max_impact_speed > 0, "runner.max_impact_speed", "must be positive")
+        for f in (
+            "diverged_mean_m",
+            "diverged_peak_m",
+            "diverged_altitude_m",
+            "feasible_speed",
+        ):
+            v = getattr(self, f)
+            require(v > 0 and not math.isnan(v), f"runner.{f}", "must be positive")
+        require(0 < self.feasible_tilt_deg < 90, "runner.feasible_tilt_deg", "must be in (0, 90)")
+        require(0 < self.thrust_margin <= 1, "runner.thrust_margin", "must be in (0, 1]")
+
+
+def max_total_thrust(vehicle: VehicleParams) -> float:
+    """The rotors' maximum total thrust ``n KF omega_max^2``, N (tail tilt ignored)."""
+    return vehicle.n_rotors * vehicle.KF * vehicle.omega_max**2
+
+
+def reference_feasibility(
+    vehicle: VehicleParams,
+    reference: Reference,
+    duration: float,
+    cfg: RunnerConfig | None = None,
+    dt: float = 0.01,
+) -> tuple[dict[str, float], list[str]]:
+    """Check before a flight that ``reference`` can be flown by ``vehicle``.
+
+    The reference is sampled every ``dt`` s over ``[0, duration]``. The thrust it requires is
+    ``m |a + g e_z|`` (N), compared with ``thrust_margin`` times :func:`max_total_thrust`; its tilt
+    is the angle of ``a + g e_z`` from the vertical (deg), compared with ``feasible_tilt_deg``; a
+    downward acceleration beyond ``g`` would need negative thrust; the speed (m/s) is compared with
+    ``feasible_speed``.
+
+    Returns
+    -------
+    figures : max speed (m/s), max acceleration (m/s^2), max required thrust (N), the
+        vehicle's max thrust (N), max tilt (deg), min vertical specific force ``a_z + g`` (m/s^2)
+    problems : one plain sentence per violated limit (empty when feasible)
+    """
+    cfg = cfg or RunnerConfig()
+    ts = np.linspace(0.0, duration, max(2, math.ceil(duration / dt) + 1))
+    r = reference.evaluate(ts)
+    f = np.asarray(r.acc, dtype=float) + np.array([0.0, 0.0, GRAVITY])
+    fn = np.linalg.norm(f, axis=1)
+    tilt = np.degrees(np.arctan2(np.linalg.norm(f[:, 0:2], axis=1), f[:, 2]))
+    speed = np.linalg.norm(np.asarray(r.vel, dtype=float), axis=1)
+    fig = {
+        "max_speed_m_s": float(np.nanmax(speed)),
+        "max_acceleration_m_s2": float(np.nanmax(np.linalg.norm(r.acc, axis=1))),
+        "max_required_thrust_n": float(vehicle.mass * np.nanmax(fn)),
+        "max_thrust_n": float(max_total_thrust(vehicle)),
+        "max_tilt_deg": float(np.nanmax(tilt)),
+        "min_vertical_specific_force_m_s2": float(np.nanmin(f[:, 2])),
+    }
+    problems: list[str] = []
+    if not np.all(np.isfinite(r.pos)) or not np.all(np.isfinite(f)):
+        problems.append("the reference has non-finite samples")
+    if fig["max_speed_m_s"] > cfg.feasible_speed:
+        problems.append(f"speed {fig['max_speed_m_s']:.2f} m/s exceeds {cfg.feasible_speed:g} m/s")
+    if fig["max_required_thrust_n"] > cfg.thrust_margin * fig["max_thrust_n"]:
+        problems.append(
+            f"required thrust m|a+g| = {fig['max_required_thrust_n']:.2f} N exceeds "
+            f"{cfg.thrust_margin:g} x the rotors' maximum {fig['max_thrust_n']:.2f} N "
+            f"(max acceleration {fig['max_acceleration_m_s2']:.2f} m/s^2)"
+        )
+    if fig["max_tilt_deg"] > cfg.feasible_tilt_deg:
+        problems.append(
+            f"tilt of the required thrust {fig['max_tilt_deg']:.1f} deg exceeds "
+            f"{cfg.feasible_tilt_deg:g} deg"
+        )
+    if fig["min_vertical_specific_force_m_s2"] < 0:
+        problems.append(
+            f"downward acceleration beyond g (a_z + g = "
+            f"{fig['min_vertical_specific_force_m_s2']:.2f} m/s^2) needs negative thrust"
+        )
+    return fig, problems
+
+
+def tracking_figures(log_pos: np.ndarray, ref_pos: np.ndarray) -> dict[str, float]:
+    """Mean and peak position error and the altitude excursion ``max |z - z_ref|`` (m).
+
+    Rows with a non-finite value are skipped; without any row every figure is NaN.
+    """
+    ok = np.all(np.isfinite(log_pos), axis=1) & np.all(np.isfinite(ref_pos), axis=1)
+    if not np.any(ok):
+        return {
+            "mean_error_m": math.nan,
+            "peak_error_m": math.nan,
+            "altitude_excursion_m": math.nan,
+        }
+    e = log_pos[ok] - ref_pos[ok]
+    n = np.linalg.norm(e, axis=1)
+    return {
+        "mean_error_m": float(np.mean(n)),
+        "peak_error_m": float(np.max(n)),
+        "altitude_excursion_m": float(np.max(np.abs(e[:, 2]))),
+    }
+
+
+def tracking_status(figures: Mapping[str, float], cfg: RunnerConfig) -> ExitStatus:
+    """``DIVERGED`` if any of :func:`tracking_figures` is above its threshold, else ``OK``."""
+    if (
+        figures["mean_error_m"] > cfg.diverged_mean_m
+        or figures["peak_error_m"] > cfg.diverged_peak_m
+        or figures["altitude_excursion_m"] > cfg.diverged_altitude_m
+    ):
+        return ExitStatus.DIVERGED
+    return ExitStatus.OK
 
 
 def initial_state(position: Sequence[float], yaw: float = 0.0) -> np.ndarray:
@@ -478,6 +616,13 @@ def simulate(
     if estimator:
         estimator.reset()
 
+    feas, problems = reference_feasibility(vehicle, reference, duration, cfg)
+    if problems:
+        warnings.warn(
+            f"reference infeasible for {vehicle.name}: " + "; ".join(problems),
+            FeasibilityWarning,
+            stacklevel=2,
+        )
     ref0 = reference.evaluate(0.0)
     x = _as_state(x0) if x0 is not None else initial_state(ref0.pos[0], float(ref0.yaw[0]))
     wall0 = time.perf_counter()
@@ -500,6 +645,11 @@ def simulate(
     )
     flight.run(bar if progress else None)
     bar.close()
+    rows = flight.rec.rows
+    n = flight.rec.n
+    tracking = tracking_figures(rows["state"][:n, 0:3], rows["ref_pos"][:n])
+    if flight.status is ExitStatus.OK:
+        flight.status = tracking_status(tracking, cfg)
     meta_out = _meta(
         vehicle,
         controller,
@@ -512,6 +662,8 @@ def simulate(
         estimate_bounds,
         meta,
     )
+    meta_out["tracking"] = tracking
+    meta_out["feasibility"] = {**feas, "problems": problems}
     log = flight.rec.to_log(meta_out)
     log.meta["wall_time_s"] = time.perf_counter() - wall0
     return log
