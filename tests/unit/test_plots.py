@@ -109,8 +109,18 @@ def test_missing_data_is_handled(tmp_path) -> None:
     bare = {"flc": circle_log(0.05, with_solver=False, with_estimates=False)}
     assert len(plots.estimates(bare).axes) == 1
     fig = plots.solver_stats(bare)
-    assert len(fig.axes) == 2
+    assert len(fig.axes) == 1
     assert plots.save(fig, tmp_path / "s.png").exists()
+
+
+def test_solver_figure_leaves_out_a_kkt_panel_with_nothing_to_show() -> None:
+    pid = circle_log(0.05, with_estimates=False)
+    pid.ctrl.pop("kkt")
+    pid.ctrl.pop("status")
+    fig = plots.solver_stats({"pid": pid})
+    assert _labels(fig) == ["solve time [ms]"]
+    both = plots.solver_stats({"pid": pid, "nmpc": circle_log(0.1)})
+    assert _labels(both) == ["KKT tolerance [-]", "solve time [ms]"]
 
 
 def test_boxplot_groups(tmp_path) -> None:

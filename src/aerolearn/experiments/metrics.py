@@ -7,6 +7,9 @@ ready for JSON. A non-finite true state (a diverged run) propagates as NaN rathe
 hidden.
 
 :func:`summary` gives the standard per-run dict, :func:`aggregate` combines repeats.
+:func:`reliability` gives what a report must not hide: how long each estimate sat at a bound,
+and each solver's fallbacks, failures and solve time against its period;
+:func:`reliability_notes` turns them into plain sentences.
 """
 
 from __future__ import annotations
@@ -27,6 +30,12 @@ Window = tuple[float, float] | None
 
 #: default tolerance of :func:`constraint_violations` (in the command's units)
 BOUND_TOL = 1e-6
+
+#: a report's notes warn when an estimate sits at a bound for more than this fraction of a flight
+AT_BOUND_WARN = 0.05
+
+#: status codes of :class:`aerolearn.ocp.info.SolveStatus` whose solution may be applied
+_OK_CODES = (0.0, 1.0)
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -344,6 +353,164 @@ def estimation_summary(
     return out
 
 
+# ----------------------------------------------------------------------------------- reliability
+def _solver_columns(log: Log) -> dict[str, tuple[Mapping[str, np.ndarray], str, float | None]]:
+    """Solver name -> (columns, key prefix, period in ms) for every solver the log shows.
+
+    ``controller`` and ``estimator`` read the unprefixed ``status``/``fallback``/``solve_time_ms``
+    columns of ``ctrl``/``est``; a prefixed column (``h_status``, ``l_solve_time_ms``: the cascade's
+    two NMPCs) is a sub-solver ``controller:h``.
+    """
+    rate_c = log.meta.get("controller_rate_hz")
+    rate_e = log.meta.get("estimator_rate_hz")
+    out: dict[str, tuple[Mapping[str, np.ndarray], str, float | None]] = {}
+    for src, cols, rate in (("controller", log.ctrl, rate_c), ("estimator", log.est, rate_e)):
+        period = 1e3 / float(rate) if rate else None
+        prefixes = {""}
+        for k in cols:
+            for suffix in ("_status", "_solve_time_ms", "_fallback"):
+                if k.endswith(suffix) and k != suffix[1:]:
+                    prefixes.add(k[: -len(suffix)] + "_")
+        for pre in sorted(prefixes):
+            if any(pre + key in cols for key in ("status", "fallback", "solve_time_ms")):
+                name = src if not pre else f"{src}:{pre[:-1]}"
+                out[name] = (cols, pre, period)
+    return out
+
+
+def _per_1000(count: int, steps: int) -> float:
+    return 1000.0 * count / steps if steps else math.nan
+
+
+def solver_reliability(log: Log, window: Window = None) -> dict[str, dict[str, Any]]:
+    """Per solver: fallbacks, failures and solve time against its period.
+
+    A step is a log row (the controller's rate). The estimator's columns hold its latest update
+    sampled at that rate, so its counts are per 1,000 *logged* steps and rows before its first
+    update are not counted. A failure is a ``status`` whose solution may not be applied (neither
+    success nor an iteration limit; NaN counts); a fallback is a step with ``fallback = 1``.
+
+    Returns
+    -------
+    dict
+        solver name (``controller``, ``controller:h``, ``estimator``, ...) -> ``steps``,
+        ``failures``, ``failures_per_1000``, ``fallbacks``, ``fallbacks_per_1000`` (None where
+        not logged), ``solve_time_p99_ms``, ``period_ms`` (one control or estimator period),
+        ``solve_time_p99_over_period`` and ``solve_time_overruns`` (steps slower than the period) where timed.
+    """
+    sub = _select(log, window)
+    out: dict[str, dict[str, Any]] = {}
+    for name, (_, pre, period) in _solver_columns(sub).items():
+        cols = sub.ctrl if name.startswith("controller") else sub.est
+        rows = np.ones(len(sub), dtype=bool)
+        if name.startswith("estimator") and cols:
+            seen = np.zeros(len(sub), dtype=bool)
+            for v in cols.values():
+                seen |= np.isfinite(np.asarray(v, dtype=float))
+            rows = np.cumsum(seen) > 0
+        steps = int(np.sum(rows))
+        rec: dict[str, Any] = {"steps": steps, "period_ms": period}
+        if pre + "status" in cols:
+            st = np.asarray(cols[pre + "status"], dtype=float)[rows]
+            fails = int(np.sum(~np.isin(st, _OK_CODES)))
+            rec |= {"failures": fails, "failures_per_1000": _per_1000(fails, steps)}
+        else:
+            rec |= {"failures": None, "failures_per_1000": None}
+        if pre + "fallback" in cols:
+            fb = np.asarray(cols[pre + "fallback"], dtype=float)[rows]
+            n_fb = int(np.sum(fb > 0.5))
+            rec |= {"fallbacks": n_fb, "fallbacks_per_1000": _per_1000(n_fb, steps)}
+        else:
+            rec |= {"fallbacks": None, "fallbacks_per_1000": None}
+        if pre + "solve_time_ms" in cols:
+            tm = np.asarray(cols[pre + "solve_time_ms"], dtype=float)[rows]
+            tm = tm[np.isfinite(tm)]
+            p99 = _f(np.percentile(tm, 99.0)) if tm.size else math.nan
+            rec["solve_time_p99_ms"] = p99
+            rec["solve_time_p99_over_period"] = p99 / period if period else None
+            rec["solve_time_overruns"] = int(np.sum(tm > period)) if period else None
+        out[name] = rec
+    return out
+
+
+def reliability(log: Log, window: Window = None) -> dict[str, Any]:
+    """What a report must show of one run: saturation of estimates and solver health.
+
+    Returns
+    -------
+    dict
+        ``at_bound_fraction``: per estimated parameter, the fraction of the (finite) samples at a
+        bound (see :func:`estimate_at_bound_fraction`; None when the log records no bounds for it);
+        ``solvers``: :func:`solver_reliability`.
+    """
+    return {
+        "at_bound_fraction": {
+            name: estimate_at_bound_fraction(log, name, window) for name in _estimate_names(log)
+        },
+        "solvers": solver_reliability(log, window),
+    }
+
+
+def flat_reliability(rel: Mapping[str, Any]) -> dict[str, Any]:
+    """Flatten a :func:`reliability` dict, or the ``reliability.*`` metrics of :func:`aggregate`
+    (worst repeat: the largest value), into ``{dotted key: value}``."""
+    if "metrics" in rel:  # aggregated over repeats
+        flat: dict[str, Any] = {}
+        for k, v in rel["metrics"].items():
+            if not k.startswith("reliability.") or not isinstance(v, Mapping):
+                continue
+            vals = [x for x in v.get("values", []) if _is_num(x) and not math.isnan(x)]
+            flat[k[len("reliability.") :]] = max(vals) if vals else None
+        return flat
+    return _flatten(rel)
+
+
+def reliability_notes(
+    label: str, rel: Mapping[str, Any], at_bound_warn: float = AT_BOUND_WARN
+) -> list[str]:
+    """Plain sentences for a report: each estimate at a bound for more than ``at_bound_warn`` of
+    the flight, each solver that fell back or failed, and each p99 solve time above its period.
+
+    ``rel`` is a :func:`reliability` dict, or an aggregated run of :func:`aggregate` (then each
+    figure is its worst repeat's).
+    """
+    flat = flat_reliability(rel)
+    notes: list[str] = []
+    for k, v in flat.items():
+        if k.startswith("at_bound_fraction.") and _is_num(v) and v > at_bound_warn:
+            notes.append(
+                f"{label}: the estimate of {k.split('.', 1)[1]} sat at a bound for "
+                f"{100 * v:.1f} % of the flight (warning above {100 * at_bound_warn:g} %): the "
+                "bounds did not cover what the flight needed, so the estimate and the control "
+                "that used it are not to be trusted there."
+            )
+    solvers = sorted({k.split(".")[1] for k in flat if k.startswith("solvers.")})
+    for s in solvers:
+
+        def g(key: str, s: str = s) -> Any:
+            return flat.get(f"solvers.{s}.{key}")
+
+        fb, fails = g("fallbacks"), g("failures")
+        if _is_num(fb) and fb > 0:
+            notes.append(
+                f"{label}: the {s} fell back {int(fb)} times "
+                f"({g('fallbacks_per_1000'):.1f} per 1,000 steps) instead of applying its solution."
+            )
+        if _is_num(fails) and fails > 0:
+            notes.append(
+                f"{label}: the {s}'s solver failed on {int(fails)} steps "
+                f"({g('failures_per_1000'):.1f} per 1,000 steps)."
+            )
+        p99, per = g("solve_time_p99_ms"), g("period_ms")
+        if _is_num(p99) and _is_num(per) and p99 > per:
+            notes.append(
+                f"{label}: the {s}'s p99 solve time {p99:.2f} ms exceeds its period "
+                f"{per:.2f} ms ({int(g('solve_time_overruns') or 0)} steps overran): in real time it would "
+                "miss its deadline."
+            )
+    return notes
+
+
 # --------------------------------------------------------------------------------------- summary
 def summary(
     log: Log,
@@ -358,7 +525,8 @@ def summary(
     ``exit_status`` (``log.meta["exit_status"]``, None if absent), ``n_samples``, ``window``
     ([t0, t1] actually covered, s); where logged, ``solve_time_ms`` ({median, p99, max}) and
     ``solver_failures``; where the log has estimates, ``estimation`` (see
-    :func:`estimation_summary`, after ``transient_s`` s).
+    :func:`estimation_summary`, after ``transient_s`` s); ``reliability`` (see
+    :func:`reliability`, over the window without the transient).
 
     Parameters
     ----------
@@ -386,6 +554,7 @@ def summary(
         out["solver_failures"] = fails
     if _estimate_names(log):
         out["estimation"] = estimation_summary(log, window, transient_s)
+    out["reliability"] = reliability(log, window)
     return out
 
 

@@ -181,28 +181,37 @@ def estimates(logs: Mapping[str, Log]) -> Figure:
 def solver_stats(logs: Mapping[str, Log]) -> Figure:
     """KKT tolerance (``ctrl/kkt``, log scale) and solve time (``ctrl/solve_time_ms``) per step.
 
-    Two axes; runs that did not log a column are skipped on that axis.
+    One axis per quantity that some run logged (a PID run has no KKT panel); runs that did not log
+    a column are skipped on that axis.
     """
     runs = _check(logs)
-    fig = _new(2)
-    ax_k, ax_t = fig.subplots(2, 1, sharex=True)
+    has_kkt = any("kkt" in log.ctrl for _, log, _ in runs)
+    has_time = any("solve_time_ms" in log.ctrl for _, log, _ in runs)
+    panels = [p for p, there in (("kkt", has_kkt), ("time", has_time)) if there] or ["time"]
+    fig = _new(len(panels))
+    axes = np.atleast_1d(fig.subplots(len(panels), 1, sharex=True))
+    ax = dict(zip(panels, axes, strict=True))
     for label, log, c in runs:
-        if "kkt" in log.ctrl:
+        if "kkt" in ax and "kkt" in log.ctrl:
             kkt = np.asarray(log.ctrl["kkt"], dtype=float)
-            ax_k.semilogy(log.t, np.where(kkt > 0, kkt, np.nan), color=c, lw=1.0, label=label)
-        if "solve_time_ms" in log.ctrl:
+            ax["kkt"].semilogy(log.t, np.where(kkt > 0, kkt, np.nan), color=c, lw=1.0, label=label)
+        if "time" in ax and "solve_time_ms" in log.ctrl:
             st = log.ctrl["solve_time_ms"]
-            ax_t.plot(
+            ax["time"].plot(
                 log.t, st, color=c, lw=1.0, label=f"{label} (median {np.nanmedian(st):.2f} ms)"
             )
-    ax_k.set(ylabel="KKT tolerance [-]", title="Solver statistics")
-    ax_t.set(xlabel="t [s]", ylabel="solve time [ms]")
-    for ax in (ax_k, ax_t):
-        ax.grid(True, alpha=0.3)
-        if ax.get_lines():
-            ax.legend(fontsize="small")
+    if "kkt" in ax:
+        ax["kkt"].set(ylabel="KKT tolerance [-]")
+    if "time" in ax:
+        ax["time"].set(ylabel="solve time [ms]")
+    axes[0].set_title("Solver statistics")
+    axes[-1].set_xlabel("t [s]")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        if a.get_lines():
+            a.legend(fontsize="small")
         else:
-            ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+            a.text(0.5, 0.5, "not logged", ha="center", va="center", transform=a.transAxes)
     return fig
 
 

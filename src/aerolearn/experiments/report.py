@@ -3,7 +3,12 @@
 ``metrics.json`` has ``experiment``, ``seed``, ``quick``, ``repeats``, ``config`` (the full
 configuration used), ``runs`` (run label -> metrics; with repeats, label -> aggregated metrics with
 per-repeat values, mean and spread), ``extra`` (experiment-specific), ``thesis`` (the thesis's
-numbers beside ours) and ``notes``.
+numbers beside ours), ``reliability`` (run label -> :func:`~aerolearn.experiments.metrics.reliability`
+of its log: each estimate's fraction of time at a bound, each solver's fallbacks and failures per
+1,000 steps and p99 solve time against its period) and ``notes``. The notes say in plain words
+when an estimate sat at a bound for more than 5 % of the flight, when a solver fell back, failed
+or overran its period, when a run did not end ``ok`` or its reference was infeasible, and that a
+``--quick`` run is not the thesis's flight.
 """
 
 from __future__ import annotations
@@ -224,6 +229,107 @@ def _scalar_table(runs: dict[str, dict[str, Any]]) -> list[str]:
     return [*lines, ""]
 
 
+def _reliability(result: ExperimentResult) -> dict[str, Any]:
+    """Per run label: its reliability figures (from the run's metrics, else from its log)."""
+    out: dict[str, Any] = {}
+    for label, run in result.runs.items():
+        if "metrics" in run and any(k.startswith("reliability.") for k in run["metrics"]):
+            out[label] = run  # aggregated over repeats: the notes take the worst repeat
+        elif isinstance(run.get("reliability"), dict):
+            out[label] = run["reliability"]
+        elif label in result.logs:
+            out[label] = metrics.reliability(result.logs[label])
+    for label, lg in result.logs.items():
+        if label not in out:
+            out[label] = metrics.reliability(lg)
+    return out
+
+
+def _worst_at_bound(rel: Any) -> tuple[str, float] | None:
+    flat = metrics.flat_reliability(rel)
+    vals = [
+        (k.split(".", 1)[1], v)
+        for k, v in flat.items()
+        if k.startswith("at_bound_fraction.") and isinstance(v, int | float)
+    ]
+    return max(vals, key=lambda kv: kv[1]) if vals else None
+
+
+def _reliability_table(rel: dict[str, Any]) -> list[str]:
+    """Run-by-run: the longest time an estimate sat at a bound, and each solver's health."""
+    lines = [
+        "| run | solver | fallbacks /1000 | failures /1000 | p99 solve / period |",
+        "|---|---|---|---|---|",
+    ]
+    rows = 0
+    for label, r in rel.items():
+        flat = metrics.flat_reliability(r)
+        for s in sorted({k.split(".")[1] for k in flat if k.startswith("solvers.")}):
+
+            def g(key: str, s: str = s, flat: dict = flat) -> str:
+                v = flat.get(f"solvers.{s}.{key}")
+                return "–" if not isinstance(v, int | float) or math.isnan(v) else f"{v:.2f}"
+
+            p99, per = g("solve_time_p99_ms"), g("period_ms")
+            ratio = "–" if "–" in (p99, per) else f"{p99} / {per} ms"
+            lines.append(
+                f"| {label} | {s} | {g('fallbacks_per_1000')} | {g('failures_per_1000')} | {ratio} |"
+            )
+            rows += 1
+    out = [*lines, ""] if rows else []
+    at = [(label, _worst_at_bound(r)) for label, r in rel.items()]
+    at = [(label, w) for label, w in at if w is not None]
+    if at:
+        out += ["| run | estimate longest at a bound | fraction of the flight |", "|---|---|---|"]
+        out += [f"| {label} | {name} | {100 * v:.1f} % |" for label, (name, v) in at]
+        out.append("")
+    return out
+
+
+def _run_notes(result: ExperimentResult, rel: dict[str, Any], quick: bool) -> list[str]:
+    """The notes the report adds of its own: quick mode, exit statuses, saturation, solvers."""
+    notes: list[str] = []
+    if quick:
+        notes.append(
+            "This is a --quick run: a shortened flight for tests, not the thesis's flight; its "
+            "numbers are not comparable with the thesis's."
+        )
+    for label, lg in result.logs.items():
+        status = lg.meta.get("exit_status")
+        if status not in (None, "ok"):
+            tr = lg.meta.get("tracking") or {}
+            extra = (
+                f" (mean error {tr['mean_error_m']:.2f} m, peak {tr['peak_error_m']:.2f} m, "
+                f"altitude excursion {tr['altitude_excursion_m']:.2f} m)"
+                if tr and all(isinstance(tr.get(k), int | float) for k in tr)
+                else ""
+            )
+            notes.append(
+                f"{label}: the run ended '{status}' at {lg.meta.get('exit_time', 0):.2f} s"
+                f"{extra}, not 'ok'."
+            )
+        problems = (lg.meta.get("feasibility") or {}).get("problems") or []
+        if problems:
+            notes.append(
+                f"{label}: the reference is infeasible for the vehicle: "
+                + "; ".join(problems)
+                + "."
+            )
+    for label, r in rel.items():
+        notes += metrics.reliability_notes(label, r)
+        if label in result.logs:
+            lg = result.logs[label]
+            names = list(lg.meta.get("estimate_names") or [])
+            bounds = lg.meta.get("estimate_bounds") or {}
+            missing = [n for n in names if n not in bounds]
+            if lg.estimate.shape[1] and missing:
+                notes.append(
+                    f"{label}: no bounds recorded for the estimate(s) {', '.join(missing)}: "
+                    "their time at a bound cannot be shown."
+                )
+    return notes
+
+
 def _cell(text: str) -> str:
     """A Markdown table cell: ``|`` (as in ``mean |z error|``) would end the cell."""
     return str(text).replace("|", "\\|")
@@ -249,6 +355,8 @@ def write_report(
 ) -> None:
     """Write ``metrics.json``, figures, logs and ``report.md`` for ``result`` into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    rel = _reliability(result)
+    notes = [*result.notes, *_run_notes(result, rel, quick)]
     figures = {**_standard_figures(result), **result.figures}
     fig_files = []
     for stem, fig in figures.items():
@@ -266,7 +374,11 @@ def write_report(
         "thesis": [
             {"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours} for r in result.thesis
         ],
-        "notes": result.notes,
+        "reliability": {
+            label: r if "metrics" not in r else metrics.flat_reliability(r)
+            for label, r in rel.items()
+        },
+        "notes": notes,
     }
     (out_dir / "metrics.json").write_text(
         json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n"
@@ -286,8 +398,18 @@ def write_report(
         lines += _scalar_table(result.runs)
     else:
         lines += _tracking_table(result.runs)
+    rel_lines = _reliability_table(rel)
+    if rel_lines:
+        lines += ["## Saturation and solvers", "", *rel_lines]
     if result.thesis:
-        lines += ["## The thesis beside ours", "", "| quantity | thesis | ours |", "|---|---|---|"]
+        lines += ["## The thesis beside ours", ""]
+        if quick:
+            lines += [
+                "**Quick mode: ours is a shortened flight, not the thesis's flight; the numbers "
+                "below are not comparable.**",
+                "",
+            ]
+        lines += ["| quantity | thesis | ours |", "|---|---|---|"]
         lines += [
             f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |" for r in result.thesis
         ]
@@ -301,8 +423,8 @@ def write_report(
             "```",
             "",
         ]
-    if result.notes:
-        lines += ["## Notes", ""] + [f"- {n}" for n in result.notes] + [""]
+    if notes:
+        lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     if fig_files:
         lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in fig_files] + [""]
     (out_dir / "report.md").write_text("\n".join(lines))
