@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import tomllib
 import types
 import typing
@@ -18,6 +19,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
 import tomli_w
 
 from aerolearn.errors import ConfigError
@@ -166,3 +168,58 @@ def require(cond: bool, field: str, message: str) -> None:
     """Raise a :class:`ConfigError` naming ``field`` unless ``cond`` holds."""
     if not cond:
         raise ConfigError(f"{field}: {message}")
+
+
+def _numbers(value: Any) -> list[float] | None:
+    """``value`` as a flat list of floats (a number or a sequence of numbers), else None."""
+    items = value if isinstance(value, list | tuple) else [value]
+    out = []
+    for v in items:
+        if isinstance(v, bool | np.bool_) or not isinstance(
+            v, int | float | np.integer | np.floating
+        ):
+            return None
+        out.append(float(v))
+    return out
+
+
+def require_finite(value: Any, field: str, message: str = "must be finite") -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` (a number or a sequence of
+    numbers) is numeric and free of NaN and infinity.
+
+    Unlike a comparison such as ``min(w) >= 0``, which NaN passes when it is not the first
+    element, this sees every element.
+    """
+    nums = _numbers(value)
+    if nums is None:
+        raise ConfigError(f"{field}: expected numbers, got {value!r}")
+    if not all(math.isfinite(v) for v in nums):
+        raise ConfigError(f"{field}: {message}, got {value!r}")
+
+
+def require_positive(value: Any, field: str, unit: str = "") -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is a finite number > 0
+    (in ``unit``, shown in the message)."""
+    require_finite(value, field)
+    nums = _numbers(value) or []
+    require(all(v > 0 for v in nums), field, f"must be positive{f' ({unit})' if unit else ''}")
+
+
+def require_int(value: Any, field: str, minimum: int | None = None) -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is an integer (not a bool,
+    not ``2.5``; an integral float such as ``3.0`` is refused too) and, if given, ``>= minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ConfigError(f"{field}: expected an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{field}: must be >= {minimum}, got {value!r}")
+
+
+def require_weights(value: Any, n: int, field: str) -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` holds ``n`` finite
+    non-negative numbers (a cost's weights)."""
+    nums = _numbers(value)
+    require(
+        nums is not None and len(nums) == n, field, f"needs {n} non-negative weights, got {value!r}"
+    )
+    require_finite(value, field, "weights must be finite")
+    require(all(v >= 0 for v in nums or []), field, f"{n} weights must be >= 0, got {value!r}")

@@ -77,21 +77,34 @@ class PositionNmpcConfig:
     input_reference: InputReference = InputReference.CONSTANT
 
     def __post_init__(self) -> None:
-        require(self.N >= 1, "N", "must be >= 1")
-        require(self.Ts > 0, "Ts", "must be positive (s)")
-        require(self.rk4_steps >= 1, "rk4_steps", "must be >= 1")
-        require(len(self.W_x) == 6 and min(self.W_x) >= 0, "W_x", "6 non-negative weights")
-        require(len(self.W_u) == 4 and min(self.W_u) >= 0, "W_u", "4 non-negative weights")
-        require(len(self.W_N) == 6 and min(self.W_N) >= 0, "W_N", "6 non-negative weights")
-        require(self.mass > 0 and self.bound_mass > 0, "mass", "masses must be positive (kg)")
+        from aerolearn.config import (
+            require_finite,
+            require_int,
+            require_positive,
+            require_weights,
+        )
+
+        require_int(self.N, "N", 1)
+        require_positive(self.Ts, "Ts", "s")
+        require_int(self.rk4_steps, "rk4_steps", 1)
+        require_weights(self.W_x, 6, "W_x")
+        require_weights(self.W_u, 4, "W_u")
+        require_weights(self.W_N, 6, "W_N")
+        require_finite(self.phi_ref, "phi_ref")
+        require(abs(self.phi_ref) < math.pi / 2, "phi_ref", "must be within (-90, 90) deg (rad)")
+        require_positive(self.mass, "mass", "kg")
+        require_positive(self.bound_mass, "bound_mass", "kg")
+        require_finite((self.fz_min, self.fz_max), "fz_min")
         require(0 <= self.fz_min < self.fz_max, "fz_min", "need 0 <= fz_min < fz_max")
+        require_finite(self.tilt_max_deg, "tilt_max_deg")
         require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
+        require_finite(self.mass_range, "mass_range")
         require(
-            0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
+            len(self.mass_range) == 2 and 0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
             "mass_range",
             "must contain mass",
         )
-        require(self.max_fallback_steps >= 0, "max_fallback_steps", "must be >= 0")
+        require_int(self.max_fallback_steps, "max_fallback_steps", 0)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PositionNmpcConfig:

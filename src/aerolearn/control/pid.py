@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aerolearn.config import require
+from aerolearn.config import require, require_finite, require_positive, require_weights
+from aerolearn.errors import ShapeError
 from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
 from aerolearn.models.params import GRAVITY
 from aerolearn.references.base import Reference
@@ -48,17 +49,16 @@ class PidConfig:
 
     def __post_init__(self) -> None:
         for f in ("kp_pos", "kp_vel", "ki_vel"):
-            require(
-                len(getattr(self, f)) == 3 and min(getattr(self, f)) >= 0,
-                f"pid.{f}",
-                "needs 3 gains >= 0",
-            )
+            require_weights(getattr(self, f), 3, f"pid.{f}")
+        require_finite(self.max_tilt_deg, "pid.max_tilt_deg")
         require(0 < self.max_tilt_deg < 90, "pid.max_tilt_deg", "must be in (0, 90)")
+        require_finite((self.thrust_min_g, self.thrust_max_g), "pid.thrust_min_g")
         require(
             0 <= self.thrust_min_g < self.thrust_max_g, "pid.thrust_min_g", "must be < thrust_max_g"
         )
-        require(self.rate_hz > 0, "pid.rate_hz", "must be positive")
-        require(self.mass > 0, "pid.mass", "must be positive")
+        require_positive(self.integrator_limit, "pid.integrator_limit", "m/s")
+        require_positive(self.rate_hz, "pid.rate_hz", "Hz")
+        require_positive(self.mass, "pid.mass", "kg")
 
     def bounds(self) -> tuple[list[float], list[float]]:
         """(lower, upper) of the command ``[phi, theta, psi, F_z]``."""
@@ -94,11 +94,17 @@ class PidController:
         reference: Reference,
         estimate: EstimateOutput | None,
     ) -> ControlOutput:
-        """Command ``[phi, theta, psi, F_z]`` at time ``t`` (s) for the 12-state ``measurement``."""
+        """Command ``[phi, theta, psi, F_z]`` at time ``t`` (s) for the 12-state ``measurement``.
+
+        A measurement with NaN or inf (a dropout) holds the previous command (``info["held"]``);
+        one that is not a 12-vector raises :class:`~aerolearn.errors.ShapeError`.
+        """
         t0 = time.perf_counter()
         c = self.cfg
         x = np.asarray(measurement, dtype=float)
-        if x.shape != (12,) or not np.all(np.isfinite(x)):
+        if x.shape != (12,):
+            raise ShapeError(f"{self.name}: measurement must be a 12-state, got shape {x.shape}")
+        if not np.all(np.isfinite(x)):
             # no usable measurement: hold the previous command (bounded, finite)
             return ControlOutput(
                 self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0)
@@ -114,6 +120,10 @@ class PidController:
         f = c.mass * (a + np.array([0.0, 0.0, GRAVITY]))
         phi, theta, thrust = attitude_from_thrust_vector(f, float(ref.yaw[0]))
         cmd = np.clip(np.array([phi, theta, float(ref.yaw[0]), thrust]), self._lo, self._hi)
+        if not np.all(np.isfinite(cmd)):  # a non-finite reference: hold, never command NaN
+            return ControlOutput(
+                self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0)
+            )
         self._last = cmd
         return ControlOutput(cmd, CommandKind.ATTITUDE_THRUST, self._info(t0, 0.0))
 

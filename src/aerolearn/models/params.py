@@ -114,6 +114,11 @@ class VehicleParams:
         for f in nonneg:
             if getattr(self, f) < 0:
                 raise ParameterError(f"{self.name}: {f} must be >= 0, got {getattr(self, f)!r}")
+        if not self.mu_max < math.pi / 2:
+            raise ParameterError(
+                f"{self.name}: mu_max = {self.mu_max!r} rad must be below pi/2 (90 deg): it is "
+                "the back rotor's tilt limit, in radians"
+            )
         if self.kind is VehicleKind.TRICOPTER and self.l3 <= 0:
             raise ParameterError(f"{self.name}: l3 must be > 0 for a tricopter, got {self.l3!r}")
         if len(self.max_torque) != 3 or any(

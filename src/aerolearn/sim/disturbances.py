@@ -20,8 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aerolearn.config import require
+from aerolearn.config import require, require_finite
 from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.params import VehicleParams
 
 #: air density, kg/m^3
 AIR_DENSITY = 1.225
@@ -60,6 +61,10 @@ class Disturbance:
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         """Add this disturbance's effect at time ``t`` (s) and true state ``x`` (12,) to ``eff``."""
 
+    def check_vehicle(self, vehicle: VehicleParams) -> None:
+        """Raise a :class:`~aerolearn.errors.ConfigError` naming the field if this disturbance is
+        physically impossible on ``vehicle`` (called by the runner before any flight)."""
+
 
 # --------------------------------------------------------------------------- mass
 @dataclass(frozen=True)
@@ -74,8 +79,20 @@ class PayloadDrop(Disturbance):
 
     def __post_init__(self) -> None:
         require(len(self.times) == len(self.drops), "PayloadDrop.times", "needs one time per drop")
+        require_finite(self.times, "PayloadDrop.times", "times must be finite (s)")
+        require_finite(self.drops, "PayloadDrop.drops", "drops must be finite (kg)")
         require(all(d > 0 for d in self.drops), "PayloadDrop.drops", "drops must be positive (kg)")
         require(list(self.times) == sorted(self.times), "PayloadDrop.times", "must be increasing")
+
+    def check_vehicle(self, vehicle: VehicleParams) -> None:
+        """The drops must leave the vehicle a positive mass (kg)."""
+        left = vehicle.mass - sum(self.drops)
+        require(
+            left > 0,
+            "PayloadDrop.drops",
+            f"drops {list(self.drops)} kg total {sum(self.drops):g} kg, more than the "
+            f"{vehicle.mass:g} kg of {vehicle.name} (it would be left with {left:.3g} kg)",
+        )
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         for ti, d in zip(self.times, self.drops, strict=True):

@@ -603,6 +603,7 @@ def simulate(
     for d in disturbances:
         if not isinstance(d, Disturbance):
             raise ConfigError(f"disturbances: {d!r} is not a Disturbance")
+        d.check_vehicle(vehicle)
     static = merge_static(disturbances)
     model = build_plant(vehicle, cfg, static)
     schedule = _Schedule.of(cfg, controller, estimator, static, duration)
