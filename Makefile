@@ -7,7 +7,7 @@ OUT     ?= runs/demo
 # torch: the pinned CPU build provided on this machine; an unpinned torch pulls a multi-GB CUDA build.
 TORCH   := torch==2.13.0
 
-.PHONY: install demo test test-slow lint format bench clean
+.PHONY: install demo test test-slow lint format bench fuzz clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -41,6 +41,20 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/aerolearn bench sim
 	$(BIN)/aerolearn bench ocp
+
+# fuzz the TOML config loader and the log loader with atheris (slow; FUZZ_SECONDS per target).
+# The corpus grows under runs/fuzz; a crash is written there as crash-*: keep it as a regression
+# input in tests/fuzz/regressions and fix it.
+FUZZ_SECONDS ?= 300
+fuzz: $(STAMP)
+	$(BIN)/pip install -q -e ".[fuzz]"
+	for t in config log; do \
+	  mkdir -p runs/fuzz/$$t && cp -n tests/fuzz/corpus/$$t/* runs/fuzz/$$t/; \
+	  (cd tests/fuzz && PYTHONPATH=$(CURDIR)/src timeout --signal=INT $$(( $(FUZZ_SECONDS) + 30 )) \
+	    nice -n 19 $(abspath $(BIN))/python fuzz_$$t.py $(CURDIR)/runs/fuzz/$$t \
+	    -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -artifact_prefix=$(CURDIR)/runs/fuzz/) \
+	  || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -33,3 +33,7 @@ class BackendUnavailableError(SolverError):
 
 class UnknownExperimentError(AerolearnError, KeyError):
     """No experiment is registered under the requested name."""
+
+
+class LogFormatError(AerolearnError, ValueError):
+    """A file is not a run log saved by :meth:`aerolearn.sim.log.Log.save` (or is damaged)."""

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from aerolearn.errors import ShapeError
+from aerolearn.errors import AerolearnError, LogFormatError, ShapeError
 
 TRUTH_NAMES = ("m", "Fx", "Fy", "Fz", "KF", "Ktau")
 
@@ -52,6 +52,40 @@ _CORE = (
     "truth",
     "estimate",
 )
+
+
+#: dimensions of the core fields: 1 = (n,), 2 = (n, k); a fixed k where it is known
+_CORE_DIMS: dict[str, tuple[int, int | None]] = {
+    "t": (1, None),
+    "state": (2, 12),
+    "meas": (2, 12),
+    "ref_pos": (2, 3),
+    "ref_vel": (2, 3),
+    "ref_yaw": (1, None),
+    "command": (2, None),
+    "actuators": (2, None),
+    "truth": (2, None),
+    "estimate": (2, None),
+}
+
+
+def _check_loaded(
+    p: Path,
+    core: dict[str, np.ndarray],
+    ctrl: dict[str, np.ndarray],
+    est: dict[str, np.ndarray],
+    meta: Any,
+) -> None:
+    """Refuse loaded arrays that no :meth:`Log.save` wrote (wrong type, rank or width)."""
+    for name, a in [*core.items(), *ctrl.items(), *est.items()]:
+        if a.dtype.kind not in "fiu":
+            raise LogFormatError(f"{p}: field {name} has type {a.dtype}, expected numbers")
+    for name, (ndim, width) in _CORE_DIMS.items():
+        a = core[name]
+        if a.ndim != ndim or (width is not None and a.shape[1] != width):
+            raise LogFormatError(f"{p}: field {name} has shape {a.shape}")
+    if not isinstance(meta, dict):
+        raise LogFormatError(f"{p}: metadata is not a JSON object")
 
 
 @dataclass
@@ -123,13 +157,38 @@ class Log:
 
     @classmethod
     def load(cls, path: str | Path) -> Log:
-        """Load a log saved by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as z:
-            core = {k: z[k] for k in _CORE}
-            ctrl = {k[5:]: z[k] for k in z.files if k.startswith("ctrl/")}
-            est = {k[4:]: z[k] for k in z.files if k.startswith("est/")}
-            meta = json.loads(str(z["__meta__"]))
-        return cls(**core, ctrl=ctrl, est=est, meta=meta)
+        """Load a log saved by :meth:`save`.
+
+        Raises
+        ------
+        LogFormatError
+            if the file is missing, is not such a log, or is damaged (wrong fields, shapes or
+            types, unreadable metadata); never another exception, whatever the file holds.
+        """
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                if not isinstance(z, np.lib.npyio.NpzFile):
+                    raise LogFormatError(f"{p}: not an .npz archive of a log")
+                missing = [k for k in (*_CORE, "__meta__") if k not in z.files]
+                if missing:
+                    raise LogFormatError(f"{p}: not a saved log, missing {missing}")
+                core = {k: z[k] for k in _CORE}
+                ctrl = {k[5:]: z[k] for k in z.files if k.startswith("ctrl/")}
+                est = {k[4:]: z[k] for k in z.files if k.startswith("est/")}
+                meta = json.loads(str(z["__meta__"]))
+            _check_loaded(p, core, ctrl, est, meta)
+            return cls(**core, ctrl=ctrl, est=est, meta=meta)
+        except AerolearnError as exc:
+            if isinstance(exc, LogFormatError):
+                raise
+            raise LogFormatError(f"{p}: {exc}") from None
+        except FileNotFoundError:
+            raise LogFormatError(f"{p}: no such log file") from None
+        except Exception as exc:  # an untrusted file may fail in any parser below us
+            raise LogFormatError(
+                f"{p}: not a readable saved log ({type(exc).__name__}: {exc})"
+            ) from None
 
     def equals(self, other: Log, ignore: tuple[str, ...] = ()) -> bool:
         """Bitwise equality of all arrays and meta, except columns/meta keys named in ``ignore``."""
