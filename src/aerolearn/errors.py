@@ -40,4 +40,5 @@ class UnknownExperimentError(AerolearnError, KeyError):
 
 
 class LogFormatError(AerolearnError, ValueError):
-    """A flight log cannot be read: truncated, missing a topic or column, or bad timestamps."""
+    """A log cannot be read: a damaged run log (:meth:`aerolearn.sim.log.Log.save`), or a flight
+    log that is truncated, misses a topic or column, or has bad timestamps."""
