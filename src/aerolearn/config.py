@@ -203,12 +203,19 @@ def require_finite(value: Any, field: str, message: str = "must be finite") -> N
         raise ConfigError(f"{field}: {message}, got {value!r}")
 
 
+def require_number(value: Any, field: str) -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is one finite real number
+    (not a bool, not a sequence)."""
+    if isinstance(value, list | tuple):
+        raise ConfigError(f"{field}: expected a number, got {value!r}")
+    require_finite(value, field)
+
+
 def require_positive(value: Any, field: str, unit: str = "") -> None:
     """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is a finite number > 0
     (in ``unit``, shown in the message)."""
-    require_finite(value, field)
-    nums = _numbers(value) or []
-    require(all(v > 0 for v in nums), field, f"must be positive{f' ({unit})' if unit else ''}")
+    require_number(value, field)
+    require(value > 0, field, f"must be positive{f' ({unit})' if unit else ''}")
 
 
 def require_int(value: Any, field: str, minimum: int | None = None) -> None:

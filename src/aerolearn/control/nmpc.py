@@ -84,6 +84,7 @@ class PositionNmpcConfig:
         from aerolearn.config import (
             require_finite,
             require_int,
+            require_number,
             require_positive,
             require_weights,
         )
@@ -94,14 +95,19 @@ class PositionNmpcConfig:
         require_weights(self.W_x, 6, "W_x")
         require_weights(self.W_u, 4, "W_u")
         require_weights(self.W_N, 6, "W_N")
-        require_finite(self.phi_ref, "phi_ref")
+        require_number(self.phi_ref, "phi_ref")
         require(abs(self.phi_ref) < math.pi / 2, "phi_ref", "must be within (-90, 90) deg (rad)")
         require_positive(self.mass, "mass", "kg")
         require_positive(self.bound_mass, "bound_mass", "kg")
         require_finite((self.fz_min, self.fz_max), "fz_min")
         require(0 <= self.fz_min < self.fz_max, "fz_min", "need 0 <= fz_min < fz_max")
-        require_finite(self.tilt_max_deg, "tilt_max_deg")
+        require_number(self.tilt_max_deg, "tilt_max_deg")
         require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
+        require(
+            isinstance(self.mass_range, list | tuple) and len(self.mass_range) == 2,
+            "mass_range",
+            f"expected (lo, hi) in kg, got {self.mass_range!r}",
+        )
         require_finite(self.mass_range, "mass_range")
         require(
             len(self.mass_range) == 2 and 0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
