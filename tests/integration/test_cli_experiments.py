@@ -19,8 +19,14 @@ REQUIRED_RUN_KEYS = {
 
 
 def _strip_timings(x):
+    """Drop what depends on the machine's speed: timings, overrun counts, and the notes that
+    report overruns."""
     if isinstance(x, dict):
-        return {k: _strip_timings(v) for k, v in x.items() if "time" not in k}
+        return {
+            k: _strip_timings(v)
+            for k, v in x.items()
+            if "time" not in k and "overrun" not in k and k != "notes"
+        }
     if isinstance(x, list):
         return [_strip_timings(v) for v in x]
     return x
