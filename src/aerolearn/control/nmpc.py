@@ -36,6 +36,9 @@ class InputReference(enum.Enum):
     #: estimated disturbance force: ``R(phi, theta, psi^r) [0, 0, F] = m (a^r + g e_z) - F_dist``
     #: (``phi_ref`` is added until an estimate arrives, e.g. a tricopter's trim roll)
     FEEDFORWARD = "feedforward"
+    #: thesis §5.5.1 NMHE-NMPC: ``[phi_ref, 0, psi^r, 1.2 m g - 2 F_z,dist]`` (the estimate held
+    #: constant over the horizon)
+    THESIS_NMHE = "thesis-nmhe"
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,33 @@ class PositionNmpc:
         self._last_psi = 0.0
         self._estimated = False
         self._cold = True
+        self.stage_forces: np.ndarray | None = None
+
+    def set_stage_forces(self, forces: np.ndarray | None) -> None:
+        """Per-stage disturbance forces ``(N+1, 3)`` (world frame, N) as the OCP's parameters.
+
+        They replace the constant ``F_x, F_y, F_z,dist`` of the parameter vector stage by stage
+        (and the feed-forward input reference uses them per stage); ``None`` returns to the
+        constant parameters. Non-finite or out-of-range forces are rejected (returns to None).
+        """
+        c = self.config
+        if forces is None:
+            self.stage_forces = None
+            self.solver.set_parameters(self.params)
+            return
+        F = np.asarray(forces, dtype=float)
+        if F.shape != (c.N + 1, 3):
+            raise ShapeError(f"stage forces: expected ({c.N + 1}, 3), got {F.shape}")
+        P = np.tile(self.params, (c.N + 1, 1))
+        P[:, 1:4] = F
+        try:
+            self.solver.set_parameters(P)
+        except ShapeError:
+            self.stage_forces = None
+            self.solver.set_parameters(self.params)
+            return
+        self.stage_forces = F.copy()
+        self._estimated = True
 
     def set_weights(self, W_x=None, W_u=None, W_N=None) -> None:
         """Change the weights at run time (diagonal vectors); no rebuild."""
@@ -188,11 +218,15 @@ class PositionNmpc:
         m = self.params[0]
         if c.input_reference is InputReference.FEEDFORWARD:
             acc = np.asarray(ref.acc, float)[:n]
-            f = m * (acc + np.array([0.0, 0.0, GRAVITY])) - self.params[1:4]
+            fd = self.params[1:4] if self.stage_forces is None else self.stage_forces[:n]
+            f = m * (acc + np.array([0.0, 0.0, GRAVITY])) - fd
             phi, theta, thrust = attitude_from_thrust_vector(f, yaw[:n])
             if not self._estimated:
                 phi = phi + c.phi_ref
             u_ref = np.column_stack([phi, theta, yaw[:n], thrust])
+        elif c.input_reference is InputReference.THESIS_NMHE:
+            fz = 1.2 * m * GRAVITY - 2.0 * self.params[3]
+            u_ref = np.column_stack([np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, fz)])
         else:
             u_ref = np.column_stack(
                 [np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, m * GRAVITY)]

@@ -4,7 +4,7 @@ Every aerial experiment accepts a list of run labels (``controllers`` in its con
 ``--controllers`` on the command line) so that any controller can be compared with any other on the
 identical scenario and seed. Known labels: ``pid`` (cascaded PID baseline), ``flc`` and ``sl-flc``
 (feedback linearization without/with simple learning; ``flc-i`` with integral action), ``nmpc`` and ``nmpc-nmhe`` (NMPC without/with
-online NMHE learning).
+online NMHE learning), ``gp-nmpc`` (NMPC with online GP disturbance learning, thesis ch. 5).
 """
 
 from __future__ import annotations
@@ -38,8 +38,20 @@ _NMPC_OPTIONS = (
     "force_bound",
     "input_reference",
     "phi_ref",
+    "nmpc_weights",
 )
-KNOWN_LABELS = ("pid", "flc", "flc-i", "sl-flc", "nmpc", "nmpc-nmhe")
+_GP_OPTIONS = (
+    "gp_kernel",
+    "gp_moment_matching",
+    "gp_variance",
+    "gp_switch_time",
+    "gp_long_s",
+    "gp_window",
+)
+KNOWN_LABELS = ("pid", "flc", "flc-i", "sl-flc", "nmpc", "nmpc-nmhe", "gp-nmpc")
+#: thrust-bound mass per kg of vehicle (the thesis's 1.9 kg maximum take-off mass of its 1.442 kg
+#: tricopter, scaled to other vehicles)
+BOUND_MASS_RATIO = 1.9 / 1.442
 
 
 @dataclass(frozen=True)
@@ -119,7 +131,7 @@ def build_controller(
     ``options`` are label-specific overrides (e.g. the NMPC's u_ref or the NMHE's parameter set).
     """
     options = dict(options or {})
-    unknown = set(options) - set(_FLC_OPTIONS) - set(_NMPC_OPTIONS)
+    unknown = set(options) - set(_FLC_OPTIONS) - set(_NMPC_OPTIONS) - set(_GP_OPTIONS)
     require(not unknown, "options", f"unknown controller option(s) {sorted(unknown)}")
     if label == "pid":
         from aerolearn.control.pid import PidConfig, PidController
@@ -133,6 +145,8 @@ def build_controller(
         )
     if label in ("nmpc", "nmpc-nmhe"):
         return _build_nmpc(label, vehicle, options)
+    if label == "gp-nmpc":
+        return _build_gp_nmpc(label, vehicle, options)
     raise ConfigError(f"controllers: unknown run label {label!r}; known: {', '.join(KNOWN_LABELS)}")
 
 
@@ -175,7 +189,9 @@ def _build_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> 
     ``nmhe_rate_hz`` (thesis 30), ``nmhe_params`` (``"m,Fx,Fy"`` or ``"m"``), ``mass_bounds``
     (kg), ``force_bound`` (N), ``input_reference`` (``"feedforward"`` or the thesis's
     ``"constant"``), ``phi_ref`` (rad; default: the vehicle's hover-trim roll — the
-    thesis's -0.0414 plays the same role for its tricopter).
+    thesis's -0.0414 plays the same role for its tricopter), ``nmpc_weights`` (``"thesis-3.6"``,
+    the default, or ``"thesis-5"``: the ch.5 weights with W_N = 1.5 W_x). The thrust bounds use
+    ``bound_mass = vehicle.mass * 1.9 / 1.442`` (:data:`BOUND_MASS_RATIO`).
     """
     nmpc_mod = _optional("aerolearn.control.nmpc", label)
     from aerolearn.models.trim import hover_trim
@@ -184,11 +200,21 @@ def _build_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> 
     phi_ref = options.get("phi_ref")
     if phi_ref is None:
         phi_ref = hover_trim(vehicle).phi
+    weights = options.get("nmpc_weights", "thesis-3.6")
+    require(weights in ("thesis-3.6", "thesis-5"), "nmpc_weights", "'thesis-3.6' or 'thesis-5'")
+    extra: dict[str, Any] = {}
+    if weights == "thesis-5":
+        from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
+
+        extra = {"W_x": W_X_CH5, "W_u": W_U_CH5, "W_N": W_N_CH5}
     cfg = nmpc_mod.PositionNmpcConfig(
         backend=backend,
         mass=vehicle.mass,
+        bound_mass=vehicle.mass * BOUND_MASS_RATIO,
+        mass_range=(min(0.3, vehicle.mass), max(5.0, 2.0 * vehicle.mass)),
         phi_ref=float(phi_ref),
         input_reference=nmpc_mod.InputReference(options.get("input_reference", "feedforward")),
+        **extra,
     )
     ctrl = nmpc_mod.PositionNmpc(cfg, name=label)
     ctrl.rate_hz = float(options.get("nmpc_rate_hz", 50.0))
@@ -213,3 +239,41 @@ def _build_nmhe(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> 
     )
     est = nmhe_mod.Nmhe(cfg, name="nmhe")
     return est, {n: tuple(float(b) for b in est.bounds[n]) for n in names}
+
+
+def _build_gp_nmpc(label: str, vehicle: VehicleParams, options: dict[str, Any]) -> Built:
+    """The §5.4 GP-NMPC for ``vehicle`` (ch.5 weights, bounds (5.21), per-stage GP forces).
+
+    Options: ``backend``, ``nmpc_rate_hz`` (50), ``nmpc_weights`` (``"thesis-5"`` default here,
+    or ``"thesis-3.6"``), ``gp_kernel`` (``"se"`` or ``"pseudo-periodic"``),
+    ``gp_moment_matching`` (bool), ``gp_variance`` (``"tighten"`` or ``"none"``),
+    ``gp_switch_time`` (s: plain NMPC before it), ``gp_long_s`` (s), ``gp_window`` (samples).
+    """
+    mod = _optional("aerolearn.control.gp_nmpc", label)
+    from aerolearn.learning.gp import KernelKind, MixtureConfig
+
+    weights = options.get("nmpc_weights", "thesis-5")
+    require(weights in ("thesis-3.6", "thesis-5"), "nmpc_weights", "'thesis-3.6' or 'thesis-5'")
+    extra: dict[str, Any] = {"backend": options.get("backend", "casadi-rti")}
+    if weights == "thesis-3.6":
+        from aerolearn.control.nmpc import PositionNmpcConfig
+
+        d = PositionNmpcConfig()
+        extra |= {"W_x": d.W_x, "W_u": d.W_u, "W_N": d.W_N}
+    nmpc_cfg = mod.chapter5_nmpc(vehicle.mass, **extra)
+    cfg = mod.GpNmpcConfig(
+        nmpc=nmpc_cfg,
+        mixture=MixtureConfig(
+            kernel=KernelKind(options.get("gp_kernel", "se")),
+            long_s=float(options.get("gp_long_s", 15.0)),
+            window=int(options.get("gp_window", 200)),
+        ),
+        moment_matching=bool(options.get("gp_moment_matching", True)),
+        variance_use=mod.VarianceUse(options.get("gp_variance", "tighten")),
+        switch_time=float(options.get("gp_switch_time", 0.0)),
+        rate_hz=float(options.get("nmpc_rate_hz", 50.0)),
+    )
+    ctrl = mod.GpNmpc(cfg, name=label)
+    bounds = ([float(v) for v in ctrl.nmpc.lbu], [float(v) for v in ctrl.nmpc.ubu])
+    bounds[0][2], bounds[1][2] = -np.pi, np.pi
+    return Built(ctrl, command_bounds=bounds)

@@ -132,6 +132,7 @@ def fit_hyperparameters(
     restarts: int = 0,
     seed: int = 0,
     period_guess: float = 5.0,
+    noise_floor: float = 1e-4,
 ) -> Hyperparameters:
     """Evidence maximization (5.9) with scikit-learn on at most ``max_samples`` evenly spaced rows.
 
@@ -142,6 +143,8 @@ def fit_hyperparameters(
     max_samples : rows used by the fit (the fit is O(n^3) per likelihood evaluation)
     restarts : optimizer restarts from random initial values (reproducible with ``seed``)
     period_guess : initial period of the pseudo-periodic part, s
+    noise_floor : lower bound of the noise variance, as a fraction of the targets' variance
+        (keeps the kernel matrix's condition number below about n / noise_floor)
 
     Returns
     -------
@@ -159,7 +162,7 @@ def fit_hyperparameters(
     ell0 = np.clip(np.std(As, axis=0), 1e-2, 1e3) * 2.0
     kernel = ConstantKernel(var_y, (1e-4 * var_y, 1e4 * var_y)) * RBF(
         ell0, (1e-3, 1e5)
-    ) + WhiteKernel(0.1 * var_y, (1e-8 * var_y, 10 * var_y))
+    ) + WhiteKernel(max(0.1, 2 * noise_floor) * var_y, (noise_floor * var_y, 10 * var_y))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # bound-hit ConvergenceWarnings are expected here
         gpr = GaussianProcessRegressor(
@@ -179,7 +182,7 @@ def fit_hyperparameters(
     var_r = float(max(np.var(resid), 1e-6))
     pk = ConstantKernel(var_r, (1e-4 * var_r, 1e3 * var_r)) * ExpSineSquared(
         1.0, period_guess, (0.05, 20.0), (0.5, 60.0)
-    ) * RBF(30.0, (1.0, 1e3)) + WhiteKernel(0.5 * var_r, (1e-6 * var_r, 10 * var_r))
+    ) * RBF(30.0, (1.0, 1e3)) + WhiteKernel(0.5 * var_r, (noise_floor * var_r, 10 * var_r))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         pg = GaussianProcessRegressor(pk, alpha=1e-10, normalize_y=False).fit(
@@ -514,7 +517,7 @@ class DisturbanceMixture:
         self._periodic = bool(np.any(self._ppv > 0))
         self._prior = self._s2 + self._ppv
         self._A1, self._y1, self._t1 = A.copy(), Y.copy(), np.asarray(T, float).copy()
-        self._K11inv = np.zeros((n_ax, n1, n1))
+        self._L11inv = np.zeros((n_ax, n1, n1))  # inverse of sub-GP1's Cholesky factor
         self._beta1_0 = np.zeros((n_ax, n1))
         self._A2 = np.zeros((n_ax, W, D))
         self._y2 = np.zeros((n_ax, W))
@@ -541,8 +544,8 @@ class DisturbanceMixture:
                 continue
             if jit > 0:
                 self.jitter_count += 1
-            self._K11inv[i] = sla.cho_solve((L, True), np.eye(n1))
-            self._beta1_0[i] = self._K11inv[i] @ Y[i]
+            self._L11inv[i] = sla.solve_triangular(L, np.eye(n1), lower=True)
+            self._beta1_0[i] = sla.cho_solve((L, True), Y[i])
         self._beta[:, :n1] = self._beta1_0 * self._healthy[:, None]
 
     def _kb(self, a: np.ndarray, B: np.ndarray, ta, tB) -> np.ndarray:
@@ -598,14 +601,15 @@ class DisturbanceMixture:
         """Insert a sample into slot ``j`` of every axis (rank-one update of ``S^-1``)."""
         c = self.config
         k1 = self._kb(a, self._A1, t, self._t1)
-        cj = _bmv(self._K11inv, k1)
+        w1 = _bmv(self._L11inv, k1)  # L11^-1 k1: the quadratic form below stays >= 0
+        cj = np.matmul(w1[:, None, :], self._L11inv)[:, 0, :]  # K11^-1 k1 = L11^-T w1
         k2 = self._kb(a, self._A2, t, self._t2) * self._active
         s = k2 - _bmv(self._C, k1)
         s[:, j] = 0.0
         b = _bmv(self._Sinv, s)
         b[:, j] = 0.0
         kjj = self._prior + self._noise
-        base = kjj - (cj * k1).sum(1) - (s * b).sum(1)
+        base = kjj - (w1 * w1).sum(1) - (s * b).sum(1)
         d = np.ones(self.n_axes)
         jit = np.zeros(self.n_axes)
         for i in range(self.n_axes):
@@ -708,7 +712,8 @@ class DisturbanceMixture:
         k1 = self._kb(a, self._A1, t, self._t1)
         k2 = self._kb(a, self._A2, t, self._t2) * self._active
         r = k2 - _bmv(self._C, k1)
-        v = self._prior - (k1 * _bmv(self._K11inv, k1)).sum(1) - (r * _bmv(self._Sinv, r)).sum(1)
+        w1 = _bmv(self._L11inv, k1)
+        v = self._prior - (w1 * w1).sum(1) - (r * _bmv(self._Sinv, r)).sum(1)
         return np.maximum(v, 0.0)
 
     def predict(self, a: np.ndarray | None = None, t: float | None = None):
