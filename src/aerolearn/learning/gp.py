@@ -327,6 +327,8 @@ class MixtureConfig:
     ----------
     lags : number of past samples in the input (thesis: 5, i.e. D = 2 * lags)
     long_s : duration of sub-GP1's data, s (thesis: 15)
+    long_stride : sub-GP1 keeps every ``long_stride``-th sample of its ``long_s`` seconds (3 at
+        50 Hz: about 17 Hz, the rate of the thesis's GP, §5.5.2; 250 samples for 15 s)
     window : sub-GP2's sliding window, samples (thesis: 200)
     kernel : covariance function (:class:`KernelKind`)
     fit_samples : rows used by the one-off evidence maximization (evenly spaced)
@@ -337,17 +339,19 @@ class MixtureConfig:
 
     lags: int = 5
     long_s: float = 15.0
+    long_stride: int = 3
     window: int = 200
     kernel: KernelKind = KernelKind.SE
     fit_samples: int = 300
     jitter: tuple[float, ...] = DEFAULT_JITTER
     pivot_min: float = DEFAULT_PIVOT_MIN
-    refresh_every: int = 400
+    refresh_every: int = 200
 
     def __post_init__(self) -> None:
         require(self.lags >= 1, "lags", "must be >= 1")
         require(self.long_s > 0, "long_s", "must be positive (s)")
         require(self.window >= 1, "window", "must be >= 1")
+        require(self.long_stride >= 1, "long_stride", "must be >= 1")
         require(self.fit_samples >= 10, "fit_samples", "must be >= 10")
         require(len(self.jitter) >= 1 and min(self.jitter) >= 0, "jitter", "non-negative ladder")
         require(self.pivot_min > 0, "pivot_min", "must be positive")
@@ -466,9 +470,10 @@ class DisturbanceMixture:
         if self.hypers is None:
             if self._t0 is None:
                 self._t0 = float(t)
-            self._long_A.append(a)
-            self._long_y.append(xi.copy())
-            self._long_t.append(float(t))
+            if (self.n_samples - 1) % self.config.long_stride == 0:
+                self._long_A.append(a)
+                self._long_y.append(xi.copy())
+                self._long_t.append(float(t))
             if t - self._t0 >= self.config.long_s - 1e-9:
                 self._build_long()
             return
@@ -613,17 +618,21 @@ class DisturbanceMixture:
         d = np.ones(self.n_axes)
         jit = np.zeros(self.n_axes)
         for i in range(self.n_axes):
-            if not self._healthy[i]:
-                continue
-            for rel in c.jitter:
-                di = base[i] + rel * self._s2[i]
-                if np.isfinite(di) and di >= c.pivot_min * kjj[i]:
-                    d[i], jit[i] = di, rel * self._s2[i]
-                    if rel > 0:
-                        self.jitter_count += 1
+            for attempt in range(2):
+                if not self._healthy[i]:
                     break
-            else:
-                self._fail(i, f"window pivot {base[i]:.3g} not positive with jitter {c.jitter}")
+                di = self._ladder(base[i], self._s2[i], kjj[i])
+                if di is not None:
+                    d[i], jit[i] = di
+                    break
+                if attempt == 0:
+                    # round-off in the updated inverse? recompute it exactly, then try again
+                    self._refresh([i])
+                    b[i] = self._Sinv[i] @ s[i]
+                    b[i, j] = 0.0
+                    base[i] = kjj[i] - w1[i] @ w1[i] - s[i] @ b[i]
+                else:
+                    self._fail(i, f"window pivot {base[i]:.3g} not positive with jitter {c.jitter}")
         ok = self._healthy
         b = b * ok[:, None]
         self._Sinv[:, j, j] = 0.0
@@ -643,13 +652,24 @@ class DisturbanceMixture:
         self._Aall[:, n1 + j, D:] = a
         self._tall[n1 + j] = t
 
-    def _refresh(self) -> None:
+    def _ladder(self, base: float, s2: float, kjj: float) -> tuple[float, float] | None:
+        """The first (pivot, jitter) of the ladder whose pivot is admissible, else None."""
+        c = self.config
+        for rel in c.jitter:
+            d = base + rel * s2
+            if np.isfinite(d) and d >= c.pivot_min * kjj:
+                if rel > 0:
+                    self.jitter_count += 1
+                return d, rel * s2
+        return None
+
+    def _refresh(self, axes: list[int] | None = None) -> None:
         """Recompute the inverse Schur complement exactly (bounds round-off growth)."""
         act = np.flatnonzero(self._active)
         K22 = self._kb(self._A2[:, act], self._A2[:, act], self._t2[act], self._t2[act])
         K21 = self._kb(self._A2[:, act], self._A1, self._t2[act], self._t1)
         W = self.config.window
-        for i in np.flatnonzero(self._healthy):
+        for i in np.flatnonzero(self._healthy) if axes is None else axes:
             S = K22[i] + np.diag(self._noise[i] + self._jit2[i, act]) - self._C[i, act] @ K21[i].T
             S = 0.5 * (S + S.T)
             try:
