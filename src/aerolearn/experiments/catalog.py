@@ -10,6 +10,7 @@ MODULES = (
     "aerolearn.experiments.slflc_aerial",
     "aerolearn.experiments.nmhe",
     "aerolearn.experiments.cascade",
+    "aerolearn.experiments.gp",
 )
 
 for _m in MODULES:
