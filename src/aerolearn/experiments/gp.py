@@ -6,7 +6,7 @@ Experiments (run labels ``nmpc``, ``nmpc-nmhe``, ``gp-nmpc`` by default; any lab
   4.5 m from the wall) in the wind (5.22) with δ = [0.5, 0.5, 0], f_m = 3 N, T = 10 s, σ_ω = 0.3
   (Fig. 5.4). The yaw is the path's constant wall-facing heading: the two inclined distance
   sensors are not modelled. Optional extra runs: the thesis's §5.5.1 NMHE-NMPC input reference
-  (``nmpc-nmhe/thesis-ur``) and GP-NMPC with the pseudo-periodic kernel (``gp-nmpc/pp``).
+  (``nmpc-nmhe_thesis-ur``) and GP-NMPC with the pseudo-periodic kernel (``gp-nmpc_pp``).
 * ``gp/wind-sweep`` — f_m x T grid (Fig. 5.4f) on Ray, heat maps of the improvement.
 * ``gp/quarry-switch`` — §5.5.2's protocol: the NMPC flies 42 s collecting data, then GP-NMPC
   takes over in the same wind (label ``gp-nmpc`` with ``gp_switch_time``), against NMPC.
@@ -314,20 +314,20 @@ def _thesis_rows(runs: dict[str, dict[str, Any]]) -> list[ThesisRow]:
             _fmt_pct(_pct(e("nmpc-nmhe"), e("gp-nmpc"))),
         )
     )
-    if "nmpc-nmhe/thesis-ur" in runs:
+    if "nmpc-nmhe_thesis-ur" in runs:
         rows.append(
             ThesisRow(
                 "GP-NMPC improvement over the thesis's NMHE-NMPC (u_r(4) = 1.2 m g - 2 F_z)",
                 "23 %",
-                _fmt_pct(_pct(e("nmpc-nmhe/thesis-ur"), e("gp-nmpc"))),
+                _fmt_pct(_pct(e("nmpc-nmhe_thesis-ur"), e("gp-nmpc"))),
             )
         )
-    if "gp-nmpc/pp" in runs:
+    if "gp-nmpc_pp" in runs:
         rows.append(
             ThesisRow(
                 "pseudo-periodic kernel vs SE (GP-NMPC Euclidean) [cm]",
                 "– (future work §7.2)",
-                f"{_cm(runs, 'gp-nmpc/pp')} vs {_cm(runs, 'gp-nmpc')}",
+                f"{_cm(runs, 'gp-nmpc_pp')} vs {_cm(runs, 'gp-nmpc')}",
             )
         )
     gp = runs.get("gp-nmpc", {}).get("gp_step_time_ms")
@@ -342,9 +342,9 @@ def _thesis_rows(runs: dict[str, dict[str, Any]]) -> list[ThesisRow]:
     return rows
 
 
-def _gp_metrics(log: Log, wind: WindConfig) -> dict[str, Any]:
+def _gp_metrics(log: Log, wind: WindConfig, t_from: float) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    hp = horizon_prediction_error(log, wind)
+    hp = horizon_prediction_error(log, wind, t_from=t_from)
     if hp is not None:
         out["horizon_prediction_rmse_N"] = hp
     if "gp_time_ms" in log.ctrl:
@@ -371,8 +371,12 @@ def _fly_set(
     progress: bool,
     duration: float | None = None,
     window: tuple[float, float] | None = None,
+    t_from: float = 15.0,
 ) -> tuple[dict[str, Log], dict[str, dict[str, Any]]]:
-    """Fly ``(key, label, options)`` runs on the same seeded scenario."""
+    """Fly ``(key, label, options)`` runs on the same seeded scenario.
+
+    ``t_from`` (s): start of the horizon-prediction error statistics.
+    """
     duration = ref.duration if duration is None else duration
     ev = ref.evaluate(0.0)
     x0 = initial_state(ev.pos[0], float(ev.yaw[0]))
@@ -391,7 +395,9 @@ def _fly_set(
             progress=progress,
         )
         logs[key] = log
-        runs[key] = metrics.summary(log, window=window, reference=ref) | _gp_metrics(log, wind)
+        runs[key] = metrics.summary(log, window=window, reference=ref) | _gp_metrics(
+            log, wind, t_from
+        )
     return logs, runs
 
 
@@ -407,8 +413,8 @@ class WindWallConfig:
     learning : controller settings
     wind : the wind (5.22)
     path : the survey path
-    thesis_nmhe : also fly NMHE-NMPC with the thesis's §5.5.1 u_r (``nmpc-nmhe/thesis-ur``)
-    compare_kernels : also fly GP-NMPC with the pseudo-periodic kernel (``gp-nmpc/pp``)
+    thesis_nmhe : also fly NMHE-NMPC with the thesis's §5.5.1 u_r (``nmpc-nmhe_thesis-ur``)
+    compare_kernels : also fly GP-NMPC with the pseudo-periodic kernel (``gp-nmpc_pp``)
     """
 
     flight: FlightConfig = field(default_factory=lambda: FlightConfig(vehicle="quad-m100"))
@@ -429,14 +435,14 @@ def _wall_specs(cfg: WindWallConfig) -> list[tuple[str, str, dict[str, Any]]]:
     if cfg.thesis_nmhe and "nmpc-nmhe" in cfg.controllers:
         specs.append(
             (
-                "nmpc-nmhe/thesis-ur",
+                "nmpc-nmhe_thesis-ur",
                 "nmpc-nmhe",
                 cfg.learning.options(m, input_reference="thesis-nmhe"),
             )
         )
     if cfg.compare_kernels and "gp-nmpc" in cfg.controllers:
         specs.append(
-            ("gp-nmpc/pp", "gp-nmpc", cfg.learning.options(m, gp_kernel="pseudo-periodic"))
+            ("gp-nmpc_pp", "gp-nmpc", cfg.learning.options(m, gp_kernel="pseudo-periodic"))
         )
     return specs
 
@@ -469,6 +475,7 @@ class WindWallExperiment(Experiment):
             cfg.wind,
             derive_seed(ctx.seed, "flight"),
             ctx.progress,
+            t_from=cfg.learning.gp_long_s,
         )
         figures = {"disturbance": disturbance_figure(logs), "axis_errors": axis_errors_figure(logs)}
         notes = [
@@ -544,7 +551,9 @@ class QuarrySwitchExperiment(Experiment):
             ("gp-nmpc", "gp-nmpc", cfg.learning.options(m, gp_switch_time=cfg.switch_s)),
         ]
         seed = derive_seed(ctx.seed, "flight")
-        logs, runs = _fly_set(self.name, specs, cfg.flight, ref, cfg.wind, seed, ctx.progress)
+        logs, runs = _fly_set(
+            self.name, specs, cfg.flight, ref, cfg.wind, seed, ctx.progress, t_from=cfg.switch_s
+        )
         after = {}
         for key, log in logs.items():
             s = metrics.summary(log, window=(cfg.switch_s, math.inf), reference=ref)
@@ -617,7 +626,9 @@ def _sweep_cell(job: tuple) -> dict[str, float]:
     ref = path.reference()
     m = flight.load_vehicle().mass
     specs = [(lab, lab, learning.options(m)) for lab in labels]
-    _, runs = _fly_set("gp/wind-sweep", specs, flight, ref, wind, seed, False)
+    _, runs = _fly_set(
+        "gp/wind-sweep", specs, flight, ref, wind, seed, False, t_from=learning.gp_long_s
+    )
     return {k: float(v["euclidean_error_mean_m"]) for k, v in runs.items()}
 
 
