@@ -11,8 +11,10 @@ Experiments (run labels ``nmpc``, ``nmpc-nmhe``, ``gp-nmpc`` by default; any lab
 * ``gp/quarry-switch`` — §5.5.2's protocol: the NMPC flies 42 s collecting data, then GP-NMPC
   takes over in the same wind (label ``gp-nmpc`` with ``gp_switch_time``), against NMPC.
 
-All NMPC variants use the thesis's ch.5 weights (W_N = 1.5 W_x) by default so that the labels
-differ only in what they learn; the NMHE's bounds scale with the vehicle's mass.
+All NMPC variants fly the same weights so that the labels differ only in what they learn:
+(3.6)'s by default (on this simulator they track better than ch.5's for every label, so using
+ch.5's would weaken NMPC and NMHE-NMPC too), ch.5's with ``learning.nmpc_weights = "thesis-5"``.
+The NMHE's bounds scale with the vehicle's mass.
 """
 
 from __future__ import annotations
@@ -74,7 +76,8 @@ class GpLearningOptions:
     ----------
     backend : OCP backend (``casadi-rti``, ``acados``)
     nmpc_rate_hz, nmhe_rate_hz : control and NMHE rates, Hz
-    nmpc_weights : ``thesis-5`` (ch.5, all labels) or ``thesis-3.6``
+    nmpc_weights : the weights of *every* NMPC label: ``thesis-3.6`` (default: the stronger set
+        for all three on this simulator) or ``thesis-5`` (ch.5, W_N = 1.5 W_x)
     input_reference : NMPC input reference of ``nmpc``/``nmpc-nmhe`` (``feedforward``,
         ``constant`` or ``thesis-nmhe``)
     nmhe_params : NMHE parameters
@@ -89,7 +92,7 @@ class GpLearningOptions:
     backend: str = "casadi-rti"
     nmpc_rate_hz: float = 50.0
     nmhe_rate_hz: float = 30.0
-    nmpc_weights: str = "thesis-5"
+    nmpc_weights: str = "thesis-3.6"
     input_reference: str = "feedforward"
     nmhe_params: str = "m,Fx,Fy"
     mass_bounds_rel: tuple[float, float] = (0.8, 1.4)
@@ -483,9 +486,9 @@ class WindWallExperiment(Experiment):
             f"z = {cfg.path.z_min}..{cfg.path.z_max} m, {cfg.path.speed} m/s, "
             f"{cfg.path.wall_distance} m from the wall); yaw = the constant wall-facing heading "
             "(the two distance sensors are not modelled).",
-            "All NMPC variants use the ch.5 weights (W_N = 1.5 W_x) unless learning.nmpc_weights "
-            "says otherwise; GP-NMPC uses bounds (5.21), NMPC/NMPC-NMHE (3.6)'s bounds scaled "
-            "to the vehicle (neither is active in this wind).",
+            f"All NMPC variants fly the same weights ({cfg.learning.nmpc_weights}); GP-NMPC "
+            "uses bounds (5.21), NMPC/NMPC-NMHE (3.6)'s bounds scaled to the vehicle (neither "
+            "is active in this wind).",
             "GP-NMPC flies the nominal model until sub-GP1 is built (learning.gp_long_s s); the "
             "error means cover the whole flight.",
             "(5.18a)'s ||p_k||_Wp term is not used: p_k are data, the term is a constant. The GP "
