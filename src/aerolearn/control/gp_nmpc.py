@@ -166,6 +166,8 @@ class GpNmpc:
         self._mixture_given = mixture
         self._ode = translational_ode()
         self._steppers: dict[float, object] = {}
+        self._base_lbu = self.nmpc.lbu.copy()
+        self._base_ubu = self.nmpc.ubu.copy()
         self.reset()
 
     @property
@@ -183,8 +185,9 @@ class GpNmpc:
         else:
             self.mixture = DisturbanceMixture(self.config.mixture, n_axes=3, dt=dt)
         self._prev: tuple[float, np.ndarray, np.ndarray, float] | None = None
-        self._base_lbu = self.nmpc.lbu.copy()
-        self._base_ubu = self.nmpc.ubu.copy()
+        # undo a previous flight's bound back-off
+        self.nmpc.lbu, self.nmpc.ubu = self._base_lbu.copy(), self._base_ubu.copy()
+        self.nmpc.solver.set_bounds(lbu=self.nmpc.lbu, ubu=self.nmpc.ubu)
 
     def _stepper(self, dt: float):
         key = round(dt, 6)
