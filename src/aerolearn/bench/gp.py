@@ -12,6 +12,11 @@ Two parts:
   50 Hz, on each available backend (acados in its own process: it cannot share one with
   CasADi's HPIPM). The step that runs the one-off sklearn hyperparameter fit is reported apart.
 
+Every time is measured twice: wall clock (``time.perf_counter``) and the CPU time of the
+calling thread (``time.thread_time``, keys ``*_cpu``). On a loaded shared machine the wall clock
+of a 2 ms sequence often includes a scheduler time slice of another process; the CPU time is
+the computation's own cost. Both are reported.
+
 Targets (issue #11): update + prediction median <= 2 ms; GP-NMPC step median <= 3 ms on acados.
 """
 
@@ -65,27 +70,27 @@ def mixture_bench(iterations: int = 300) -> dict:
         "input_dim": int(mix.dim),
         "horizon_steps": HORIZON_STEPS,
     }
-    times: dict[str, list[float]] = {
-        "update": [],
-        "predict_mm": [],
-        "predict_naive": [],
-        "update_predict_mm": [],
-        "update_predict_naive": [],
-    }
+    keys = ("update", "predict_mm", "predict_naive", "update_predict_mm", "update_predict_naive")
+    times: dict[str, list[float]] = {k: [] for k in keys}
+    times |= {k + "_cpu": [] for k in keys}
     k = k0
     for i in range(iterations):
         k += 1
         t = k * 0.02
         xi = wind.force(t) + rng.standard_normal(3)
         mm = i % 2 == 0
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         mix.add(t, xi)
-        t1 = time.perf_counter()
+        c1, t1 = time.thread_time(), time.perf_counter()
         mix.predict_horizon(HORIZON_STEPS, moment_matching=mm)
-        t2 = time.perf_counter()
-        times["update"].append((t1 - t0) * 1e3)
-        times["predict_mm" if mm else "predict_naive"].append((t2 - t1) * 1e3)
-        times["update_predict_mm" if mm else "update_predict_naive"].append((t2 - t0) * 1e3)
+        c2, t2 = time.thread_time(), time.perf_counter()
+        p, up = (
+            ("predict_mm", "update_predict_mm") if mm else ("predict_naive", "update_predict_naive")
+        )
+        for suffix, a, b, c in (("", t0, t1, t2), ("_cpu", c0, c1, c2)):
+            times["update" + suffix].append((b - a) * 1e3)
+            times[p + suffix].append((c - b) * 1e3)
+            times[up + suffix].append((c - a) * 1e3)
     for key, v in times.items():
         out[key] = _stats(v)
     out["fallback_count"] = int(mix.fallback_count)
@@ -118,17 +123,19 @@ def gp_nmpc_bench(backend: str, duration: float, long_s: float) -> dict:
     plant = rk4(translational_ode(), 0.02, 10)
     x = np.concatenate([ref.evaluate(0.0).pos[0], np.zeros(3)])
     u = np.array([0.0, 0.0, 0.0, MASS_M100 * GRAVITY])
-    steps, fit, solve, gp_ms, err = [], [], [], [], []
+    steps, steps_cpu, fit, solve, gp_ms, err = [], [], [], [], [], []
     ctrl.reset()
     for k in range(round(duration / 0.02)):
         t = k * 0.02
         ready = ctrl.mixture.ready
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         out = ctrl.step(t, measurement12(x, u), ref, None)
         dt_ms = (time.perf_counter() - t0) * 1e3
+        dc_ms = (time.thread_time() - c0) * 1e3
         u = out.command
         if out.info["gp_active"] > 0.5 and ready:
             steps.append(dt_ms)
+            steps_cpu.append(dc_ms)
             solve.append(out.info["solve_time_ms"])
             gp_ms.append(out.info["gp_time_ms"])
         elif out.info["gp_ready"] > 0.5 and not ready:
@@ -137,6 +144,7 @@ def gp_nmpc_bench(backend: str, duration: float, long_s: float) -> dict:
         x = np.asarray(plant(x, u, np.array([MASS_M100, *wind.force(t)]))).ravel()
     return {
         "step": _stats(steps),
+        "step_cpu": _stats(steps_cpu),
         "gp_part": _stats(gp_ms),
         "nmpc_solve": _stats(solve),
         "fit_step_ms": float(fit[0]) if fit else None,
@@ -177,7 +185,7 @@ def format_table(result: dict) -> str:
     lines = [
         f"GP mixture: sub-GP1 {m['sub_gp1_points']} points + window {m['window']}, "
         f"D = {m['input_dim']}, 3 axes, {m['horizon_steps']}-step horizon",
-        f"{'part':<28}{'median [ms]':>14}{'p99 [ms]':>12}{'max [ms]':>12}",
+        f"{'part':<24}{'median wall | CPU [ms]':>26}{'p99 wall | CPU [ms]':>26}",
     ]
     for key in (
         "update",
@@ -186,16 +194,20 @@ def format_table(result: dict) -> str:
         "update_predict_mm",
         "update_predict_naive",
     ):
-        s = m[key]
-        lines.append(f"{key:<28}{s['median_ms']:>14.3f}{s['p99_ms']:>12.3f}{s['max_ms']:>12.3f}")
+        s, c = m[key], m[key + "_cpu"]
+        lines.append(
+            f"{key:<24}{s['median_ms']:>16.3f} | {c['median_ms']:<7.3f}"
+            f"{s['p99_ms']:>16.3f} | {c['p99_ms']:<7.3f}"
+        )
     for backend, r in result["gp_nmpc"].items():
         if "skipped" in r:
             lines.append(f"GP-NMPC step {backend}: skipped: {r['skipped']}")
             continue
-        s = r["step"]
+        s, c = r["step"], r["step_cpu"]
         fit = r["fit_step_ms"]
         lines.append(
-            f"GP-NMPC step {backend:<11}{s['median_ms']:>10.3f}{s['p99_ms']:>12.3f}{s['max_ms']:>12.3f}"
+            f"{'GP-NMPC ' + backend:<24}{s['median_ms']:>16.3f} | {c['median_ms']:<7.3f}"
+            f"{s['p99_ms']:>16.3f} | {c['p99_ms']:<7.3f}"
             f"   (GP part median {r['gp_part']['median_ms']:.3f}, NMPC solve median "
             f"{r['nmpc_solve']['median_ms']:.3f}, fit step {fit if fit is None else round(fit)} ms)"
         )

@@ -684,7 +684,7 @@ class DisturbanceMixture:
     def _solve_beta(self) -> None:
         """beta = K~^-1 y of the merged set by block elimination."""
         b2 = _bmv(self._Sinv, self._y2 - self._u2) * self._active
-        b1 = self._beta1_0 - np.einsum("iwn,iw->in", self._C, b2)
+        b1 = self._beta1_0 - np.matmul(b2[:, None, :], self._C)[:, 0, :]
         n1 = b1.shape[1]
         for i in np.flatnonzero(self._healthy):
             if not (np.all(np.isfinite(b1[i])) and np.all(np.isfinite(b2[i]))):
