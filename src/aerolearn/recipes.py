@@ -130,6 +130,15 @@ class NmheParams(enum.Enum):
         return tuple(self.value.split(","))
 
 
+class NmpcWeights(enum.Enum):
+    """Which thesis weights an NMPC recipe flies."""
+
+    #: (3.6), the chapter-3 NMPC
+    THESIS_3_6 = "thesis-3.6"
+    #: chapter 5 (§5.4.2) with W_N = 1.5 W_x
+    THESIS_5 = "thesis-5"
+
+
 @dataclass(frozen=True)
 class LearningOptions:
     """Settings of the ``nmpc`` and ``nmpc-nmhe`` recipes that an experiment may override.
@@ -144,7 +153,10 @@ class LearningOptions:
     force_bound : NMHE disturbance-force bound, N; unset: 4 N per 1.442 kg of take-off mass
         (thesis: 4)
     input_reference : NMPC input reference: ``feedforward`` (attitude and thrust that produce the
-        reference acceleration against the estimated force) or the thesis's ``constant``
+        reference acceleration against the estimated force), the thesis's ``constant``, or
+        ``thesis-nmhe`` (§5.5.1's NMHE-NMPC: ``u_r(4) = 1.2 m g - 2 F_z``)
+    nmpc_weights : the NMPC's weights (unset: each label's own, (3.6) for ``nmpc`` and
+        ``nmpc-nmhe``, chapter 5's for ``gp-nmpc``)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -154,6 +166,7 @@ class LearningOptions:
     mass_bounds: tuple[float, float] | None = None
     force_bound: float | None = None
     input_reference: InputReference = InputReference.FEEDFORWARD
+    nmpc_weights: NmpcWeights | None = None
 
     def __post_init__(self) -> None:
         require(
@@ -235,6 +248,35 @@ class FlcOptions:
 
 
 @dataclass(frozen=True)
+class GpOptions:
+    """Settings of the ``gp-nmpc`` recipe that an experiment may override (thesis ch. 5).
+
+    Attributes
+    ----------
+    kernel : ``se`` ((5.7)-(5.8)) or ``pseudo-periodic`` (§7.2)
+    moment_matching : moment-matched multi-step prediction (5.14)-(5.17) (else (5.11))
+    variance : how the predicted variance enters the NMPC: ``tighten`` (bound back-off) or ``none``
+    switch_time : the NMPC uses the GP from this time on, s (data is collected before)
+    long_s : seconds of data in sub-GP1 (thesis 15)
+    window : samples in sub-GP2's sliding window (thesis 200)
+    """
+
+    kernel: str = "se"
+    moment_matching: bool = True
+    variance: str = "tighten"
+    switch_time: float = 0.0
+    long_s: float = 15.0
+    window: int = 200
+
+    def __post_init__(self) -> None:
+        require(self.kernel in ("se", "pseudo-periodic"), "gp.kernel", "'se' or 'pseudo-periodic'")
+        require(self.variance in ("tighten", "none"), "gp.variance", "'tighten' or 'none'")
+        require(self.switch_time >= 0, "gp.switch_time", "must be >= 0 (s)")
+        require(self.long_s > 0, "gp.long_s", "must be positive (s)")
+        require(self.window >= 2, "gp.window", "must be >= 2 samples")
+
+
+@dataclass(frozen=True)
 class LabelSettings:
     """An experiment's typed overrides of every recipe family.
 
@@ -242,10 +284,12 @@ class LabelSettings:
     ----------
     learning : overrides of the NMPC/NMHE recipes
     flc : overrides of the FLC recipes
+    gp : overrides of the GP-NMPC recipe
     """
 
     learning: LearningOptions = field(default_factory=LearningOptions)
     flc: FlcOptions = field(default_factory=FlcOptions)
+    gp: GpOptions = field(default_factory=GpOptions)
 
 
 # ----------------------------------------------------------------------------- recipes
@@ -345,10 +389,17 @@ class NmpcRecipe:
 
         opt = settings.learning
         vehicle = setting.vehicle
+        weights: dict[str, Any] = {}
+        if opt.nmpc_weights is NmpcWeights.THESIS_5:
+            from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
+
+            weights = {"W_x": W_X_CH5, "W_u": W_U_CH5, "W_N": W_N_CH5}
         cfg = PositionNmpcConfig(
             backend=opt.backend,
             mass=vehicle.mass,
             bound_mass=THESIS_BOUND_MASS * mass_scale(vehicle),
+            mass_range=(min(0.3, 0.5 * vehicle.mass), max(5.0, 2.0 * vehicle.mass)),
+            **weights,
             phi_ref=float(hover_trim(vehicle).phi),
             input_reference=opt.input_reference,
             rate_hz=float(opt.nmpc_rate_hz),
@@ -381,6 +432,41 @@ class NmpcRecipe:
         )
 
 
+@dataclass(frozen=True)
+class GpNmpcRecipe:
+    """The §5.4 GP-NMPC: chapter 5's NMPC with per-stage GP disturbance forces (5.18)-(5.21)."""
+
+    description: str = "NMPC with online GP disturbance learning (thesis ch. 5)"
+
+    def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
+        """:class:`aerolearn.control.gp_nmpc.GpNmpc` for the flown vehicle (bounds (5.21))."""
+        from aerolearn.control import gp_nmpc
+        from aerolearn.learning.gp import KernelKind, MixtureConfig
+
+        opt, gp = settings.learning, settings.gp
+        vehicle = setting.vehicle
+        extra: dict[str, Any] = {"backend": opt.backend}
+        if opt.nmpc_weights is NmpcWeights.THESIS_3_6:
+            from aerolearn.control.nmpc import PositionNmpcConfig
+
+            d = PositionNmpcConfig()
+            extra |= {"W_x": d.W_x, "W_u": d.W_u, "W_N": d.W_N}
+        cfg = gp_nmpc.GpNmpcConfig(
+            nmpc=gp_nmpc.chapter5_nmpc(vehicle.mass, **extra),
+            mixture=MixtureConfig(
+                kernel=KernelKind(gp.kernel), long_s=float(gp.long_s), window=int(gp.window)
+            ),
+            moment_matching=gp.moment_matching,
+            variance_use=gp_nmpc.VarianceUse(gp.variance),
+            switch_time=float(gp.switch_time),
+            rate_hz=float(opt.nmpc_rate_hz),
+        )
+        ctrl = gp_nmpc.GpNmpc(cfg, name=label)
+        bounds = ([float(v) for v in ctrl.nmpc.lbu], [float(v) for v in ctrl.nmpc.ubu])
+        bounds[0][2], bounds[1][2] = -np.pi, np.pi
+        return Built(ctrl, command_bounds=bounds)
+
+
 # ----------------------------------------------------------------------------- registry
 _RECIPES: dict[str, Recipe] = {
     "pid": PidRecipe(),
@@ -389,6 +475,7 @@ _RECIPES: dict[str, Recipe] = {
     "sl-flc": FlcRecipe(FlcKind.SL_FLC, "simple-learning FLC (4.41)-(4.42)"),
     "nmpc": NmpcRecipe(False, "position NMPC (3.1), (3.6)"),
     "nmpc-nmhe": NmpcRecipe(True, "position NMPC fed by the NMHE (3.2), (3.7)"),
+    "gp-nmpc": GpNmpcRecipe(),
 }
 
 #: the labels shipped with aerolearn (a user label is ``package.module:Class``)
