@@ -56,6 +56,8 @@ class PositionNmpcConfig:
     max_fallback_steps : samples of shifted previous plan before the hover command
     yaw_from_reference : track the reference yaw with ``psi`` (else ``psi^r = 0``)
     input_reference : how ``u^r`` is formed (:class:`InputReference`)
+    thrust_ref_factor : thrust reference of the constant ``u^r`` as a multiple of ``m g``
+        (thesis ch. 6: 1.2; default 1.0)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -75,6 +77,7 @@ class PositionNmpcConfig:
     max_fallback_steps: int = 10
     yaw_from_reference: bool = True
     input_reference: InputReference = InputReference.CONSTANT
+    thrust_ref_factor: float = 1.0
 
     def __post_init__(self) -> None:
         require(self.N >= 1, "N", "must be >= 1")
@@ -92,6 +95,7 @@ class PositionNmpcConfig:
             "must contain mass",
         )
         require(self.max_fallback_steps >= 0, "max_fallback_steps", "must be >= 0")
+        require(0 < self.thrust_ref_factor <= 3, "thrust_ref_factor", "must be in (0, 3]")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PositionNmpcConfig:
@@ -195,7 +199,12 @@ class PositionNmpc:
             u_ref = np.column_stack([phi, theta, yaw[:n], thrust])
         else:
             u_ref = np.column_stack(
-                [np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, m * GRAVITY)]
+                [
+                    np.full(n, c.phi_ref),
+                    np.zeros(n),
+                    yaw[:n],
+                    np.full(n, c.thrust_ref_factor * m * GRAVITY),
+                ]
             )
         yref = np.hstack([pos[:n], vel[:n], u_ref])
         try:

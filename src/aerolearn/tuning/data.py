@@ -1,0 +1,261 @@
+"""Flight data for the DNN robot model (thesis §6.4.1): collection, storage, user CSV/Parquet logs.
+
+A :class:`FlightDataset` holds flights sampled at 50 Hz: for each flight the 12-state
+``[x, y, z, u, v, w, phi, theta, psi, p, q, r]`` (m, m/s body, rad, rad/s) and the high-level
+command ``[phi, theta, psi, F_z]`` (rad, rad, rad, N) applied from that sample to the next.
+It saves to one ``.npz`` and has a content hash (:meth:`FlightDataset.hash`) that model checkpoints
+carry.
+
+User logs (:func:`load_table`): one row per 50 Hz sample with the named columns of
+:data:`CSV_COLUMNS` (any order, extra columns ignored) and an optional integer ``flight`` column
+separating flights (rows of one flight consecutive, in time order). ``.csv`` is read with numpy,
+``.parquet`` with pandas/pyarrow.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from aerolearn.errors import ConfigError, ShapeError
+
+#: state columns of a user log (units: m, m/s in the body frame, rad, rad/s)
+STATE_COLUMNS: tuple[str, ...] = (
+    "x",
+    "y",
+    "z",
+    "u",
+    "v",
+    "w",
+    "phi",
+    "theta",
+    "psi",
+    "p",
+    "q",
+    "r",
+)
+#: command columns of a user log (rad, rad, rad, N)
+COMMAND_COLUMNS: tuple[str, ...] = ("cmd_phi", "cmd_theta", "cmd_psi", "cmd_thrust")
+#: every required column
+CSV_COLUMNS: tuple[str, ...] = STATE_COLUMNS + COMMAND_COLUMNS
+
+
+@dataclass
+class FlightDataset:
+    """Flights at a fixed sample rate.
+
+    Attributes
+    ----------
+    states : list of (n_i, 12) arrays (see the module docstring)
+    commands : list of (n_i, 4) arrays, the command applied from sample k to k + 1
+    rate_hz : sample rate, Hz
+    """
+
+    states: list[np.ndarray]
+    commands: list[np.ndarray]
+    rate_hz: float = 50.0
+
+    def __post_init__(self) -> None:
+        if len(self.states) != len(self.commands) or not self.states:
+            raise ShapeError("states and commands: need the same, non-zero number of flights")
+        for i, (s, c) in enumerate(zip(self.states, self.commands, strict=True)):
+            if s.ndim != 2 or s.shape[1] != 12 or c.shape != (s.shape[0], 4):
+                raise ShapeError(f"flight {i}: expected (n, 12) states and (n, 4) commands")
+            if not (np.all(np.isfinite(s)) and np.all(np.isfinite(c))):
+                raise ShapeError(f"flight {i}: non-finite samples")
+
+    @property
+    def n_samples(self) -> int:
+        """Total samples."""
+        return int(sum(s.shape[0] for s in self.states))
+
+    def hash(self) -> str:
+        """SHA-256 (hex) of the rate and every flight's arrays."""
+        h = hashlib.sha256(np.float64(self.rate_hz).tobytes())
+        for s, c in zip(self.states, self.commands, strict=True):
+            h.update(np.ascontiguousarray(s, np.float64).tobytes())
+            h.update(np.ascontiguousarray(c, np.float64).tobytes())
+        return h.hexdigest()
+
+    def save(self, path: str | Path) -> None:
+        """Save to ``path`` (.npz)."""
+        arrays = {"rate_hz": np.float64(self.rate_hz)}
+        for i, (s, c) in enumerate(zip(self.states, self.commands, strict=True)):
+            arrays[f"state_{i}"] = s
+            arrays[f"command_{i}"] = c
+        np.savez_compressed(Path(path), **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> FlightDataset:
+        """Load a dataset written by :meth:`save`."""
+        with np.load(Path(path)) as z:
+            n = sum(1 for k in z.files if k.startswith("state_"))
+            return cls(
+                [z[f"state_{i}"] for i in range(n)],
+                [z[f"command_{i}"] for i in range(n)],
+                float(z["rate_hz"]),
+            )
+
+    def split(self, val_fraction: float, seed: int = 0) -> tuple[FlightDataset, FlightDataset]:
+        """Split by flight into (train, validation); at least one flight each."""
+        n = len(self.states)
+        if n < 2:
+            raise ConfigError("split: needs at least two flights")
+        order = np.random.default_rng(seed).permutation(n)
+        n_val = min(n - 1, max(1, round(val_fraction * n)))
+        val, tr = sorted(order[:n_val]), sorted(order[n_val:])
+        return (
+            FlightDataset(
+                [self.states[i] for i in tr], [self.commands[i] for i in tr], self.rate_hz
+            ),
+            FlightDataset(
+                [self.states[i] for i in val], [self.commands[i] for i in val], self.rate_hz
+            ),
+        )
+
+    def to_table(self, path: str | Path) -> None:
+        """Write the dataset in the user CSV layout (:data:`CSV_COLUMNS` plus ``t``, ``flight``)."""
+        rows = []
+        for i, (s, c) in enumerate(zip(self.states, self.commands, strict=True)):
+            t = np.arange(s.shape[0]) / self.rate_hz
+            rows.append(np.column_stack([np.full(len(t), i), t, s, c]))
+        header = ",".join(("flight", "t", *CSV_COLUMNS))
+        np.savetxt(
+            Path(path), np.vstack(rows), delimiter=",", header=header, comments="", fmt="%.9g"
+        )
+
+
+def load_table(path: str | Path, rate_hz: float = 50.0) -> FlightDataset:
+    """Read a user log (CSV or Parquet, see the module docstring) as a :class:`FlightDataset`.
+
+    Parameters
+    ----------
+    path : ``.csv`` or ``.parquet`` file
+    rate_hz : the log's sample rate, Hz (one row per sample)
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".parquet":
+        import pandas as pd
+
+        df = pd.read_parquet(p)
+        cols = {c: df[c].to_numpy(float) for c in df.columns}
+    else:
+        arr = np.genfromtxt(p, delimiter=",", names=True, dtype=float)
+        cols = {name: np.atleast_1d(arr[name]) for name in arr.dtype.names or ()}
+    missing = [c for c in CSV_COLUMNS if c not in cols]
+    if missing:
+        raise ConfigError(f"{p}: missing column(s) {', '.join(missing)}")
+    state = np.column_stack([cols[c] for c in STATE_COLUMNS])
+    cmd = np.column_stack([cols[c] for c in COMMAND_COLUMNS])
+    flight = cols.get("flight", np.zeros(state.shape[0]))
+    cuts = np.nonzero(np.diff(flight) != 0)[0] + 1
+    idx = np.split(np.arange(state.shape[0]), cuts)
+    return FlightDataset([state[i] for i in idx], [cmd[i] for i in idx], rate_hz)
+
+
+def _random_weights(rng: np.random.Generator):
+    from aerolearn.tuning.episodes import WeightSet
+
+    def lu(lo: float, hi: float, n: int = 1) -> np.ndarray:
+        return np.exp(rng.uniform(np.log(lo), np.log(hi), n))
+
+    wxy = lu(100, 1000)[0]
+    wv = lu(10, 100)[0]
+    wa = lu(100, 1000)[0]
+    return WeightSet(
+        (
+            wxy,
+            wxy * rng.uniform(0.9, 1.1),
+            lu(100, 1000)[0],
+            wv,
+            wv * rng.uniform(0.9, 1.1),
+            lu(10, 100)[0],
+        ),
+        (wa, wa * rng.uniform(0.9, 1.1), lu(100, 1000)[0], lu(0.01, 0.1)[0]),
+    )
+
+
+class _Excited:
+    """A controller wrapper adding seeded Gaussian noise to the command (persistent excitation)."""
+
+    def __init__(self, inner, std: np.ndarray, seed: int) -> None:
+        self.inner, self.std, self.seed = inner, np.asarray(std, float), seed
+        self.name, self.rate_hz = inner.name, inner.rate_hz
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.rng = np.random.default_rng(self.seed)
+
+    def step(self, t, measurement, reference, estimate):
+        from aerolearn.sim.interfaces import ControlOutput
+
+        out = self.inner.step(t, measurement, reference, estimate)
+        cmd = np.clip(
+            out.command + self.std * self.rng.normal(size=4), self.inner.lbu, self.inner.ubu
+        )
+        return ControlOutput(cmd, out.kind, out.info)
+
+
+def collect_flights(
+    vehicle,
+    n_flights: int = 60,
+    duration: float = 20.0,
+    seed: int = 0,
+    excitation: tuple[float, float, float, float] = (0.03, 0.03, 0.0, 0.3),
+    random_weight_fraction: float = 0.5,
+    progress: bool = False,
+) -> FlightDataset:
+    """Fly the ch. 6 NMPC on the physics plant over varied trajectories and log them at 50 Hz.
+
+    Each flight follows seeded random setpoints 0.3–1.2 m apart (held 1.5–4 s, stepped or moved
+    in 0.5–2 s) starting from a random point; the NMPC uses the pre-tuned
+    :data:`~aerolearn.tuning.episodes.DEFAULT_WEIGHTS` or, in ``random_weight_fraction`` of the
+    flights, a random weight set of the search space (6.4) so that the data covers the behaviour
+    of the sets the tuner will try; Gaussian command noise (``excitation``: rad, rad, rad, N
+    standard deviations) adds persistent excitation. A flight that crashes ends there.
+
+    Parameters
+    ----------
+    vehicle : the physics plant's vehicle
+    n_flights : number of flights; duration : s per flight; seed : base seed
+    excitation : command noise standard deviations (rad, rad, rad, N)
+    random_weight_fraction : share of flights with a random weight set
+    progress : progress bar
+    """
+    from tqdm.auto import tqdm
+
+    from aerolearn.parallel import derive_seed
+    from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
+    from aerolearn.sim.runner import RunnerConfig, simulate
+    from aerolearn.tuning.episodes import DEFAULT_WEIGHTS, TunedNmpc
+
+    tn = TunedNmpc(vehicle)
+    states, cmds = [], []
+    for i in tqdm(range(n_flights), desc="flights", disable=not progress):
+        rng = np.random.default_rng(derive_seed(seed, "flight", i))
+        w = _random_weights(rng) if rng.uniform() < random_weight_fraction else DEFAULT_WEIGHTS
+        ctrl = _Excited(tn.apply(w), np.asarray(excitation), derive_seed(seed, "noise", i))
+        dwell = float(rng.uniform(1.5, 4.0))
+        n_pts = max(2, int(np.ceil(duration / dwell)))
+        start = (float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), float(rng.uniform(0.8, 1.8)))
+        pts = random_setpoints(n_pts, seed=int(rng.integers(1 << 30)), start=start, min_step=0.3)
+        trans = float(rng.choice([0.0, rng.uniform(0.5, min(2.0, dwell))]))
+        ref = SequentialSetpoints(points=pts, dwell=dwell, transition=trans)
+        log = simulate(
+            vehicle,
+            ctrl,
+            ref,
+            min(duration, ref.duration),
+            config=RunnerConfig(fly_away_m=4.0),
+            seed=derive_seed(seed, "sim", i),
+        )
+        ok = np.all(np.isfinite(log.state), axis=1) & np.all(np.isfinite(log.command), axis=1)
+        n = int(np.argmin(ok)) if not ok.all() else len(ok)
+        if n >= 60:
+            states.append(np.asarray(log.state[:n]))
+            cmds.append(np.asarray(log.command[:n]))
+    return FlightDataset(states, cmds, 50.0)

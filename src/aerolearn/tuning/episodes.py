@@ -1,0 +1,424 @@
+"""The tuned NMPC of thesis §6.3 and the graded flights of one episode (thesis §6.4.3).
+
+The NMPC is :class:`~aerolearn.control.nmpc.PositionNmpc` on the 6-state model (6.2) with
+``u^r = [0, 0, 0, 1.2 m g]``, bounds (6.3) ``0.5 m g <= F_z <= 1.8 m g``, ``|phi|, |theta| <= 35 deg``
+(``m``: the vehicle's mass), ``W_N = 1.3 W_x`` and ``N = 30`` at 50 Hz. It is built once; each
+weight set is applied with :meth:`~aerolearn.control.nmpc.PositionNmpc.set_weights`.
+
+An episode flies the three modes in turn (hover, move to a setpoint, sequential setpoints 0.6–1.2 m
+apart) on a plant (the DNN plant through :func:`fly_model`, or the physics plant through
+:func:`fly_physics`) and stops at the first mode graded negative (Algorithm 1). A flight itself
+stops early when its grade is certain to be negative (:class:`~aerolearn.tuning.grading.RunningCheck`),
+on a fly-away or on a crash.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
+from aerolearn.models.params import GRAVITY, VehicleParams
+from aerolearn.ocp import Backend
+from aerolearn.references.base import Reference
+from aerolearn.references.trajectories import (
+    Hover,
+    MoveToSetpoint,
+    SequentialSetpoints,
+    random_setpoints,
+)
+from aerolearn.sim.disturbances import Disturbance
+from aerolearn.sim.runner import RunnerConfig, initial_state, simulate
+from aerolearn.sim.sensors import SensorConfig
+from aerolearn.tuning.grading import (
+    TABLE_6_1,
+    FlightMode,
+    GradingConfig,
+    ModeGrade,
+    RunningCheck,
+    criteria,
+    decayed_tolerances,
+    grade_mode,
+    world_velocity,
+)
+
+#: the flight modes in the order Algorithm 1 flies them
+MODES: tuple[FlightMode, ...] = (FlightMode.HOVER, FlightMode.MOVE, FlightMode.SEQUENTIAL)
+
+
+@dataclass(frozen=True)
+class WeightSet:
+    """Diagonal NMPC weights of one trial.
+
+    Attributes
+    ----------
+    W_x : (6,) state weights ``[x, y, z, u, v, w]`` (1/m^2, s^2/m^2)
+    W_u : (4,) input weights ``[phi, theta, psi, F_z]`` (1/rad^2, 1/N^2)
+    """
+
+    W_x: tuple[float, ...]
+    W_u: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        require(len(self.W_x) == 6 and min(self.W_x) > 0, "W_x", "6 positive weights")
+        require(len(self.W_u) == 4 and min(self.W_u) > 0, "W_u", "4 positive weights")
+
+    @property
+    def vector(self) -> np.ndarray:
+        """``[W_x, W_u]`` as a (10,) array."""
+        return np.array([*self.W_x, *self.W_u], dtype=float)
+
+    @classmethod
+    def from_vector(cls, v: Sequence[float]) -> WeightSet:
+        """From a (10,) ``[W_x, W_u]`` vector."""
+        v = [float(a) for a in v]
+        return cls(tuple(v[:6]), tuple(v[6:10]))
+
+
+@dataclass(frozen=True)
+class TunedNmpcConfig:
+    """The ch. 6 NMPC's fixed design (everything except the tuned weights).
+
+    Attributes
+    ----------
+    backend : OCP backend (acados; casadi-rti works too, slower)
+    N : horizon (thesis 30); rate_hz : control rate, Hz (the DNN model's 50 Hz)
+    thrust_ref_factor : ``u^r`` thrust as a multiple of ``m g`` (thesis 1.2)
+    fz_min, fz_max : thrust bounds as multiples of ``m g`` (thesis 0.5, 1.8)
+    tilt_max_deg : roll/pitch bound, deg (thesis 35)
+    terminal_factor : ``W_N = terminal_factor * W_x`` (thesis 1.3)
+    """
+
+    backend: Backend = Backend.ACADOS
+    N: int = 30
+    rate_hz: float = 50.0
+    thrust_ref_factor: float = 1.2
+    fz_min: float = 0.5
+    fz_max: float = 1.8
+    tilt_max_deg: float = 35.0
+    terminal_factor: float = 1.3
+
+    def __post_init__(self) -> None:
+        require(self.N >= 1, "N", "must be >= 1")
+        require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
+        require(self.terminal_factor > 0, "terminal_factor", "must be positive")
+
+
+def nmpc_config(
+    vehicle: VehicleParams, weights: WeightSet, design: TunedNmpcConfig | None = None
+) -> PositionNmpcConfig:
+    """The :class:`PositionNmpcConfig` of the ch. 6 NMPC for ``vehicle`` with ``weights``."""
+    d = design or TunedNmpcConfig()
+    lo, hi = 0.5 * vehicle.mass, max(5.0, 2.0 * vehicle.mass)
+    return PositionNmpcConfig(
+        backend=d.backend,
+        N=d.N,
+        Ts=1.0 / d.rate_hz,
+        W_x=tuple(weights.W_x),
+        W_u=tuple(weights.W_u),
+        W_N=tuple(d.terminal_factor * w for w in weights.W_x),
+        phi_ref=0.0,
+        mass=vehicle.mass,
+        bound_mass=vehicle.mass,
+        fz_min=d.fz_min,
+        fz_max=d.fz_max,
+        tilt_max_deg=d.tilt_max_deg,
+        mass_range=(min(lo, 0.3), hi),
+        thrust_ref_factor=d.thrust_ref_factor,
+    )
+
+
+#: a flyable starting weight set (used to build the solver and to collect flight data)
+DEFAULT_WEIGHTS = WeightSet((300.0, 300.0, 400.0, 30.0, 30.0, 40.0), (300.0, 300.0, 300.0, 0.05))
+
+
+class TunedNmpc:
+    """The ch. 6 NMPC, built once; :meth:`apply` changes its weights at run time.
+
+    Parameters
+    ----------
+    vehicle : the flown vehicle (mass for ``u^r`` and the bounds)
+    design : fixed design
+    """
+
+    def __init__(self, vehicle: VehicleParams, design: TunedNmpcConfig | None = None) -> None:
+        self.design = design or TunedNmpcConfig()
+        self.vehicle = vehicle
+        self.controller = PositionNmpc(nmpc_config(vehicle, DEFAULT_WEIGHTS, self.design))
+        self.weights = DEFAULT_WEIGHTS
+
+    def apply(self, weights: WeightSet) -> PositionNmpc:
+        """Set ``weights`` (and ``W_N = 1.3 W_x``) without rebuilding; returns the controller."""
+        self.weights = weights
+        self.controller.set_weights(
+            W_x=weights.W_x,
+            W_u=weights.W_u,
+            W_N=[self.design.terminal_factor * w for w in weights.W_x],
+        )
+        self.controller.reset()
+        return self.controller
+
+
+@dataclass(frozen=True)
+class FlightModesConfig:
+    """The three flight modes.
+
+    Attributes
+    ----------
+    hover_point : hover position, m; hover_duration : s
+    move_goal : setpoint of the move (stepped at t = 0 from ``hover_point``), m; move_duration : s
+    seq_points : number of sequential setpoints (including the start); seq_dwell : s per setpoint
+    seq_seed : seed of the setpoints (0.6–1.2 m apart)
+    hover_offset : initial position offset of the hover from its point, m (the hover is graded on
+        how it recovers, not on holding an exact equilibrium)
+    meas_noise : standard deviations of the controller's measurement noise per 12-state channel
+        group ``(position m, velocity m/s, attitude rad, rate rad/s)``
+    noise_seed : seed of the measurement noise (the same for every weight set)
+    fly_away_m : distance from the reference that ends a flight as a fly-away, m
+    max_tilt_deg : roll/pitch that ends a flight as a crash, deg
+    """
+
+    hover_point: tuple[float, float, float] = (0.0, 0.0, 1.2)
+    hover_duration: float = 5.0
+    move_goal: tuple[float, float, float] = (0.8, 0.6, 1.5)
+    move_duration: float = 6.0
+    seq_points: int = 4
+    seq_dwell: float = 5.0
+    seq_seed: int = 0
+    hover_offset: tuple[float, float, float] = (0.03, -0.03, -0.03)
+    meas_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    noise_seed: int = 0
+    fly_away_m: float = 3.0
+    max_tilt_deg: float = 80.0
+
+    def __post_init__(self) -> None:
+        require(self.hover_duration > 0, "hover_duration", "must be positive (s)")
+        require(self.move_duration > 0, "move_duration", "must be positive (s)")
+        require(self.seq_points >= 2, "seq_points", "must be >= 2")
+        require(self.seq_dwell > 0, "seq_dwell", "must be positive (s)")
+        require(self.fly_away_m > 0, "fly_away_m", "must be positive (m)")
+
+
+@dataclass(frozen=True)
+class ModeFlight:
+    """What is flown in one mode: the reference, its duration (s) and its segment starts (s)."""
+
+    mode: FlightMode
+    reference: Reference
+    duration: float
+    segment_times: tuple[float, ...] = (0.0,)
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def x0(self) -> np.ndarray:
+        """Initial 12-state: at rest at the reference's start plus the offset (m)."""
+        k = self.reference.evaluate(0.0)
+        x = initial_state(np.asarray(k.pos[0]) + np.asarray(self.offset), float(k.yaw[0]))
+        return x
+
+
+def noise_std(cfg: FlightModesConfig) -> np.ndarray:
+    """The (12,) measurement noise standard deviations of ``cfg`` (state units)."""
+    return np.repeat(np.asarray(cfg.meas_noise, float), 3)
+
+
+def mode_flight(mode: FlightMode, cfg: FlightModesConfig | None = None) -> ModeFlight:
+    """The reference of a flight mode."""
+    c = cfg or FlightModesConfig()
+    if mode is FlightMode.HOVER:
+        ref = Hover(point=c.hover_point, duration=c.hover_duration)
+        return ModeFlight(mode, ref, c.hover_duration, offset=c.hover_offset)
+    if mode is FlightMode.MOVE:
+        ref = MoveToSetpoint(
+            start=c.hover_point,
+            goal=c.move_goal,
+            duration=c.move_duration,
+            t_start=0.0,
+            move_time=0.0,
+        )
+        return ModeFlight(mode, ref, c.move_duration)
+    pts = random_setpoints(c.seq_points, seed=c.seq_seed, start=c.hover_point)
+    ref = SequentialSetpoints(points=pts, dwell=c.seq_dwell)
+    dur = c.seq_points * c.seq_dwell
+    return ModeFlight(mode, ref, dur, tuple(k * c.seq_dwell for k in range(c.seq_points)))
+
+
+class ModelPlant(Protocol):
+    """A discrete-time plant at the controller rate (the DNN plant)."""
+
+    dt: float
+
+    def reset(self, x0: np.ndarray, u0: np.ndarray) -> None:
+        """Start at rest in 12-state ``x0`` with the command ``u0`` held in the past."""
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Apply the command ``u`` (rad, rad, rad, N) for one interval; return the next 12-state."""
+
+
+@dataclass
+class FlightTrace:
+    """A graded flight's samples at the controller rate.
+
+    Attributes
+    ----------
+    t : (n,) s; state : (n, 12) true 12-state; ref_pos, ref_vel : (n, 3) m, m/s;
+    command : (n, 4) rad, rad, rad, N; status : "ok", "fly-away", "crash", "stopped-early"
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    ref_pos: np.ndarray
+    ref_vel: np.ndarray
+    command: np.ndarray
+    status: str = "ok"
+    extra: dict = field(default_factory=dict)
+
+
+def fly_model(
+    plant: ModelPlant,
+    controller: PositionNmpc,
+    flight: ModeFlight,
+    tol: np.ndarray | None = None,
+    cfg: FlightModesConfig | None = None,
+) -> FlightTrace:
+    """Fly ``controller`` on a discrete plant at its rate; stop early on a certain negative grade
+    (``tol`` given), a fly-away or a crash."""
+    c = cfg or FlightModesConfig()
+    dt = plant.dt
+    n = round(flight.duration / dt) + 1
+    ref = flight.reference
+    kin = ref.evaluate(np.arange(n) * dt)
+    rpos, rvel = np.asarray(kin.pos, float), np.asarray(kin.vel, float)
+    x = flight.x0()
+    rng = np.random.default_rng(c.noise_seed)
+    std = noise_std(c)
+    hover = np.array([0.0, 0.0, x[8], controller.config.mass * GRAVITY])
+    plant.reset(x, hover)
+    controller.reset()
+    check = RunningCheck(tol, n, dt) if tol is not None else None
+    states, cmds = np.full((n, 12), np.nan), np.full((n, 4), np.nan)
+    status = "ok"
+    tilt = math.radians(c.max_tilt_deg)
+    k = 0
+    for k in range(n):
+        states[k] = x
+        if not np.all(np.isfinite(x)):
+            status = "crash"
+            break
+        if x[2] < 0.0 or max(abs(x[6]), abs(x[7])) > tilt:
+            status = "crash"
+            break
+        if np.linalg.norm(x[0:3] - rpos[k]) > c.fly_away_m:
+            status = "fly-away"
+            break
+        if check is not None:
+            v = world_velocity(x)[0]
+            if not check.update(x[0:3] - rpos[k], v - rvel[k]):
+                status = "stopped-early"
+                break
+        u = controller.step(k * dt, x + std * rng.normal(size=12), ref, None).command
+        cmds[k] = u
+        if k < n - 1:
+            x = plant.step(u)
+    m = k + 1
+    return FlightTrace(np.arange(m) * dt, states[:m], rpos[:m], rvel[:m], cmds[:m], status)
+
+
+def fly_physics(
+    vehicle: VehicleParams,
+    controller: PositionNmpc,
+    flight: ModeFlight,
+    disturbances: Sequence[Disturbance] = (),
+    seed: int = 0,
+    cfg: FlightModesConfig | None = None,
+) -> FlightTrace:
+    """Fly ``controller`` on the physics plant (:func:`aerolearn.sim.runner.simulate`)."""
+    c = cfg or FlightModesConfig()
+    log = simulate(
+        vehicle,
+        controller,
+        flight.reference,
+        flight.duration,
+        x0=flight.x0(),
+        disturbances=disturbances,
+        config=RunnerConfig(
+            fly_away_m=c.fly_away_m,
+            max_tilt_deg=c.max_tilt_deg,
+            sensors=SensorConfig(noise_std=tuple(noise_std(c))),
+        ),
+        seed=seed,
+    )
+    st = log.meta["exit_status"]
+    status = {"ok": "ok", "fly-away": "fly-away"}.get(st, "crash")
+    return FlightTrace(log.t, log.state, log.ref_pos, log.ref_vel, log.command, status)
+
+
+def grade_trace(
+    trace: FlightTrace,
+    flight: ModeFlight,
+    n_positive: int,
+    grading: GradingConfig | None = None,
+) -> ModeGrade:
+    """Grade a flight (a flight that did not finish is graded ``-G_max`` with its reason)."""
+    g = grading or GradingConfig()
+    dt = float(trace.t[1] - trace.t[0]) if trace.t.size > 1 else 0.02
+    if trace.status != "ok" or trace.t.size < 3:
+        return grade_mode(flight.mode, np.full(13, np.inf), n_positive, g, trace.status or "crash")
+    starts = tuple(sorted({min(round(s / dt), trace.t.size - 1) for s in flight.segment_times}))
+    vals = criteria(
+        dt,
+        trace.state[:, 0:3],
+        world_velocity(trace.state),
+        trace.ref_pos,
+        trace.ref_vel,
+        starts,
+        g.settle_band_m,
+        g.ss_window_s,
+        g.jerk_smooth_s,
+    )
+    return grade_mode(flight.mode, vals, n_positive, g)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One weight set's episode.
+
+    Attributes
+    ----------
+    weights : the weight set
+    grade : mean of the three modes' grades if all are positive, else ``-G_max``
+    modes : the flown modes' grades (stops at the first negative one)
+    """
+
+    weights: WeightSet
+    grade: float
+    modes: tuple[ModeGrade, ...]
+
+    @property
+    def positive(self) -> bool:
+        """Whether every mode graded positively."""
+        return self.grade > 0
+
+
+def run_episode(
+    weights: WeightSet,
+    fly: Callable[[ModeFlight, np.ndarray], FlightTrace],
+    n_positive: int,
+    modes_cfg: FlightModesConfig | None = None,
+    grading: GradingConfig | None = None,
+) -> EpisodeResult:
+    """Fly and grade the three modes with ``fly(flight, current_tolerances)``; stop at a negative."""
+    g = grading or GradingConfig()
+    out = []
+    for mode in MODES:
+        flight = mode_flight(mode, modes_cfg)
+        tol = decayed_tolerances(np.asarray(TABLE_6_1[mode]), n_positive, g.decay)
+        mg = grade_trace(fly(flight, tol), flight, n_positive, g)
+        out.append(mg)
+        if mg.grade <= 0:
+            return EpisodeResult(weights, -g.g_max, tuple(out))
+    return EpisodeResult(weights, float(np.mean([m.grade for m in out])), tuple(out))

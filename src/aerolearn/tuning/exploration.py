@@ -1,0 +1,342 @@
+"""Active exploration of NMPC weight sets (thesis Algorithm 1), its SQLite store, and baselines.
+
+Search space (6.4): every weight is an integer ``n`` in ``[10, 99]`` explored first, then scaled by
+its order of magnitude: ``W_x = diag(O(10^2) x 3, O(10^1) x 3)`` -> scale 10, 10, 10, 1, 1, 1;
+``W_u = diag(O(10^2) x 3, O(10^-2))`` -> scale 10, 10, 10, 1e-3.
+
+Each episode draws ``eps* ~ U[0, 1]``: if ``eps* < eps`` (or the lookup table is still empty) a
+random set is drawn, else a set within ``lambda`` (a fraction of each weight's magnitude) of the
+best set of the table (6.7). So ``eps = 1`` is the thesis's random search and ``eps = 0`` its
+fine-tuning. (The listing of Algorithm 1 has the two branches the other way round; the thesis's
+text, "eps = 1 random" and "eps = 0: no trial with a random weight set", fixes the meaning used
+here.) With the x/y-symmetry heuristic the y weights (position, velocity, pitch) are drawn within
+±10 % of the x ones. Positive sets enter the lookup table; ``N_w`` (its size) decays the
+tolerances (6.8).
+
+Every episode is committed to SQLite as it finishes; its random draws come from a generator seeded
+by ``(seed, episode)``, so a session resumed after an interruption continues exactly as an
+uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.parallel import derive_seed
+
+#: scale of each integer in [10, 99] (the order of magnitude of (6.4) / 10)
+SCALES: tuple[float, ...] = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 10.0, 1e-3)
+#: (x index, y index) pairs of the symmetry heuristic
+SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = ((0, 1), (3, 4), (6, 7))
+INT_LOW, INT_HIGH = 10, 99
+
+
+@dataclass(frozen=True)
+class ExplorationConfig:
+    """One tuning session.
+
+    Attributes
+    ----------
+    episodes : maximum episodes
+    epsilon : probability of a random set (1 = random search, 0 = pure exploitation)
+    lam : neighbourhood radius as a fraction of each weight (thesis 0.2; fine-tuning 0.1)
+    heuristic : draw y weights within ``symmetry`` of the x ones
+    symmetry : the heuristic's relative radius (thesis 0.1)
+    seed : session seed
+    """
+
+    episodes: int = 500
+    epsilon: float = 0.5
+    lam: float = 0.2
+    heuristic: bool = True
+    symmetry: float = 0.1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        require(self.episodes >= 1, "episodes", "must be >= 1")
+        require(0 <= self.epsilon <= 1, "epsilon", "must be in [0, 1]")
+        require(0 <= self.lam < 1, "lam", "must be in [0, 1)")
+        require(0 <= self.symmetry < 1, "symmetry", "must be in [0, 1)")
+
+
+def to_weights(ints: np.ndarray) -> np.ndarray:
+    """Scaled weights (10,) of integers (10,) (units of :class:`~aerolearn.tuning.episodes.WeightSet`)."""
+    return np.asarray(ints, float) * np.asarray(SCALES)
+
+
+def _symmetric(n: np.ndarray, rng: np.random.Generator, radius: float) -> np.ndarray:
+    n = n.copy()
+    for a, b in SYMMETRIC_PAIRS:
+        n[b] = round(n[a] * (1.0 + rng.uniform(-radius, radius)))
+    return np.clip(n, INT_LOW, INT_HIGH)
+
+
+def propose(
+    cfg: ExplorationConfig, episode: int, best: np.ndarray | None
+) -> tuple[np.ndarray, bool]:
+    """The integer set (10,) of ``episode`` and whether it was a random draw."""
+    rng = np.random.default_rng(derive_seed(cfg.seed, "episode", episode))
+    explore = best is None or rng.uniform() < cfg.epsilon
+    if explore:
+        n = rng.integers(INT_LOW, INT_HIGH + 1, size=10)
+    else:
+        n = np.round(np.asarray(best, float) * (1.0 + rng.uniform(-cfg.lam, cfg.lam, size=10)))
+        n = np.clip(n, INT_LOW, INT_HIGH).astype(int)
+    if cfg.heuristic:
+        n = _symmetric(n, rng, cfg.symmetry)
+    return n.astype(int), bool(explore)
+
+
+class Evaluator(Protocol):
+    """Grades one weight set: ``(grade, info)`` given the table's positive count ``N_w``."""
+
+    def __call__(self, weights: np.ndarray, n_positive: int) -> tuple[float, dict[str, Any]]:
+        """Grade the scaled weights (10,) with tolerances decayed by ``n_positive``."""
+
+
+@dataclass
+class Episode:
+    """A finished episode (a row of the store).
+
+    Attributes
+    ----------
+    episode : index; ints : (10,) integers; weights : (10,) scaled weights
+    grade : its grade (``-G_max`` when failed); random : a random draw; info : evaluator details
+    wall_s : seconds the episode took
+    """
+
+    episode: int
+    ints: list[int]
+    weights: list[float]
+    grade: float
+    random: bool
+    info: dict[str, Any] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    @property
+    def positive(self) -> bool:
+        """Whether the set entered the lookup table."""
+        return self.grade > 0
+
+
+class SessionStore:
+    """SQLite store of sessions and their episodes (safe for several processes, WAL mode)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.db = sqlite3.connect(self.path, timeout=60.0)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute(
+            "CREATE TABLE IF NOT EXISTS sessions (name TEXT PRIMARY KEY, config TEXT NOT NULL)"
+        )
+        self.db.execute(
+            "CREATE TABLE IF NOT EXISTS episodes (session TEXT NOT NULL, episode INTEGER NOT NULL,"
+            " ints TEXT, weights TEXT, grade REAL, random INTEGER, info TEXT, wall_s REAL,"
+            " PRIMARY KEY (session, episode))"
+        )
+        self.db.commit()
+
+    def open_session(self, name: str, config: dict[str, Any]) -> list[Episode]:
+        """Register ``name`` (or check its config matches) and return its finished episodes."""
+        text = json.dumps(config, sort_keys=True)
+        row = self.db.execute("SELECT config FROM sessions WHERE name=?", (name,)).fetchone()
+        if row is None:
+            self.db.execute("INSERT INTO sessions VALUES (?, ?)", (name, text))
+            self.db.commit()
+        elif row[0] != text:
+            raise ValueError(f"session {name!r} exists with another configuration")
+        return self.episodes(name)
+
+    def episodes(self, name: str) -> list[Episode]:
+        """Finished episodes of a session, in order."""
+        rows = self.db.execute(
+            "SELECT episode, ints, weights, grade, random, info, wall_s FROM episodes"
+            " WHERE session=? ORDER BY episode",
+            (name,),
+        ).fetchall()
+        return [
+            Episode(
+                r[0], json.loads(r[1]), json.loads(r[2]), r[3], bool(r[4]), json.loads(r[5]), r[6]
+            )
+            for r in rows
+        ]
+
+    def add(self, name: str, ep: Episode) -> None:
+        """Commit one finished episode."""
+        self.db.execute(
+            "INSERT INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (
+                name,
+                ep.episode,
+                json.dumps(ep.ints),
+                json.dumps(ep.weights),
+                ep.grade,
+                int(ep.random),
+                json.dumps(ep.info),
+                ep.wall_s,
+            ),
+        )
+        self.db.commit()
+
+    def close(self) -> None:
+        """Close the connection."""
+        self.db.close()
+
+
+@dataclass
+class SessionResult:
+    """A finished session.
+
+    Attributes
+    ----------
+    name : session name; episodes : every episode; table : the positive ones (the lookup table),
+    best first
+    """
+
+    name: str
+    episodes: list[Episode]
+
+    @property
+    def table(self) -> list[Episode]:
+        """The lookup table: positively graded episodes, best grade first."""
+        return sorted((e for e in self.episodes if e.positive), key=lambda e: -e.grade)
+
+    def summary(self) -> dict[str, float]:
+        """Positive sets, their mean/max grade, episodes/s."""
+        g = [e.grade for e in self.table]
+        wall = sum(e.wall_s for e in self.episodes)
+        return {
+            "episodes": float(len(self.episodes)),
+            "positive_sets": float(len(g)),
+            "grade_mean": float(np.mean(g)) if g else math.nan,
+            "grade_max": float(np.max(g)) if g else math.nan,
+            "wall_s": float(wall),
+            "episodes_per_s": float(len(self.episodes) / wall) if wall > 0 else math.nan,
+        }
+
+
+def run_session(
+    name: str,
+    cfg: ExplorationConfig,
+    evaluate: Evaluator,
+    store: SessionStore,
+    initial_table: list[tuple[list[int], float]] = (),  # type: ignore[assignment]
+    on_episode: Callable[[Episode], None] | None = None,
+) -> SessionResult:
+    """Run (or resume) session ``name``: Algorithm 1 with every episode committed to ``store``.
+
+    Parameters
+    ----------
+    name : session key in the store; cfg : its settings; evaluate : the grader
+    store : SQLite store
+    initial_table : ``(ints, grade)`` entries the table starts with (fine-tuning starts from the
+        re-graded sets of a simulation session)
+    on_episode : called after each committed episode
+    """
+    done = store.open_session(
+        name, {**asdict(cfg), "initial": [[list(map(int, i)), float(g)] for i, g in initial_table]}
+    )
+    table: list[tuple[np.ndarray, float]] = [(np.asarray(i), float(g)) for i, g in initial_table]
+    table += [(np.asarray(e.ints), e.grade) for e in done if e.positive]
+    episodes = list(done)
+    for k in range(len(done), cfg.episodes):
+        best = max(table, key=lambda t: t[1])[0] if table else None
+        ints, rand = propose(cfg, k, best)
+        t0 = time.perf_counter()
+        grade, info = evaluate(to_weights(ints), len(table))
+        ep = Episode(
+            k,
+            [int(v) for v in ints],
+            [float(v) for v in to_weights(ints)],
+            float(grade),
+            rand,
+            info,
+            time.perf_counter() - t0,
+        )
+        store.add(name, ep)
+        episodes.append(ep)
+        if ep.positive:
+            table.append((ints, ep.grade))
+        if on_episode is not None:
+            on_episode(ep)
+    return SessionResult(name, episodes)
+
+
+def run_tpe_session(
+    name: str,
+    episodes: int,
+    seed: int,
+    evaluate: Evaluator,
+    store: SessionStore,
+    heuristic: bool = True,
+) -> SessionResult:
+    """Bayesian-optimization baseline: Optuna's TPE over the same integers, same budget and grade.
+
+    Each trial's grade uses the tolerances decayed by the positive sets found so far, as in
+    Algorithm 1; with ``heuristic`` the y integers are ``x * r`` with a suggested ``r`` in
+    ``[0.9, 1.1]``. Finished trials are in ``store``; a resumed session replays them into the study
+    (no finished trial is lost; TPE's own random stream then differs from an uninterrupted run).
+    """
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    done = store.open_session(
+        name, {"tpe": True, "episodes": episodes, "seed": seed, "heuristic": heuristic}
+    )
+    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=20)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    idist = optuna.distributions.IntDistribution(INT_LOW, INT_HIGH)
+    rdist = optuna.distributions.FloatDistribution(1 - 0.1, 1 + 0.1)
+    free = [i for i in range(10) if not heuristic or i not in {b for _, b in SYMMETRIC_PAIRS}]
+
+    def params_of(ints: list[int]) -> tuple[dict[str, Any], dict[str, Any]]:
+        p: dict[str, Any] = {f"n{i}": int(ints[i]) for i in free}
+        d: dict[str, Any] = {f"n{i}": idist for i in free}
+        if heuristic:
+            for a, b in SYMMETRIC_PAIRS:
+                p[f"r{b}"] = float(np.clip(ints[b] / ints[a], 0.9, 1.1))
+                d[f"r{b}"] = rdist
+        return p, d
+
+    for e in done:
+        p, d = params_of(e.ints)
+        study.add_trial(optuna.trial.create_trial(params=p, distributions=d, value=e.grade))
+    n_pos = sum(e.positive for e in done)
+    out = list(done)
+    for k in range(len(done), episodes):
+        trial = study.ask()
+        n = np.zeros(10, int)
+        for i in free:
+            n[i] = trial.suggest_int(f"n{i}", INT_LOW, INT_HIGH)
+        if heuristic:
+            for a, b in SYMMETRIC_PAIRS:
+                n[b] = int(
+                    np.clip(round(n[a] * trial.suggest_float(f"r{b}", 0.9, 1.1)), INT_LOW, INT_HIGH)
+                )
+        t0 = time.perf_counter()
+        grade, info = evaluate(to_weights(n), n_pos)
+        study.tell(trial, float(grade))
+        ep = Episode(
+            k,
+            [int(v) for v in n],
+            [float(v) for v in to_weights(n)],
+            float(grade),
+            False,
+            info,
+            time.perf_counter() - t0,
+        )
+        store.add(name, ep)
+        out.append(ep)
+        n_pos += ep.positive
+    return SessionResult(name, out)

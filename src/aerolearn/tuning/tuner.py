@@ -1,0 +1,163 @@
+"""Evaluators that grade weight sets on the DNN plant or the physics plant, and sessions on Ray."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
+from aerolearn.sim.disturbances import Disturbance
+from aerolearn.tuning.episodes import (
+    FlightModesConfig,
+    TunedNmpc,
+    TunedNmpcConfig,
+    WeightSet,
+    fly_model,
+    fly_physics,
+    run_episode,
+)
+from aerolearn.tuning.exploration import (
+    ExplorationConfig,
+    SessionResult,
+    SessionStore,
+    run_session,
+    run_tpe_session,
+)
+from aerolearn.tuning.grading import GradingConfig
+
+
+def vehicle_of(name_or_path: str) -> VehicleParams:
+    """A vehicle by name (``quad-micro``) or from a TOML file path."""
+    if name_or_path.endswith(".toml") or Path(name_or_path).exists():
+        return vehicle_from_toml(name_or_path)
+    return load_vehicle(name_or_path)
+
+
+def _info(res) -> dict[str, Any]:
+    return {
+        "modes": [
+            {
+                "mode": m.mode.value,
+                "grade": m.grade,
+                "reason": m.reason,
+                "criteria": [float(c) for c in m.criteria],
+            }
+            for m in res.modes
+        ]
+    }
+
+
+class DnnEvaluator:
+    """Grades weight sets on the DNN plant (the NMPC built once, weights set at run time).
+
+    Parameters
+    ----------
+    model_path : DNN checkpoint; vehicle : the vehicle (its mass sets ``u^r`` and the bounds)
+    modes, grading, design : flight modes, grading and NMPC design
+    """
+
+    def __init__(
+        self,
+        model_path: str | Path,
+        vehicle: VehicleParams,
+        modes: FlightModesConfig | None = None,
+        grading: GradingConfig | None = None,
+        design: TunedNmpcConfig | None = None,
+    ) -> None:
+        from aerolearn.tuning.model import DnnModel, DnnPlant
+
+        self.plant = DnnPlant(DnnModel.load(model_path))
+        self.nmpc = TunedNmpc(vehicle, design)
+        self.modes, self.grading = modes or FlightModesConfig(), grading or GradingConfig()
+
+    def __call__(self, weights: np.ndarray, n_positive: int) -> tuple[float, dict[str, Any]]:
+        """Grade the scaled weights (10,)."""
+        w = WeightSet.from_vector(weights)
+        ctrl = self.nmpc.apply(w)
+        res = run_episode(
+            w,
+            lambda f, tol: fly_model(self.plant, ctrl, f, tol, self.modes),
+            n_positive,
+            self.modes,
+            self.grading,
+        )
+        return res.grade, _info(res)
+
+
+class PhysicsEvaluator:
+    """Grades weight sets on the physics plant, optionally with unmodelled effects.
+
+    Parameters
+    ----------
+    vehicle : the plant's vehicle; disturbances : e.g. BatterySag, CommandDelay, MotorLag
+    modes, grading, design : flight modes, grading and NMPC design; seed : plant seed
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        disturbances: Sequence[Disturbance] = (),
+        modes: FlightModesConfig | None = None,
+        grading: GradingConfig | None = None,
+        design: TunedNmpcConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.vehicle, self.disturbances, self.seed = vehicle, tuple(disturbances), seed
+        self.nmpc = TunedNmpc(vehicle, design)
+        self.modes, self.grading = modes or FlightModesConfig(), grading or GradingConfig()
+
+    def __call__(self, weights: np.ndarray, n_positive: int) -> tuple[float, dict[str, Any]]:
+        """Grade the scaled weights (10,)."""
+        w = WeightSet.from_vector(weights)
+        ctrl = self.nmpc.apply(w)
+        res = run_episode(
+            w,
+            lambda f, tol: fly_physics(
+                self.vehicle, ctrl, f, self.disturbances, self.seed, self.modes
+            ),
+            n_positive,
+            self.modes,
+            self.grading,
+        )
+        return res.grade, _info(res)
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    """One session to run as a (Ray) task.
+
+    Attributes
+    ----------
+    name : session key; db : SQLite file; model_path : DNN checkpoint; vehicle : name or TOML
+    exploration : Algorithm 1 settings (ignored for ``method = "tpe"``); method : "active" or "tpe"
+    modes, grading : flight modes and grading
+    """
+
+    name: str
+    db: str
+    model_path: str
+    vehicle: str = "quad-micro"
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    method: str = "active"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+
+
+def session_task(spec: SessionSpec) -> SessionResult:
+    """Run (or resume) one session on the DNN plant (module-level: a Ray task)."""
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    ev = DnnEvaluator(spec.model_path, vehicle_of(spec.vehicle), spec.modes, spec.grading)
+    store = SessionStore(spec.db)
+    try:
+        if spec.method == "tpe":
+            e = spec.exploration
+            return run_tpe_session(spec.name, e.episodes, e.seed, ev, store, e.heuristic)
+        return run_session(spec.name, spec.exploration, ev, store)
+    finally:
+        store.close()

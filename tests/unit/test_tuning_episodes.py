@@ -1,0 +1,90 @@
+"""The ch. 6 NMPC (6.2)/(6.3) on quad-micro and graded episodes on the physics plant."""
+
+import math
+
+import numpy as np
+import pytest
+
+from aerolearn.models.params import GRAVITY, load_vehicle
+from aerolearn.references.trajectories import Hover
+from aerolearn.tuning.episodes import (
+    MODES,
+    FlightModesConfig,
+    TunedNmpc,
+    WeightSet,
+    fly_physics,
+    mode_flight,
+    nmpc_config,
+    run_episode,
+)
+from aerolearn.tuning.grading import FlightMode
+
+VEH = load_vehicle("quad-micro")
+GOOD = WeightSet((100, 100, 100, 50, 50, 50), (800, 800, 800, 0.09))
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    return TunedNmpc(VEH)
+
+
+def test_bounds_6_3_reference_and_terminal_weight(tuned, monkeypatch):
+    c = nmpc_config(VEH, GOOD)
+    assert c.N == 30 and c.Ts == pytest.approx(0.02)
+    assert np.allclose(c.W_N, [1.3 * w for w in GOOD.W_x])
+    ctrl = tuned.apply(GOOD)
+    mg = VEH.mass * GRAVITY
+    assert ctrl.lbu[3] == pytest.approx(0.5 * mg) and ctrl.ubu[3] == pytest.approx(1.8 * mg)
+    assert ctrl.ubu[0] == pytest.approx(math.radians(35)) and ctrl.lbu[1] == -ctrl.ubu[1]
+    assert ctrl.config.thrust_ref_factor == 1.2
+    # u^r = [0, 0, 0, 1.2 m g] in the solver's stage reference
+    x = np.zeros(12)
+    x[2] = 1.2
+    seen = {}
+    orig = ctrl.solver.set_reference
+
+    def spy(yref, yref_e):
+        seen["y"] = np.asarray(yref)
+        return orig(yref, yref_e)
+
+    monkeypatch.setattr(ctrl.solver, "set_reference", spy)
+    ctrl.step(0.0, x, Hover(duration=2.0), None)
+    assert seen["y"].shape == (30, 10)
+    assert seen["y"][:, 6:9] == pytest.approx(0.0)
+    assert seen["y"][:, 9] == pytest.approx(1.2 * mg)
+
+
+def test_weights_change_at_run_time_without_rebuild(tuned):
+    solver = tuned.controller.solver
+    x = np.zeros(12)
+    x[2] = 1.0
+    ref = Hover(duration=2.0)
+    cmds = []
+    for w in (GOOD, WeightSet((900, 900, 900, 10, 10, 10), (100, 100, 100, 0.01))):
+        ctrl = tuned.apply(w)
+        cmds.append(ctrl.step(0.0, x, ref, None).command)
+    assert tuned.controller.solver is solver
+    assert abs(cmds[0][3] - cmds[1][3]) > 0.1  # a 20 cm climb: heavier z weight, more thrust
+
+
+def test_flight_modes():
+    c = FlightModesConfig()
+    seq = mode_flight(FlightMode.SEQUENTIAL, c)
+    pts = np.asarray(seq.reference.points)
+    d = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    assert np.all((d >= 0.6 - 1e-9) & (d <= 1.2 + 1e-9))
+    assert seq.segment_times == tuple(k * c.seq_dwell for k in range(c.seq_points))
+    assert [m for m in MODES] == [FlightMode.HOVER, FlightMode.MOVE, FlightMode.SEQUENTIAL]
+
+
+def test_episode_on_the_physics_plant(tuned):
+    ctrl = tuned.apply(GOOD)
+    res = run_episode(GOOD, lambda f, tol: fly_physics(VEH, ctrl, f), 0)
+    assert res.positive and len(res.modes) == 3
+    assert res.grade == pytest.approx(np.mean([m.grade for m in res.modes]))
+    # a set that hovers unstably ends the episode at the first mode
+    bad = WeightSet((900, 900, 900, 10, 10, 10), (10, 10, 10, 0.01))
+    ctrl = tuned.apply(bad)
+    res = run_episode(bad, lambda f, tol: fly_physics(VEH, ctrl, f), 0)
+    assert not res.positive and res.grade == -100.0
+    assert len(res.modes) < 3
