@@ -10,6 +10,7 @@ MODULES = (
     "aerolearn.experiments.slflc_aerial",
     "aerolearn.experiments.nmhe",
     "aerolearn.experiments.cascade",
+    "aerolearn.experiments.tuning",
 )
 
 for _m in MODULES:

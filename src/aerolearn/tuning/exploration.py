@@ -294,7 +294,7 @@ def run_tpe_session(
     done = store.open_session(
         name, {"tpe": True, "episodes": episodes, "seed": seed, "heuristic": heuristic}
     )
-    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=20)
+    sampler = optuna.samplers.TPESampler(seed=seed % 2**32, n_startup_trials=20)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     idist = optuna.distributions.IntDistribution(INT_LOW, INT_HIGH)
     rdist = optuna.distributions.FloatDistribution(1 - 0.1, 1 + 0.1)

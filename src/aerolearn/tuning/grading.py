@@ -102,7 +102,8 @@ class GradingConfig:
     ----------
     g_max : maximum sub-grade G_max (thesis 100)
     decay : N_w scale of the tolerance decay (6.8) (thesis 50)
-    settle_band_m : band of ``||e||`` that counts as settled, m
+    settle_band_m : band of ``||e||`` that counts as settled, m (default: the 0.15 m
+        steady-state tolerance of Table 6.1)
     ss_window_s : window at the end of each segment for the steady-state error, s
     jerk_smooth_s : moving-average window of the velocity before the jerk, s
     character : flight character (criterion weights)
@@ -110,7 +111,7 @@ class GradingConfig:
 
     g_max: float = 100.0
     decay: float = 50.0
-    settle_band_m: float = 0.1
+    settle_band_m: float = 0.15
     ss_window_s: float = 1.0
     jerk_smooth_s: float = 0.2
     character: FlightCharacter = FlightCharacter.NEUTRAL

@@ -1,0 +1,547 @@
+"""Chapter 6 experiments: the DNN robot model, the tuning benchmark, fine-tuning and evaluation.
+
+* ``tuning/train-model``: physics-plant flights at 50 Hz -> dataset -> the five-lane DNN;
+* ``tuning/benchmark``: Tables 6.2–6.5 (heuristic on/off, eps 0.5 vs 1, episode budgets, 10
+  sessions each) plus Optuna TPE at equal budgets, every session on the DNN plant;
+* ``tuning/fine-tune``: positive sets re-graded on the physics plant with battery sag, command
+  delay and motor lag, then 30 episodes with eps = 0, lambda = 10 % there;
+* ``tuning/evaluate``: the best ten sets on hover and sequential setpoints, DNN and physics plant.
+
+Sessions are stored in SQLite under the run's checkpoint directory as they go (``--resume`` picks
+an interrupted run up) and copied beside the report at the end; sessions run in parallel on Ray
+(``--workers``, ``--address``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.experiments.base import (
+    Experiment,
+    ExperimentResult,
+    RunContext,
+    ThesisRow,
+    register,
+)
+from aerolearn.parallel import derive_seed, pmap
+from aerolearn.sim.disturbances import BatterySag, CommandDelay, MotorLag
+from aerolearn.tuning.episodes import (
+    FlightModesConfig,
+    TunedNmpc,
+    WeightSet,
+    fly_model,
+    fly_physics,
+    mode_flight,
+)
+from aerolearn.tuning.exploration import (
+    Episode,
+    ExplorationConfig,
+    SessionResult,
+    SessionStore,
+    run_session,
+)
+from aerolearn.tuning.grading import FlightMode, GradingConfig
+from aerolearn.tuning.model import TrainConfig
+from aerolearn.tuning.tuner import PhysicsEvaluator, SessionSpec, session_task, vehicle_of
+
+#: where ``tuning/train-model`` writes its checkpoint by default
+DEFAULT_MODEL = Path("runs") / "tuning-train-model" / "model.pt"
+
+
+@dataclass(frozen=True)
+class TrainModelConfig:
+    """Flight data collection and DNN training.
+
+    Attributes
+    ----------
+    vehicle : vehicle name or TOML path (thesis: the micro quadrotor)
+    n_flights : physics-plant flights; duration : s per flight
+    csv : a user log (CSV/Parquet layout of :mod:`aerolearn.tuning.data`) to train from instead
+    train : training settings
+    """
+
+    vehicle: str = "quad-micro"
+    n_flights: int = 120
+    duration: float = 20.0
+    csv: str = ""
+    train: TrainConfig = field(default_factory=lambda: TrainConfig(max_epochs=150, patience=15))
+
+    def __post_init__(self) -> None:
+        require(self.n_flights >= 2, "n_flights", "must be >= 2")
+        require(self.duration > 1, "duration", "must exceed 1 s")
+
+
+def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -> Any:
+    """Collect (or read) the data, train, and write ``dataset.npz`` and ``model.pt`` to ``out_dir``."""
+    from aerolearn.tuning.data import collect_flights, load_table
+    from aerolearn.tuning.model import train_model
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.csv:
+        ds = load_table(cfg.csv)
+    else:
+        ds = collect_flights(
+            vehicle_of(cfg.vehicle), cfg.n_flights, cfg.duration, seed=seed, progress=progress
+        )
+    ds.save(out_dir / "dataset.npz")
+    model = train_model(ds, replace(cfg.train, seed=seed), progress=progress)
+    model.save(out_dir / "model.pt")
+    return model
+
+
+@register
+class TrainModel(Experiment):
+    """``tuning/train-model``: the DNN robot model of thesis §6.4.1."""
+
+    name = "tuning/train-model"
+    description = (
+        "Ch. 6: physics-plant flight data at 50 Hz and the five-lane DNN robot model (Fig. 6.1)."
+    )
+    config_cls = TrainModelConfig
+
+    def quick_config(self, cfg: TrainModelConfig) -> TrainModelConfig:
+        return replace(
+            cfg, n_flights=12, duration=10.0, train=replace(cfg.train, max_epochs=15, patience=5)
+        )
+
+    def run(self, cfg: TrainModelConfig, ctx: RunContext) -> ExperimentResult:
+        import matplotlib.pyplot as plt
+
+        t0 = time.perf_counter()
+        model = train_dnn(cfg, ctx.out_dir, derive_seed(ctx.seed, "data"), ctx.progress)
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.semilogy(model.history["train_loss"], label="train")
+        ax.semilogy(model.history["val_loss"], label="validation")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("standardized MSE")
+        ax.legend()
+        m = dict(model.metrics)
+        m["wall_s"] = time.perf_counter() - t0
+        return ExperimentResult(
+            runs={"dnn": m},
+            figures={"learning_curves": fig},
+            extra={**m, "dataset_hash": model.dataset_hash, "model": str(ctx.out_dir / "model.pt")},
+            thesis=[
+                ThesisRow("training samples", "510,000 (real robot)", f"{m['train_samples']:.0f}"),
+                ThesisRow("epochs", "6500", f"{m['epochs']:.0f} (early stopping)"),
+                ThesisRow(
+                    "open-loop position error after 2 s",
+                    "not reported",
+                    f"{100 * m['open_loop_pos_err_2s']:.1f} cm (p90 "
+                    f"{100 * m['open_loop_pos_err_2s_p90']:.1f} cm)",
+                ),
+            ],
+            notes=[
+                "Data: the ch. 6 NMPC (pre-tuned set or random sets of (6.4)) on the physics "
+                "plant over random setpoints with Gaussian command excitation, 50 Hz.",
+                "Targets are state increments; positions enter relative to the current one.",
+            ],
+        )
+
+
+def resolve_model(path: str, ctx: RunContext, vehicle: str = "quad-micro") -> Path:
+    """The DNN checkpoint to use: ``path``, else the default train-model output, else train one."""
+    if path:
+        return Path(path)
+    if DEFAULT_MODEL.exists():
+        return DEFAULT_MODEL
+    cfg = TrainModelConfig(vehicle=vehicle)
+    if ctx.quick:
+        cfg = TrainModel().quick_config(cfg)
+    train_dnn(cfg, ctx.out_dir / "dnn", derive_seed(ctx.seed, "data"), ctx.progress)
+    return ctx.out_dir / "dnn" / "model.pt"
+
+
+def _db(ctx: RunContext) -> Path:
+    root = ctx.checkpoint_dir or ctx.out_dir
+    root.mkdir(parents=True, exist_ok=True)
+    return root / "sessions.sqlite"
+
+
+def _keep_db(ctx: RunContext) -> None:
+    src = _db(ctx)
+    if src.exists() and src.parent != ctx.out_dir:
+        shutil.copy2(src, ctx.out_dir / "sessions.sqlite")
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """Tables 6.2–6.5 and the BO baseline.
+
+    Attributes
+    ----------
+    episodes : episode budgets (thesis 100, 500, 1000)
+    sessions : sessions per setting (thesis 10)
+    settings : ``active`` (eps 0.5, heuristic), ``random`` (eps 1, heuristic), ``no_heuristic``
+        (eps 0.5 without the x/y heuristic), ``tpe`` (Optuna TPE, heuristic)
+    lam : neighbourhood radius (thesis 0.2)
+    model : DNN checkpoint (default: ``runs/tuning-train-model/model.pt`` or train one)
+    vehicle : vehicle name or TOML
+    modes, grading : flight modes and grading
+    """
+
+    episodes: tuple[int, ...] = (100, 500, 1000)
+    sessions: int = 10
+    settings: tuple[str, ...] = ("active", "random", "no_heuristic", "tpe")
+    lam: float = 0.2
+    model: str = ""
+    vehicle: str = "quad-micro"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+
+    def __post_init__(self) -> None:
+        require(all(e >= 1 for e in self.episodes), "episodes", "must be >= 1")
+        require(self.sessions >= 1, "sessions", "must be >= 1")
+        bad = set(self.settings) - {"active", "random", "no_heuristic", "tpe"}
+        require(not bad, "settings", f"unknown setting(s) {sorted(bad)}")
+
+
+def _spec(
+    setting: str, episodes: int, i: int, cfg: BenchmarkConfig, db: Path, model: Path, seed: int
+) -> SessionSpec:
+    eps = {"active": 0.5, "random": 1.0, "no_heuristic": 0.5, "tpe": 0.5}[setting]
+    ex = ExplorationConfig(
+        episodes=episodes,
+        epsilon=eps,
+        lam=cfg.lam,
+        heuristic=setting != "no_heuristic",
+        seed=derive_seed(seed, setting, episodes, i),
+    )
+    return SessionSpec(
+        f"{setting}_{episodes}_{i}",
+        str(db),
+        str(model),
+        cfg.vehicle,
+        ex,
+        "tpe" if setting == "tpe" else "active",
+        cfg.modes,
+        cfg.grading,
+    )
+
+
+def summarize_sessions(results: list[SessionResult]) -> dict[str, float]:
+    """Across sessions: positive sets (mean/max), failed sessions, pooled grades, episodes/s."""
+    pos = [len(r.table) for r in results]
+    grades = [e.grade for r in results for e in r.table]
+    wall = [sum(e.wall_s for e in r.episodes) for r in results]
+    n_ep = sum(len(r.episodes) for r in results)
+    return {
+        "sessions": float(len(results)),
+        "positive_sets_mean": float(np.mean(pos)),
+        "positive_sets_max": float(np.max(pos)),
+        "failed_sessions": float(sum(p == 0 for p in pos)),
+        "grade_mean": float(np.mean(grades)) if grades else math.nan,
+        "grade_max": float(np.max(grades)) if grades else math.nan,
+        "session_wall_s_mean": float(np.mean(wall)),
+        "episodes_per_s": float(n_ep / sum(wall)) if sum(wall) > 0 else math.nan,
+    }
+
+
+_THESIS_64 = {100: ("1.4", "0.2"), 500: ("12.7", "1"), 1000: ("15.5", "1.3")}
+_THESIS_63 = {100: ("7", "8"), 500: ("2", "4"), 1000: ("1", "1")}
+_THESIS_62 = {100: "10", 500: "7", 1000: "7"}
+
+
+@register
+class Benchmark(Experiment):
+    """``tuning/benchmark``: Tables 6.2–6.5 plus the TPE baseline on the DNN plant."""
+
+    name = "tuning/benchmark"
+    description = (
+        "Ch. 6 Tables 6.2-6.5: active exploration vs random (eps=1), heuristic on/off, Optuna TPE."
+    )
+    config_cls = BenchmarkConfig
+
+    def quick_config(self, cfg: BenchmarkConfig) -> BenchmarkConfig:
+        return replace(cfg, episodes=(20,), sessions=2)
+
+    def run(self, cfg: BenchmarkConfig, ctx: RunContext) -> ExperimentResult:
+        model = resolve_model(cfg.model, ctx, cfg.vehicle)
+        db = _db(ctx)
+        specs = [
+            _spec(s, n, i, cfg, db, model, ctx.seed)
+            for n in cfg.episodes
+            for s in cfg.settings
+            for i in range(cfg.sessions)
+        ]
+        t0 = time.perf_counter()
+        results = pmap(session_task, specs, ctx.workers, ctx.address, "sessions", ctx.progress)
+        wall = time.perf_counter() - t0
+        _keep_db(ctx)
+        runs: dict[str, dict[str, Any]] = {}
+        extra: dict[str, Any] = {"wall_s": wall, "workers": ctx.workers, "model": str(model)}
+        for n in cfg.episodes:
+            for s in cfg.settings:
+                rs = [
+                    r
+                    for sp, r in zip(specs, results, strict=True)
+                    if sp.name.startswith(f"{s}_{n}_")
+                ]
+                summ = summarize_sessions(rs)
+                runs[f"{s}_{n}"] = summ
+                for k, v in summ.items():
+                    extra[f"{s}_{n}.{k}"] = v
+        best = max((e for r in results for e in r.table), key=lambda e: e.grade, default=None)
+        extra["best_weights"] = best.weights if best else None
+        extra["best_grade"] = best.grade if best else None
+        thesis = []
+        for n in cfg.episodes:
+            a, r = runs.get(f"active_{n}"), runs.get(f"random_{n}")
+            if a and r and n in _THESIS_64:
+                thesis.append(
+                    ThesisRow(
+                        f"positive sets, {n} ep. (eps 0.5 / 1), mean",
+                        f"{_THESIS_64[n][0]} / {_THESIS_64[n][1]}",
+                        f"{a['positive_sets_mean']:.1f} / {r['positive_sets_mean']:.1f}",
+                    )
+                )
+                thesis.append(
+                    ThesisRow(
+                        f"failed sessions, {n} ep. (eps 0.5 / 1)",
+                        f"{_THESIS_63[n][0]} / {_THESIS_63[n][1]}",
+                        f"{a['failed_sessions']:.0f} / {r['failed_sessions']:.0f}",
+                    )
+                )
+            nh = runs.get(f"no_heuristic_{n}")
+            if nh and a and n in _THESIS_62:
+                thesis.append(
+                    ThesisRow(
+                        f"failed sessions, {n} ep. (no heuristic / heuristic)",
+                        f"{_THESIS_62[n]} / {_THESIS_63[n][0]}",
+                        f"{nh['failed_sessions']:.0f} / {a['failed_sessions']:.0f}",
+                    )
+                )
+        return ExperimentResult(
+            runs=runs,
+            extra=extra,
+            thesis=thesis,
+            notes=[
+                f"{len(specs)} sessions in {wall:.0f} s with {ctx.workers} worker(s).",
+                "BO baseline: Optuna TPE (integer search space, cheap per trial, robust to the "
+                "-G_max cliff of failed sets, which a GP-based BoTorch model would smooth over).",
+            ],
+        )
+
+
+@dataclass(frozen=True)
+class FineTuneConfig:
+    """Fine-tuning on the physics plant with unmodelled effects (thesis §6.5.2).
+
+    Attributes
+    ----------
+    sim_episodes : episodes of the simulation (DNN) session whose positive sets are re-graded
+    episodes : fine-tuning episodes (thesis 30); epsilon, lam : thesis 0 and 0.1
+    battery_loss : thrust lost over ``battery_s`` s (BatterySag); delay_s : CommandDelay, s;
+    motor_tau_s : MotorLag time constant, s
+    model, vehicle, modes, grading : as in the benchmark
+    """
+
+    sim_episodes: int = 500
+    episodes: int = 30
+    epsilon: float = 0.0
+    lam: float = 0.1
+    battery_loss: float = 0.05
+    battery_s: float = 60.0
+    delay_s: float = 0.02
+    motor_tau_s: float = 0.03
+    model: str = ""
+    vehicle: str = "quad-micro"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+
+
+def _dnn_session(
+    name: str,
+    episodes: int,
+    model: Path,
+    ctx: RunContext,
+    vehicle: str,
+    modes: FlightModesConfig,
+    grading: GradingConfig,
+) -> SessionResult:
+    ex = ExplorationConfig(episodes=episodes, epsilon=0.5, seed=derive_seed(ctx.seed, name))
+    return session_task(
+        SessionSpec(name, str(_db(ctx)), str(model), vehicle, ex, "active", modes, grading)
+    )
+
+
+@register
+class FineTune(Experiment):
+    """``tuning/fine-tune``: re-grade on the physics plant with unmodelled effects, then tune there."""
+
+    name = "tuning/fine-tune"
+    description = "Ch. 6.5.2: DNN-tuned sets re-graded and fine-tuned (eps=0, lambda=10%) on the physics plant with battery sag, delay, motor lag."
+    config_cls = FineTuneConfig
+
+    def quick_config(self, cfg: FineTuneConfig) -> FineTuneConfig:
+        return replace(cfg, sim_episodes=40, episodes=4)
+
+    def run(self, cfg: FineTuneConfig, ctx: RunContext) -> ExperimentResult:
+        model = resolve_model(cfg.model, ctx, cfg.vehicle)
+        sim = _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
+        veh = vehicle_of(cfg.vehicle)
+        dist = (
+            BatterySag(loss=cfg.battery_loss, duration=cfg.battery_s),
+            CommandDelay(delay_s=cfg.delay_s),
+            MotorLag(time_constant_s=cfg.motor_tau_s),
+        )
+        ev = PhysicsEvaluator(veh, dist, cfg.modes, cfg.grading, seed=derive_seed(ctx.seed, "phys"))
+        regraded: list[tuple[list[int], float]] = []
+        for e in sim.table:
+            g, _ = ev(np.asarray(e.weights), len(regraded))
+            if g > 0:
+                regraded.append((e.ints, g))
+        store = SessionStore(_db(ctx))
+        try:
+            ex = ExplorationConfig(
+                episodes=cfg.episodes,
+                epsilon=cfg.epsilon,
+                lam=cfg.lam,
+                seed=derive_seed(ctx.seed, "fine"),
+            )
+            fine = run_session("fine", ex, ev, store, initial_table=regraded)
+        finally:
+            store.close()
+        _keep_db(ctx)
+        before = [g for _, g in regraded]
+        after = before + [e.grade for e in fine.table]
+
+        def st(v: list[float]) -> tuple[float, float]:
+            return (float(np.mean(v)), float(np.max(v))) if v else (math.nan, math.nan)
+
+        b, a = st(before), st(after)
+        extra = {
+            "sim_positive_sets": float(len(sim.table)),
+            "physics_positive_sets": float(len(regraded)),
+            "grade_mean_before": b[0],
+            "grade_max_before": b[1],
+            "grade_mean_after": a[0],
+            "grade_max_after": a[1],
+            "fine_new_positive_sets": float(len(fine.table)),
+            "sim_grade_mean": float(np.mean([e.grade for e in sim.table]))
+            if sim.table
+            else math.nan,
+        }
+        return ExperimentResult(
+            runs={"sim": sim.summary(), "fine": fine.summary()},
+            extra=extra,
+            thesis=[
+                ThesisRow(
+                    "sets positive on the robot / in simulation",
+                    "17 / 19",
+                    f"{len(regraded)} / {len(sim.table)}",
+                ),
+                ThesisRow(
+                    "grade mean / max before fine-tuning",
+                    "9.34 / 12.36",
+                    f"{b[0]:.2f} / {b[1]:.2f}",
+                ),
+                ThesisRow(
+                    "grade mean / max after fine-tuning", "9.68 / 13.33", f"{a[0]:.2f} / {a[1]:.2f}"
+                ),
+            ],
+            notes=[
+                "Physics plant with BatterySag, CommandDelay and MotorLag stands in for the robot."
+            ],
+        )
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """The best ten sets on hover and sequential setpoints (Figs. 6.3–6.5).
+
+    Attributes
+    ----------
+    sim_episodes : episodes of the DNN session providing the sets; best : how many sets
+    model, vehicle, modes, grading : as in the benchmark
+    """
+
+    sim_episodes: int = 500
+    best: int = 10
+    model: str = ""
+    vehicle: str = "quad-micro"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+
+
+def euclidean_mean(state: np.ndarray, ref_pos: np.ndarray) -> float:
+    """Mean Euclidean position error of a flight, m."""
+    return float(np.mean(np.linalg.norm(state[:, 0:3] - ref_pos, axis=1)))
+
+
+@register
+class Evaluate(Experiment):
+    """``tuning/evaluate``: best sets flown on hover and sequential setpoints, DNN vs physics."""
+
+    name = "tuning/evaluate"
+    description = "Ch. 6.6: the best ten tuned sets on hover and sequential setpoints over the DNN and the physics plant."
+    config_cls = EvaluateConfig
+
+    def quick_config(self, cfg: EvaluateConfig) -> EvaluateConfig:
+        return replace(cfg, sim_episodes=40, best=2)
+
+    def run(self, cfg: EvaluateConfig, ctx: RunContext) -> ExperimentResult:
+        import matplotlib.pyplot as plt
+
+        from aerolearn.tuning.model import DnnModel, DnnPlant
+
+        model = resolve_model(cfg.model, ctx, cfg.vehicle)
+        sim = _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
+        _keep_db(ctx)
+        veh = vehicle_of(cfg.vehicle)
+        tn = TunedNmpc(veh)
+        plant = DnnPlant(DnnModel.load(model))
+        sets: list[Episode] = sim.table[: cfg.best]
+        runs: dict[str, dict[str, Any]] = {}
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for rank, e in enumerate(sets):
+            w = WeightSet.from_vector(e.weights)
+            row: dict[str, Any] = {"grade": e.grade, "weights": e.weights}
+            for mode in (FlightMode.HOVER, FlightMode.SEQUENTIAL):
+                f = mode_flight(mode, cfg.modes)
+                ctrl = tn.apply(w)
+                tp = fly_physics(veh, ctrl, f, cfg=cfg.modes)
+                td = fly_model(plant, tn.apply(w), f, None, cfg.modes)
+                row[f"{mode.value}.physics_euclid_m"] = euclidean_mean(tp.state, tp.ref_pos)
+                row[f"{mode.value}.dnn_euclid_m"] = euclidean_mean(td.state, td.ref_pos)
+                if rank == 0:
+                    ax = axes[0 if mode is FlightMode.HOVER else 1]
+                    ax.plot(
+                        tp.t, np.linalg.norm(tp.state[:, :3] - tp.ref_pos, axis=1), label="physics"
+                    )
+                    ax.plot(td.t, np.linalg.norm(td.state[:, :3] - td.ref_pos, axis=1), label="DNN")
+                    ax.set_title(f"best set, {mode.value}")
+                    ax.set_xlabel("t [s]")
+                    ax.set_ylabel("Euclidean error [m]")
+                    ax.legend()
+            runs[f"set_{rank + 1}"] = row
+        extra: dict[str, Any] = {"sets": float(len(sets))}
+        if sets:
+            extra["best_hover_physics_euclid_m"] = runs["set_1"]["hover.physics_euclid_m"]
+            extra["best_hover_dnn_euclid_m"] = runs["set_1"]["hover.dnn_euclid_m"]
+            extra["best_seq_physics_euclid_m"] = runs["set_1"][
+                "sequential-setpoints.physics_euclid_m"
+            ]
+            extra["weights_toml"] = json.dumps(sets[0].weights)
+        return ExperimentResult(
+            runs=runs,
+            figures={"best_set_errors": fig},
+            extra=extra,
+            thesis=[
+                ThesisRow(
+                    "best set, hover mean Euclidean error",
+                    "3-4 cm (real robot)",
+                    f"{100 * extra.get('best_hover_physics_euclid_m', math.nan):.1f} cm "
+                    "(physics plant)",
+                )
+            ],
+        )
