@@ -136,6 +136,32 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from aerolearn.tuning.grading import FlightCharacter
+    from aerolearn.tuning.tune import tune
+
+    paths = tune(
+        args.vehicle,
+        args.out,
+        FlightCharacter(args.character),
+        episodes=args.episodes,
+        sessions=args.sessions,
+        model=args.model,
+        data=args.data,
+        seed=args.seed,
+        workers=args.workers,
+        address=args.address,
+        quick=args.quick,
+        progress=not args.no_progress,
+    )
+    if not paths:
+        print("no positively graded weight set found; try more --episodes or --sessions")
+        return 1
+    for p in paths:
+        print(f"written: {p}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``aerolearn``."""
     p = argparse.ArgumentParser(prog="aerolearn", description=__doc__)
@@ -170,6 +196,20 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true")
     b.add_argument("--out", help="write the result as JSON")
     b.set_defaults(fn=_cmd_bench)
+    t = sub.add_parser("tune", help="tune the ch. 6 NMPC's weights for a vehicle (writes TOML)")
+    t.add_argument("vehicle", help="vehicle name or TOML file")
+    t.add_argument("--out", default="nmpc-tuned.toml", help="TOML of the best set")
+    t.add_argument("--character", choices=("neutral", "agile", "smooth"), default="neutral")
+    t.add_argument("--episodes", type=int, default=500)
+    t.add_argument("--sessions", type=int, default=1)
+    t.add_argument("--model", help="DNN checkpoint (default: train one)")
+    t.add_argument("--data", help="flight log (CSV/Parquet) to train the DNN from")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--workers", type=int, default=1)
+    t.add_argument("--address")
+    t.add_argument("--quick", action="store_true")
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(fn=_cmd_tune)
     return p
 
 

@@ -88,3 +88,23 @@ def test_episode_on_the_physics_plant(tuned):
     res = run_episode(bad, lambda f, tol: fly_physics(VEH, ctrl, f), 0)
     assert not res.positive and res.grade == -100.0
     assert len(res.modes) < 3
+
+
+def test_tuned_sets_written_as_loadable_nmpc_toml(tmp_path):
+    from aerolearn.control.nmpc import PositionNmpcConfig
+    from aerolearn.tuning.tune import write_sets
+
+    sets = [(list(GOOD.vector), 12.5), ([200.0] * 3 + [20.0] * 3 + [300.0] * 3 + [0.02], 9.0)]
+    paths = write_sets(VEH, sets, tmp_path / "best.toml", "agile")
+    assert [p.name for p in paths] == ["best.toml", "best-2.toml"]
+    c = PositionNmpcConfig.from_toml(paths[0])
+    assert c.W_x == GOOD.W_x and c.W_u == GOOD.W_u
+    assert c.thrust_ref_factor == 1.2 and c.bound_mass == VEH.mass and c.tilt_max_deg == 35
+    assert PositionNmpcConfig.from_toml(paths[1]).W_u[3] == 0.02
+
+
+def test_cli_has_tune():
+    from aerolearn.cli import build_parser
+
+    a = build_parser().parse_args(["tune", "quad-micro", "--character", "smooth", "--quick"])
+    assert a.character == "smooth" and a.episodes == 500 and a.quick
