@@ -187,6 +187,7 @@ class BenchmarkConfig:
     model : DNN checkpoint (default: ``runs/tuning-train-model/model.pt`` or train one)
     vehicle : vehicle name or TOML
     modes, grading : flight modes and grading
+    plant : ``"dnn"`` (the thesis: sessions on the DNN plant) or ``"physics"``
     """
 
     episodes: tuple[int, ...] = (100, 500, 1000)
@@ -197,8 +198,10 @@ class BenchmarkConfig:
     vehicle: str = "quad-micro"
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
+    plant: str = "dnn"
 
     def __post_init__(self) -> None:
+        require(self.plant in ("dnn", "physics"), "plant", "must be 'dnn' or 'physics'")
         require(all(e >= 1 for e in self.episodes), "episodes", "must be >= 1")
         require(self.sessions >= 1, "sessions", "must be >= 1")
         bad = set(self.settings) - {"active", "random", "no_heuristic", "tpe"}
@@ -225,6 +228,7 @@ def _spec(
         "tpe" if setting == "tpe" else "active",
         cfg.modes,
         cfg.grading,
+        cfg.plant,
     )
 
 
@@ -265,7 +269,7 @@ class Benchmark(Experiment):
         return replace(cfg, episodes=(20,), sessions=2)
 
     def run(self, cfg: BenchmarkConfig, ctx: RunContext) -> ExperimentResult:
-        model = resolve_model(cfg.model, ctx, cfg.vehicle)
+        model = resolve_model(cfg.model, ctx, cfg.vehicle) if cfg.plant == "dnn" else Path("-")
         db = _db(ctx)
         specs = [
             _spec(s, n, i, cfg, db, model, ctx.seed)

@@ -135,6 +135,7 @@ class SessionSpec:
     name : session key; db : SQLite file; model_path : DNN checkpoint; vehicle : name or TOML
     exploration : Algorithm 1 settings (ignored for ``method = "tpe"``); method : "active" or "tpe"
     modes, grading : flight modes and grading
+    plant : ``"dnn"`` (the DNN plant, the thesis) or ``"physics"`` (the physics plant stands in)
     """
 
     name: str
@@ -145,14 +146,20 @@ class SessionSpec:
     method: str = "active"
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
+    plant: str = "dnn"
 
 
 def session_task(spec: SessionSpec) -> SessionResult:
-    """Run (or resume) one session on the DNN plant (module-level: a Ray task)."""
+    """Run (or resume) one session on its plant (module-level: a Ray task)."""
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    ev = DnnEvaluator(spec.model_path, vehicle_of(spec.vehicle), spec.modes, spec.grading)
+    veh = vehicle_of(spec.vehicle)
+    ev: DnnEvaluator | PhysicsEvaluator
+    if spec.plant == "physics":
+        ev = PhysicsEvaluator(veh, (), spec.modes, spec.grading)
+    else:
+        ev = DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
     store = SessionStore(spec.db)
     try:
         if spec.method == "tpe":
