@@ -200,6 +200,10 @@ class DnnModel:
     dataset_hash : SHA-256 of the training dataset
     history : per-epoch ``train_loss``/``val_loss`` (standardized MSE)
     metrics : one-step and open-loop errors on the validation flights (see :func:`evaluate_model`)
+    kinematic_position : integrate the next position from the current and predicted world
+        velocities (trapezoidal) instead of using the network's position output; the network's
+        small position-increment bias otherwise acts as a phantom velocity that the NMPC, which
+        has no integral action, turns into steady-state offsets in closed loop
     """
 
     state_dict: dict[str, Any]
@@ -209,6 +213,7 @@ class DnnModel:
     dataset_hash: str = ""
     history: dict[str, list[float]] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
+    kinematic_position: bool = True
 
     def __post_init__(self) -> None:
         self.numpy = NumpyNetwork(self.state_dict)
@@ -219,7 +224,13 @@ class DnnModel:
         cur = w[:, -1, 0:12].copy()
         w[:, :, 0:3] -= w[:, -1:, 0:3]
         out = self.numpy(split_lanes(self.norm.encode(w)))
-        return cur + self.norm.decode_target(out)
+        nxt = cur + self.norm.decode_target(out)
+        if self.kinematic_position:
+            from aerolearn.tuning.grading import world_velocity
+
+            v = 0.5 * (world_velocity(cur) + world_velocity(nxt))
+            nxt[:, 0:3] = cur[:, 0:3] + v / self.rate_hz
+        return nxt
 
     def save(self, path: str | Path) -> None:
         """Write a checkpoint (torch file with the weights, normalization, hash, history)."""
@@ -234,6 +245,7 @@ class DnnModel:
                 "dataset_hash": self.dataset_hash,
                 "history": {k: [float(a) for a in v] for k, v in self.history.items()},
                 "metrics": {k: float(v) for k, v in self.metrics.items()},
+                "kinematic_position": self.kinematic_position,
             },
             Path(path),
         )
@@ -252,6 +264,7 @@ class DnnModel:
             str(ck["dataset_hash"]),
             dict(ck["history"]),
             dict(ck["metrics"]),
+            bool(ck.get("kinematic_position", True)),
         )
 
 
