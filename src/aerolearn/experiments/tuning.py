@@ -347,6 +347,8 @@ class FineTuneConfig:
     battery_loss : thrust lost over ``battery_s`` s (BatterySag); delay_s : CommandDelay, s;
     motor_tau_s : MotorLag time constant, s
     model, vehicle, modes, grading : as in the benchmark
+    from_db, from_session : take the simulation session from this SQLite file (e.g. a
+        benchmark's ``sessions.sqlite``) instead of running one
     """
 
     sim_episodes: int = 500
@@ -361,6 +363,8 @@ class FineTuneConfig:
     vehicle: str = "quad-micro"
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
+    from_db: str = ""
+    from_session: str = "active_500_0"
 
 
 def _dnn_session(
@@ -378,6 +382,20 @@ def _dnn_session(
     )
 
 
+def _sim_session(cfg: Any, model: Path, ctx: RunContext) -> SessionResult:
+    """The simulation session: read from ``cfg.from_db`` or run one on the DNN plant."""
+    if cfg.from_db:
+        store = SessionStore(cfg.from_db)
+        try:
+            eps = store.episodes(cfg.from_session)
+        finally:
+            store.close()
+        if not eps:
+            raise ValueError(f"{cfg.from_db}: no session {cfg.from_session!r}")
+        return SessionResult(cfg.from_session, eps)
+    return _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
+
+
 @register
 class FineTune(Experiment):
     """``tuning/fine-tune``: re-grade on the physics plant with unmodelled effects, then tune there."""
@@ -391,7 +409,7 @@ class FineTune(Experiment):
 
     def run(self, cfg: FineTuneConfig, ctx: RunContext) -> ExperimentResult:
         model = resolve_model(cfg.model, ctx, cfg.vehicle)
-        sim = _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
+        sim = _sim_session(cfg, model, ctx)
         veh = vehicle_of(cfg.vehicle)
         dist = (
             BatterySag(loss=cfg.battery_loss, duration=cfg.battery_s),
@@ -467,6 +485,7 @@ class EvaluateConfig:
     ----------
     sim_episodes : episodes of the DNN session providing the sets; best : how many sets
     model, vehicle, modes, grading : as in the benchmark
+    from_db, from_session : take the simulation session from this SQLite file instead of running one
     """
 
     sim_episodes: int = 500
@@ -475,6 +494,8 @@ class EvaluateConfig:
     vehicle: str = "quad-micro"
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
+    from_db: str = ""
+    from_session: str = "active_500_0"
 
 
 def euclidean_mean(state: np.ndarray, ref_pos: np.ndarray) -> float:
@@ -499,7 +520,7 @@ class Evaluate(Experiment):
         from aerolearn.tuning.model import DnnModel, DnnPlant
 
         model = resolve_model(cfg.model, ctx, cfg.vehicle)
-        sim = _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
+        sim = _sim_session(cfg, model, ctx)
         _keep_db(ctx)
         veh = vehicle_of(cfg.vehicle)
         tn = TunedNmpc(veh)
