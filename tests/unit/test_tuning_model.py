@@ -114,3 +114,14 @@ def test_dnn_plant_agrees_with_physics_on_a_held_out_flight(small_model):
     xs = [plant.step(c[k + i]) for i in range(100)]
     ol = open_loop(model, s, c, k, 100)
     assert np.asarray(xs) == pytest.approx(ol[1:], abs=1e-9)
+
+
+def test_torch_is_not_imported_with_aerolearn():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, aerolearn, aerolearn.experiments.catalog, aerolearn.tuning.model, "
+        "aerolearn.tuning.tuner; assert 'torch' not in sys.modules; assert 'optuna' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,0 +1,37 @@
+"""The ch. 6 experiments end to end in quick mode (train a small model, benchmark, fine-tune)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("optuna")
+
+
+@pytest.mark.slow
+def test_quick_tuning_pipeline(tmp_path):
+    env_py = [sys.executable, "-m", "aerolearn.cli", "run"]
+    subprocess.run(
+        [*env_py, "tuning/train-model", "--quick", "--no-progress", "--out", str(tmp_path / "m")],
+        check=True,
+    )
+    model = tmp_path / "m" / "model.pt"
+    assert model.exists() and (tmp_path / "m" / "dataset.npz").exists()
+    cfg = tmp_path / "b.toml"
+    cfg.write_text(f'model = "{model}"\n')
+    out = tmp_path / "b"
+    subprocess.run(
+        [*env_py, "tuning/benchmark", "--quick", "--no-progress", "--config", str(cfg),
+         "--out", str(out)],
+        check=True,
+    )  # fmt: skip
+    m = json.loads((out / "metrics.json").read_text())
+    extra = m.get("extra", m)
+    for s in ("active", "random", "no_heuristic", "tpe"):
+        assert f"{s}_20.positive_sets_mean" in extra
+        assert extra[f"{s}_20.sessions"] == 2
+    assert (out / "sessions.sqlite").exists()
