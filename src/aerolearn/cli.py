@@ -184,6 +184,32 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from aerolearn.tuning.grading import FlightCharacter
+    from aerolearn.tuning.tune import tune
+
+    paths = tune(
+        args.vehicle,
+        args.out,
+        FlightCharacter(args.character),
+        episodes=args.episodes,
+        sessions=args.sessions,
+        model=args.model,
+        data=args.data,
+        seed=args.seed,
+        workers=args.workers,
+        address=args.address,
+        quick=args.quick,
+        progress=not args.no_progress,
+    )
+    if not paths:
+        print("no positively graded weight set found; try more --episodes or --sessions")
+        return 1
+    for p in paths:
+        print(f"written: {p}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``aerolearn``."""
     from aerolearn import __version__
@@ -236,6 +262,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("dirs", nargs="+", help="run directories holding metrics.json")
     c.add_argument("--out", help="directory for compare.md and compare.png (default runs/compare)")
     c.set_defaults(fn=_cmd_compare)
+    t = sub.add_parser("tune", help="tune the ch. 6 NMPC's weights for a vehicle (writes TOML)")
+    t.add_argument("vehicle", help="vehicle name or TOML file")
+    t.add_argument("--out", default="nmpc-tuned.toml", help="TOML of the best set")
+    t.add_argument("--character", choices=("neutral", "agile", "smooth"), default="neutral")
+    t.add_argument("--episodes", type=int, default=500)
+    t.add_argument("--sessions", type=int, default=1)
+    t.add_argument("--model", help="DNN checkpoint (default: train one)")
+    t.add_argument("--data", help="flight log (CSV/Parquet) to train the DNN from")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--workers", type=int, default=1)
+    t.add_argument("--address")
+    t.add_argument("--quick", action="store_true")
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(fn=_cmd_tune)
     return p
 
 

@@ -62,6 +62,8 @@ class PositionNmpcConfig:
     rate_hz : control rate, Hz (None: ``1 / Ts``). The OCP keeps its interval ``Ts``; after each
         sample the warm start and the fallback plan advance by the intervals that really elapsed,
         ``round(1 / (rate_hz Ts))`` (2 at the thesis's 50 Hz with ``Ts = 0.01`` s)
+    thrust_ref_factor : thrust reference of the constant ``u^r`` as a multiple of ``m g``
+        (thesis ch. 6: 1.2; default 1.0)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -82,6 +84,7 @@ class PositionNmpcConfig:
     yaw_from_reference: bool = True
     input_reference: InputReference = InputReference.CONSTANT
     rate_hz: float | None = None
+    thrust_ref_factor: float = 1.0
 
     def __post_init__(self) -> None:
         from aerolearn.config import (
@@ -120,6 +123,7 @@ class PositionNmpcConfig:
         require_int(self.max_fallback_steps, "max_fallback_steps", 0)
         if self.rate_hz is not None:
             require_positive(self.rate_hz, "rate_hz", "Hz")
+        require(0 < self.thrust_ref_factor <= 3, "thrust_ref_factor", "must be in (0, 3]")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PositionNmpcConfig:
@@ -254,7 +258,12 @@ class PositionNmpc:
             u_ref = np.column_stack([np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, fz)])
         else:
             u_ref = np.column_stack(
-                [np.full(n, c.phi_ref), np.zeros(n), yaw[:n], np.full(n, m * GRAVITY)]
+                [
+                    np.full(n, c.phi_ref),
+                    np.zeros(n),
+                    yaw[:n],
+                    np.full(n, c.thrust_ref_factor * m * GRAVITY),
+                ]
             )
         yref = np.hstack([pos[:n], vel[:n], u_ref])
         try:

@@ -12,6 +12,7 @@ MODULES = (
     "aerolearn.experiments.cascade",
     "aerolearn.experiments.gp",
     "aerolearn.experiments.adhoc",
+    "aerolearn.experiments.tuning",
 )
 
 for _m in MODULES:
