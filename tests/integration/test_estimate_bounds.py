@@ -32,7 +32,13 @@ def test_mass_estimate_is_off_its_bounds_on_the_default_scenario(name, label):
     exp = base.get(name)
     cfg = exp.default_config()
     scenario = exp.scenario(cfg)
-    settings = LabelSettings(learning=getattr(cfg, "learning", LearningOptions()))
+    learning = getattr(cfg, "learning", None)
+    if hasattr(learning, "settings"):  # an experiment family's own options (chapter 5)
+        settings = learning.settings(scenario.flight.load_vehicle().mass)
+    elif isinstance(learning, LearningOptions):
+        settings = LabelSettings(learning=learning)
+    else:
+        settings = LabelSettings()
     log = fly_scenario(label, scenario, seed=0, settings=settings)
     assert log.meta["exit_status"] == "ok"
     lo, hi = log.meta["estimate_bounds"]["m"]

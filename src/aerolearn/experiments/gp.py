@@ -35,6 +35,7 @@ from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import GpOptions, LabelSettings, LearningOptions, NmheParams, NmpcWeights
 from aerolearn.references.paths import WallSurvey
+from aerolearn.scenarios import Scenario
 from aerolearn.sim.disturbances import OutdoorWind
 from aerolearn.sim.log import Log
 from aerolearn.sim.runner import initial_state
@@ -472,6 +473,16 @@ class WindWallExperiment(Experiment):
         "(thesis §5.5.1, Fig. 5.4)."
     )
     config_cls = WindWallConfig
+    scenario_file = "wind-wall-m100"
+
+    def scenario(self, cfg: WindWallConfig) -> Scenario:
+        """The M100's wall survey in the outdoor wind (``scenarios/wind-wall-m100.toml``)."""
+        return Scenario(
+            name="M100 wall survey in the outdoor wind (5.22) (thesis §5.5.1)",
+            flight=cfg.flight,
+            reference=cfg.path.reference(),
+            disturbances=(cfg.wind.disturbance(),),
+        )
 
     def quick_config(self, cfg: WindWallConfig) -> WindWallConfig:
         return replace(
