@@ -7,16 +7,17 @@ code generation.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import casadi as ca
 
 from aerolearn.cbuild import cache_dir, cache_root, compile_shared
 
-__all__ = ["cache_dir", "cache_root", "compiled_function"]
+__all__ = ["cache_dir", "cache_root", "compiled_function", "compiled_library"]
 
 
-def compiled_function(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
-    """Code-generate ``fun`` to C, compile it with gcc and load it; reuse the cached library.
+def compiled_library(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2",)) -> Path:
+    """Code-generate ``fun`` to C and compile it with gcc, unless cached; return the library.
 
     Parameters
     ----------
@@ -32,4 +33,16 @@ def compiled_function(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2
         gen.add(fun)
         gen.generate(str(directory) + os.sep)
         compile_shared([directory / src], lib, flags)
-    return ca.external(fun.name(), str(lib))
+    return lib
+
+
+def compiled_function(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
+    """Code-generate ``fun`` to C, compile it with gcc and load it; reuse the cached library.
+
+    Parameters
+    ----------
+    fun : CasADi function (SX or MX without plugins)
+    key : hash identifying ``fun`` (the library is ``<cache>/casadi/<key>/<name>.so``)
+    flags : compiler flags
+    """
+    return ca.external(fun.name(), str(compiled_library(fun, key, flags)))

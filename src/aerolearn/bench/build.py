@@ -1,0 +1,161 @@
+"""``aerolearn bench build``: generated code size, cold build time and warm load time per OCP.
+
+For every shipped OCP (the position NMPC, the §3.4.1.2 NMHE, the cascade's H-NMPC and L-NMPC
+and the cascade NMHE, default configurations) and every backend that generates code
+(``casadi-rti``, ``acados`` when it loads), a fresh process builds the solver on an empty
+temporary cache (``AEROLEARN_CACHE``): *cold*, code generation, gcc and loading; a second fresh
+process builds it again on the same cache: *warm*, loading the cached library. Each process
+reports the wall time of the solver's construction (the OCP description is built before the
+clock starts), the bytes of generated C (``.c``/``.h`` files the build left in the cache) and
+the peak resident memory of its largest child process (the compiler), in MB.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import resource
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from aerolearn.errors import BackendUnavailableError
+from aerolearn.ocp import Backend, OcpDescription
+
+#: the shipped OCPs, in report order
+SHIPPED = ("nmpc", "nmhe", "cascade-hnmpc", "cascade-lnmpc", "cascade-nmhe")
+#: backends that generate and compile code
+BUILT_BACKENDS = (Backend.CASADI_RTI, Backend.ACADOS)
+
+
+def shipped_description(name: str, horizon: int | None = None) -> OcpDescription:
+    """The OCP description of the shipped OCP ``name`` (one of :data:`SHIPPED`).
+
+    Parameters
+    ----------
+    name : which OCP
+    horizon : number of shooting intervals ``N`` (``None``: the default configuration's; the
+        estimators' window is then ``M = N + 1`` measurements)
+    """
+    from dataclasses import replace
+
+    from aerolearn.models import load_vehicle
+
+    if name == "nmpc":
+        from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
+
+        cfg = PositionNmpcConfig(backend=Backend.IPOPT)
+        if horizon is not None:
+            cfg = replace(cfg, N=horizon)
+        return PositionNmpc(cfg).desc
+    if name == "nmhe":
+        from aerolearn.estimation.nmhe import Nmhe, NmheConfig
+
+        cfg = NmheConfig(backend=Backend.IPOPT)
+        if horizon is not None:
+            cfg = replace(cfg, M=horizon + 1)
+        return Nmhe(cfg).desc
+    if name in ("cascade-hnmpc", "cascade-lnmpc"):
+        from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
+        from aerolearn.estimation.cascade_nmhe import CascadeNmheConfig
+
+        cfg = CascadeNmpcConfig(backend=Backend.IPOPT)
+        if horizon is not None:
+            cfg = replace(cfg, N_high=horizon, N_low=horizon)
+        ctrl = CascadeNmpc(load_vehicle(CascadeNmheConfig().vehicle), cfg)
+        return ctrl.desc_high if name == "cascade-hnmpc" else ctrl.desc_low
+    if name == "cascade-nmhe":
+        from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
+
+        cfg = CascadeNmheConfig(backend=Backend.IPOPT)
+        if horizon is not None:
+            cfg = replace(cfg, M=horizon + 1)
+        return CascadeNmhe(cfg).desc
+    raise ValueError(f"unknown OCP {name!r}; expected one of {', '.join(SHIPPED)}")
+
+
+def _code_bytes(root: Path) -> int:
+    return sum(p.stat().st_size for p in root.rglob("*") if p.suffix in (".c", ".h"))
+
+
+def build_once(name: str, backend: Backend, cache: str, horizon: int | None = None) -> dict:
+    """Build the solver of ``name`` on ``backend`` with ``AEROLEARN_CACHE=cache`` (this process).
+
+    Returns ``{"build_s", "generated_c_bytes", "compiler_max_rss_mb"}``: the solver's
+    construction time (s), the bytes of ``.c``/``.h`` files under the cache afterwards and the
+    peak resident memory of the largest child process (MB; 0 when nothing was compiled).
+    """
+    from aerolearn.ocp import build_solver
+
+    os.environ["AEROLEARN_CACHE"] = cache
+    desc = shipped_description(name, horizon)
+    t0 = time.perf_counter()
+    build_solver(desc, backend)
+    build_s = time.perf_counter() - t0
+    rss_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return {
+        "build_s": build_s,
+        "generated_c_bytes": _code_bytes(Path(cache)),
+        "compiler_max_rss_mb": rss_kb / 1024.0,
+    }
+
+
+def _fresh(fn, *args):
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        return pool.submit(fn, *args).result()
+
+
+def measure(name: str, backend: Backend, horizon: int | None = None) -> dict:
+    """Cold build, then warm load, each in a fresh process, on a new empty temporary cache.
+
+    Returns ``{"generated_c_bytes", "cold_build_s", "compiler_max_rss_mb", "warm_load_s"}`` or
+    ``{"skipped": reason}`` when the backend is unavailable.
+    """
+    with tempfile.TemporaryDirectory(prefix="aerolearn-build-") as cache:
+        try:
+            cold = _fresh(build_once, name, backend, cache, horizon)
+            warm = _fresh(build_once, name, backend, cache, horizon)
+        except BackendUnavailableError as exc:
+            return {"skipped": str(exc)}
+    return {
+        "generated_c_bytes": cold["generated_c_bytes"],
+        "cold_build_s": cold["build_s"],
+        "compiler_max_rss_mb": cold["compiler_max_rss_mb"],
+        "warm_load_s": warm["build_s"],
+    }
+
+
+def run_build_benchmark(
+    ocps: tuple[str, ...] = SHIPPED,
+    backends: tuple[Backend, ...] = BUILT_BACKENDS,
+    out: Path | None = None,
+) -> dict:
+    """Measure every OCP in ``ocps`` on every backend; optionally write JSON to ``out``.
+
+    Returns ``{"ocps": {name: {backend: stats or {"skipped": reason}}}}`` (see :func:`measure`).
+    """
+    result: dict = {"ocps": {}}
+    for name in ocps:
+        result["ocps"][name] = {b.value: measure(name, b) for b in backends}
+    if out is not None:
+        Path(out).write_text(json.dumps(result, indent=2))
+    return result
+
+
+def format_table(result: dict) -> str:
+    """A plain-text table of :func:`run_build_benchmark`'s result."""
+    cols = ("generated_c_bytes", "cold_build_s", "compiler_max_rss_mb", "warm_load_s")
+    lines = [
+        "OCP build benchmark (cold: empty cache; warm: cached library; fresh process each)",
+        f"{'ocp':<15}{'backend':<12}" + "".join(f"{c:>21}" for c in cols),
+    ]
+    for name, per in result["ocps"].items():
+        for backend, r in per.items():
+            if "skipped" in r:
+                lines.append(f"{name:<15}{backend:<12}  skipped: {r['skipped']}")
+            else:
+                lines.append(f"{name:<15}{backend:<12}" + "".join(f"{r[c]:>21.4g}" for c in cols))
+    return "\n".join(lines)

@@ -1,0 +1,93 @@
+"""casadi-rti per-stage linearization: equal to the whole-problem oracle, code size flat in N."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from aerolearn.bench.build import shipped_description
+from aerolearn.ocp import CasadiRtiOptions, CasadiRtiSolver, SolveStatus
+from aerolearn.ocp.casadi_rti import linearization, stage_functions, stage_linearization
+
+
+def _random_args(fun: ca.Function, rng: np.random.Generator) -> list[np.ndarray]:
+    args = []
+    for i in range(fun.n_in()):
+        a = rng.normal(size=fun.size_in(i))
+        if fun.name_in(i).startswith("W"):
+            a = a @ a.T  # weights are symmetric positive semi-definite
+        args.append(a)
+    return args
+
+
+@pytest.mark.parametrize(
+    ("name", "horizon"),
+    [("nmpc", None), ("nmhe", None), ("nmpc", 1), ("cascade-nmhe", 4)],
+)
+def test_stage_linearization_equals_whole_problem(name, horizon):
+    desc = shipped_description(name, horizon)
+    oracle = linearization(desc)
+    lin, H_sp, A_sp = stage_linearization(desc)
+    # the QP keeps the structure HPIPM sees today
+    assert H_sp == oracle.sparsity_out(0)
+    assert A_sp == oracle.sparsity_out(2)
+    rng = np.random.default_rng(14)
+    for _ in range(3):
+        args = _random_args(oracle, rng)
+        H, g, A, b, J = (np.asarray(ca.DM(v).full()) for v in oracle(*args))
+        h, gs, a, bs, Js = (np.asarray(v.full()) for v in lin(*args))
+        got = (
+            np.asarray(ca.DM(H_sp, h).full()),
+            gs,
+            np.asarray(ca.DM(A_sp, a).full()),
+            bs,
+            Js,
+        )
+        for want, have in zip((H, g, A, b, J), got, strict=True):
+            scale = max(1.0, float(np.max(np.abs(want))))
+            np.testing.assert_allclose(have, want, rtol=0, atol=1e-10 * scale)
+        # a sign error or a swapped stage would not survive this
+        assert np.max(np.abs(H)) > 0 and np.max(np.abs(b)) > 0
+
+
+def test_large_stages_stay_call_graphs_small_ones_are_expanded():
+    big = stage_functions(shipped_description("cascade-nmhe", 4))
+    small = stage_functions(shipped_description("nmpc", 4))
+    assert big.first.is_a("MXFunction") and big.stage.is_a("MXFunction")
+    assert small.first.is_a("SXFunction") and small.stage.is_a("SXFunction")
+
+
+@pytest.mark.parametrize("name", ["nmpc", "nmhe"])
+def test_generated_code_does_not_grow_with_horizon(name, tmp_path):
+    sizes = []
+    for N in (10, 60):
+        lin = stage_linearization(shipped_description(name, N))[0]
+        gen = ca.CodeGenerator(f"{name}{N}.c", {"with_header": False})
+        gen.add(lin)
+        gen.generate(str(tmp_path) + "/")
+        sizes.append((tmp_path / f"{name}{N}.c").stat().st_size)
+    assert sizes[1] < 1.1 * sizes[0], sizes
+
+
+def test_compiled_and_interpreted_linearizations_give_the_same_iterates():
+    desc = shipped_description("nmpc", 10)
+    x0 = np.array([0.3, -0.2, 0.5, 0.1, 0.0, -0.1])
+    yref = np.r_[1.0, 0.0, 1.5, 0, 0, 0, 0, 0, 0, desc.u_guess[3]]
+    plans = []
+    for compile_ in (True, False):
+        s = CasadiRtiSolver(desc, CasadiRtiOptions(compile=compile_))
+        s.set_reference(yref, yref[:6])
+        for _ in range(3):
+            assert s.solve(x0).status is SolveStatus.SUCCESS
+        plans.append(s.solution)
+    np.testing.assert_allclose(plans[0][0], plans[1][0], atol=1e-10)
+    np.testing.assert_allclose(plans[0][1], plans[1][1], atol=1e-10)
+    assert np.max(np.abs(plans[0][1] - desc.u_guess)) > 1e-3  # the solver moved the plan
+
+
+@pytest.mark.parametrize("name", ["nmpc", "nmhe", "cascade-nmhe"])
+def test_linearization_outputs_are_dense_columns(name):
+    lin = stage_linearization(shipped_description(name, 3))[0]
+    for i in range(lin.n_out()):
+        assert lin.sparsity_out(i).is_dense() and lin.size2_out(i) == 1
