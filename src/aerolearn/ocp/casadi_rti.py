@@ -16,13 +16,11 @@ measured state, so the preparation phase does everything except the QP solve.
 
 from __future__ import annotations
 
-import ctypes
 import enum
 import hashlib
 import math
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -30,7 +28,7 @@ import scipy.sparse
 
 from aerolearn.errors import BackendUnavailableError, ConfigError, SolverError
 from aerolearn.ocp.acados import hpipm_owner
-from aerolearn.ocp.cache import compiled_library
+from aerolearn.ocp.cache import compiled_function
 from aerolearn.ocp.info import SolveStatus
 from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
 from aerolearn.ocp.solver import OcpSolver
@@ -337,63 +335,50 @@ def _make_qp(
     return ca.conic(f"qp_{qp.value}", qp.value, {"h": H, "a": A}, opts)
 
 
-def _input_buffers(fun: ca.Function) -> list[np.ndarray]:
-    """Dense column-major buffers of ``fun``'s inputs (columns as 1-D arrays)."""
-    bufs = []
-    for i in range(fun.n_in()):
-        n1, n2 = fun.size_in(i)
-        bufs.append(np.zeros(n1) if n2 == 1 else np.zeros((n1, n2), order="F"))
-    return bufs
+class _Buffered:
+    """A CasADi function evaluated through :meth:`casadi.Function.buffer`: its inputs and outputs
+    are fixed float64 arrays of nonzeros (column-major), so an evaluation is one C call with no
+    ``DM`` conversions.
 
-
-class _Direct:
-    """A compiled CasADi function called through ctypes with fixed input and output buffers.
-
-    Inputs are copied into column-major float64 buffers, outputs land in preallocated arrays:
-    one C call per evaluation, no CasADi ``DM`` conversions.
+    Parameters
+    ----------
+    fun : the function
+    inputs, outputs : arrays to use for some inputs/outputs by name (others are allocated)
     """
 
-    def __init__(self, fun: ca.Function, lib: Path) -> None:
-        name = fun.name()
-        self._lib = ctypes.CDLL(str(lib))
-        cint = ctypes.c_longlong
-        sz = [cint() for _ in range(4)]
-        work = getattr(self._lib, f"{name}_work")
-        work.argtypes = [ctypes.POINTER(cint)] * 4
-        if work(*(ctypes.byref(v) for v in sz)) != 0:
-            raise SolverError(f"{name}: work-size query failed")
-        n_arg, n_res, n_iw, n_w = (int(v.value) for v in sz)
-        self.inputs = _input_buffers(fun)
-        self.outputs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-        self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
-        self._w = np.zeros(max(n_w, 1))
-        vp = ctypes.c_void_p
-        self._arg = (vp * max(n_arg, fun.n_in()))(*(a.ctypes.data for a in self.inputs))
-        self._res = (vp * max(n_res, fun.n_out()))(*(r.ctypes.data for r in self.outputs))
-        self._fn = getattr(self._lib, name)
-        self._fn.argtypes = [vp, vp, vp, vp, ctypes.c_int]
-        self._fn.restype = ctypes.c_int
-        self._ptrs = (self._arg, self._res, self._iw.ctypes.data, self._w.ctypes.data, 0)
-        self._name = name
+    def __init__(
+        self,
+        fun: ca.Function,
+        inputs: dict[str, np.ndarray] | None = None,
+        outputs: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        self.fun = fun
+        self._buf, self._eval = fun.buffer()
+        self.inputs: dict[str, np.ndarray] = {}
+        self.outputs: dict[str, np.ndarray] = {}
+        for i, name in enumerate(fun.name_in()):
+            a = (inputs or {}).get(name)
+            a = np.zeros(fun.nnz_in(i)) if a is None else a
+            if a.dtype != np.float64 or a.size != fun.nnz_in(i) or not a.flags.c_contiguous:
+                raise SolverError(f"{fun.name()}: input {name} needs {fun.nnz_in(i)} doubles")
+            self.inputs[name] = a
+            self._buf.set_arg(i, memoryview(a))
+        for i, name in enumerate(fun.name_out()):
+            a = (outputs or {}).get(name)
+            a = np.zeros(fun.nnz_out(i)) if a is None else a
+            if a.dtype != np.float64 or a.size != fun.nnz_out(i) or not a.flags.c_contiguous:
+                raise SolverError(f"{fun.name()}: output {name} needs {fun.nnz_out(i)} doubles")
+            self.outputs[name] = a
+            self._buf.set_res(i, memoryview(a))
 
-    def __call__(self) -> list[np.ndarray]:
-        if self._fn(*self._ptrs) != 0:
-            raise SolverError(f"{self._name}: evaluation failed")
-        return self.outputs
+    def __call__(self) -> int:
+        """Evaluate; return the function's return code (0: success)."""
+        self._eval()
+        return int(self._buf.ret())
 
-
-class _Interpreted:
-    """The same interface as :class:`_Direct` for an uncompiled CasADi function."""
-
-    def __init__(self, fun: ca.Function) -> None:
-        self._fun = fun
-        self.inputs = _input_buffers(fun)
-        self.outputs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
-
-    def __call__(self) -> list[np.ndarray]:
-        for dst, val in zip(self.outputs, self._fun(*self.inputs), strict=True):
-            dst[:] = np.asarray(ca.DM(val).nonzeros())
-        return self.outputs
+    def stats(self) -> dict:
+        """The function's statistics of the last evaluation."""
+        return self._buf.stats()
 
 
 class CasadiRtiSolver(OcpSolver):
@@ -408,13 +393,10 @@ class CasadiRtiSolver(OcpSolver):
         if self.options.compile:
             # keyed by the function itself: any change of the generated code gets a new library
             key = hashlib.sha256(lin.serialize().encode()).hexdigest()[:16]
-            lib = compiled_library(lin, f"{desc.name}-{key}")
-            self._lin: _Direct | _Interpreted = _Direct(lin, lib)
-        else:
-            self._lin = _Interpreted(lin)
+            lin = compiled_function(lin, f"{desc.name}-{key}")
         self._H_sp, self._A_sp = H_sp, A_sp
         order = [self.options.qp_solver] + [q for q in QpSolver if q is not self.options.qp_solver]
-        self._qp, self.qp_solver = None, None
+        qp, self.qp_solver = None, None
         for q in order:
             if q is QpSolver.HPIPM and hpipm_owner() == "other":
                 # acados' libhpipm.so is loaded and would serve casadi's plugin (same soname)
@@ -426,12 +408,10 @@ class CasadiRtiSolver(OcpSolver):
                 )
                 continue
             if ca.has_conic(q.value):
-                self._qp = _make_qp(
-                    q, H_sp, A_sp, self.options.qp_max_iter, self.options.hpipm_mode
-                )
+                qp = _make_qp(q, H_sp, A_sp, self.options.qp_max_iter, self.options.hpipm_mode)
                 self.qp_solver = q
                 break
-        if self._qp is None:
+        if qp is None:
             raise BackendUnavailableError(
                 "casadi-rti: no QP solver plugin (hpipm/osqp/qrqp) in casadi"
             )
@@ -439,92 +419,95 @@ class CasadiRtiSolver(OcpSolver):
         self._xs, self._us = _stage_slices(desc)
         nw = H_sp.size1()
         nz = d.N * (d.nx + d.nu)
-        self._w = np.empty(nw)
+        # the QP reads the linearization's outputs in place; b serves as both lba and uba
+        # evaluated through an MX wrapper: casadi 3.8.2's HPIPM plugin called through a
+        # FunctionBuffer directly solves, but leaves its first solution in the output buffers
+        ins = [ca.MX.sym(n, qp.sparsity_in(i)) for i, n in enumerate(qp.name_in())]
+        qp = ca.Function(f"{qp.name()}_call", ins, qp.call(ins), qp.name_in(), qp.name_out())
+        b = np.zeros(A_sp.size1())
+        self._qp = _Buffered(qp, inputs={"lba": b, "uba": b})
+        qi = self._qp.inputs
+        self._lin = _Buffered(
+            lin, outputs={"h": qi["h"], "g": qi["g"], "a": qi["a"], "b": qi["lba"]}
+        )
+        self._w = self._lin.inputs["w"]
         self._Z = self._w[:nz].reshape(d.N, d.nx + d.nu)
         self._lbw = np.empty(nw)
         self._ubw = np.empty(nw)
         self._lbZ = self._lbw[:nz].reshape(d.N, d.nx + d.nu)
         self._ubZ = self._ubw[:nz].reshape(d.N, d.nx + d.nu)
-        self._lam_x = np.zeros(nw)
-        self._lam_a = np.zeros(A_sp.size1())
-        # H @ dw (the KKT residual) with scipy; its data is refreshed every step
+        # the linearization point of the prepared QP (w may change before the feedback)
+        self._w_lin = np.empty(nw)
+        # H @ dw (the KKT residual) with scipy, sharing the QP's H nonzeros
         self._Hs = scipy.sparse.csc_matrix(
             (np.zeros(H_sp.nnz()), np.asarray(H_sp.row()), np.asarray(H_sp.colind())),
             shape=H_sp.shape,
         )
-        self._lin_out = None
+        self._Hs.data = qi["h"]
+        self._prepared = False
 
     def _reset_backend(self) -> None:
-        self._lam_x[:] = 0.0
-        self._lam_a[:] = 0.0
-        self._lin_out = None
+        self._qp.inputs["lam_x0"][:] = 0.0
+        self._qp.inputs["lam_a0"][:] = 0.0
+        self._prepared = False
 
     def _prepare(self) -> None:
         d = self.desc
-        nx, N = d.nx, d.N
-        w = self._w
+        nx, N, nz = d.nx, d.N, d.N * (d.nx + d.nu)
         self._Z[:, :nx] = self.X[:N]
         self._Z[:, nx:] = self.U
-        w[N * (nx + d.nu) :] = self.X[N]
-        lin = self._lin
-        w_in, P_in, Y_in, y0_in, ye_in, W_in, W0_in, We_in = lin.inputs
-        w_in[:] = w
-        P_in[:] = self.P.T
-        Y_in[:] = self.yref.T
-        y0_in[:] = self.yref_0
-        ye_in[:] = self.yref_e
-        W_in[:] = self.W
-        W0_in[:] = self.W_0
-        We_in[:] = self.W_e
-        h, g, a, b, J = lin()
+        self._w[nz:] = self.X[N]
+        li = self._lin.inputs
+        # column-major P (np, N+1) and Y (ny, N) are the row-major (N+1, np) and (N, ny)
+        li["P"][:] = self.P.ravel()
+        li["Y"][:] = self.yref.ravel()
+        li["y0"][:] = self.yref_0
+        li["ye"][:] = self.yref_e
+        li["W"][:] = self.W.ravel(order="F")
+        li["W0"][:] = self.W_0.ravel(order="F")
+        li["We"][:] = self.W_e.ravel(order="F")
+        self._prepared = False
+        if self._lin() != 0:
+            raise SolverError(f"{d.name}: linearization failed")
         self._lbZ[:, :nx] = self.lbx
         self._lbZ[:, nx:] = self.lbu
         self._ubZ[:, :nx] = self.ubx
         self._ubZ[:, nx:] = self.ubu
-        self._lbw[N * (nx + d.nu) :] = self.lbx
-        self._ubw[N * (nx + d.nu) :] = self.ubx
-        lbw, ubw = self._lbw - w, self._ubw - w
-        # the QP's data is copied here: the next prepare() may overwrite the buffers
-        self._Hs.data[:] = h
-        self._lin_out = (
-            w.copy(),
-            ca.DM(self._H_sp, h),
-            g.copy(),
-            ca.DM(self._A_sp, a),
-            b.copy(),
-            float(J[0]),
-            lbw,
-            ubw,
-        )
+        self._lbw[nz:] = self.lbx
+        self._ubw[nz:] = self.ubx
+        qi = self._qp.inputs
+        np.subtract(self._lbw, self._w, out=qi["lbx"])
+        np.subtract(self._ubw, self._w, out=qi["ubx"])
+        self._w_lin[:] = self._w
+        self._prepared = True
 
     def _feedback(self) -> tuple[SolveStatus, float, float, int]:
         d = self.desc
-        if self._lin_out is None:
+        if not self._prepared:
             self._prepare()
-        w, H, g, A, b, J, lbw, ubw = self._lin_out
-        self._lin_out = None
+        self._prepared = False
+        qi, qo = self._qp.inputs, self._qp.outputs
+        w = self._w_lin
         if d.initial_state is InitialState.FIXED:
             s = self._xs[0]
-            lbw[s] = ubw[s] = self.x0 - w[s]
-        sol = self._qp(
-            h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, lam_x0=self._lam_x, lam_a0=self._lam_a
-        )
+            qi["lbx"][s] = qi["ubx"][s] = self.x0 - w[s]
+        self._qp()
         stats = self._qp.stats()
-        dw = sol["x"].full().ravel()
+        dw = qo["x"]
         if not stats.get("success", False):
             return SolveStatus.QP_FAILURE, math.nan, math.nan, 1
         if not np.all(np.isfinite(dw)):
             return SolveStatus.NAN_DETECTED, math.nan, math.nan, 1
-        w_new = w + dw
-        cost = J + float(sol["cost"])
+        cost = float(self._lin.outputs["J"][0]) + float(qo["cost"][0])
         if not math.isfinite(cost):
             return SolveStatus.NAN_DETECTED, math.nan, math.nan, 1
-        self._lam_x = sol["lam_x"].full().ravel()
-        self._lam_a = sol["lam_a"].full().ravel()
-        kkt = max(float(np.max(np.abs(b))), float(np.max(np.abs(self._Hs @ dw))))
-        N, nx = d.N, d.nx
-        Z = w_new[: N * (nx + d.nu)].reshape(N, nx + d.nu)
+        qi["lam_x0"][:] = qo["lam_x"]
+        qi["lam_a0"][:] = qo["lam_a"]
+        kkt = max(float(np.max(np.abs(qi["lba"]))), float(np.max(np.abs(self._Hs @ dw))))
+        N, nx, nz = d.N, d.nx, d.N * (d.nx + d.nu)
+        w_new = w + dw
+        Z = w_new[:nz].reshape(N, nx + d.nu)
         self.X[:N] = Z[:, :nx]
-        self.X[N] = w_new[N * (nx + d.nu) :]
+        self.X[N] = w_new[nz:]
         self.U[:] = Z[:, nx:]
         return SolveStatus.SUCCESS, kkt, cost, 1
