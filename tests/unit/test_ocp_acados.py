@@ -110,11 +110,15 @@ def test_acados_and_casadi_rti_closed_loops_agree():
         from aerolearn.bench.ocp import closed_loop
         from aerolearn.ocp import Backend
         r = closed_loop(Backend.ACADOS, 1.0)
-        print(json.dumps({"err": r["mean_error_m"], "viol": r["bound_violation"], "fail": r["failures"]}))
+        print(json.dumps({"err": r["mean_error_m"], "viol": r["bound_violation"], "fail": r["failures"],
+                          "tot": r["time_tot_median_ms"], "ratio": r["step_over_time_tot"]}))
     """)
     ref = closed_loop(Backend.CASADI_RTI, 1.0)
     assert abs(out["err"] - ref["mean_error_m"]) <= 1e-3
     assert out["viol"] <= 1e-6 and out["fail"] == 0
+    # acados' own time_tot is measured inside the step that aerolearn times around it
+    assert out["tot"] > 0 and out["ratio"] >= 0.99
+    assert "time_tot_median_ms" not in ref
 
 
 def test_acados_nmhe_recovers_parameters():

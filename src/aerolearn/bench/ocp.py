@@ -7,6 +7,8 @@ radius 1.5 m at 1 m/s at ``z = 1.5`` m (centre ``(-1.5, 0)``, so it starts at th
 10 s (1 s with ``quick``). The plant is the same model integrated by RK4 at 1 ms with the input
 held over the sample. The peer is do-mpc (IPOPT, the same discrete model) when importable. The
 NMHE benchmark times the §3.4.1.2 NMHE (``M = 40``, 30 Hz) on the acados (or casadi-rti) run.
+For acados, the solver's own ``time_tot`` (preparation plus feedback) is reported beside the step
+time, so the Python overhead per step is a measured number.
 """
 
 from __future__ import annotations
@@ -82,13 +84,16 @@ def closed_loop(backend: Backend, duration: float) -> dict:
     n = round(duration / 0.01)
     x = X0.copy()
     u = np.array([0.0, 0.0, 0.0, MASS * GRAVITY])
-    X, U, step_ms, fb_ms, wall_ms, status = [], [], [], [], [], []
+    X, U, step_ms, fb_ms, wall_ms, status, tot_ms = [], [], [], [], [], [], []
+    own_time = hasattr(ctrl.solver, "time_tot_ms")
     for k in range(n):
         t = k * 0.01
         meas = measurement12(x, u)
         t0 = time.perf_counter()
         out = ctrl.step(t, meas, ref, None)
         wall_ms.append((time.perf_counter() - t0) * 1e3)
+        if own_time:
+            tot_ms.append(ctrl.solver.time_tot_ms)
         u = out.command
         step_ms.append(out.info["solve_time_ms"])
         fb_ms.append(out.info["time_feedback_ms"])
@@ -98,7 +103,27 @@ def closed_loop(backend: Backend, duration: float) -> dict:
         x = np.asarray(plant(x, u, p)).ravel()
     X, U = np.array(X), np.array(U)
     err = np.linalg.norm(X[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
-    return _stats(step_ms, fb_ms, wall_ms, err, U, ctrl, status) | {"_X": X, "_U": U}
+    return (
+        _stats(step_ms, fb_ms, wall_ms, err, U, ctrl, status)
+        | _own_time(step_ms, tot_ms)
+        | {
+            "_X": X,
+            "_U": U,
+        }
+    )
+
+
+def _own_time(step_ms: list[float], tot_ms: list[float]) -> dict:
+    """acados' own ``time_tot`` beside the step time (empty for other backends)."""
+    if not tot_ms:
+        return {}
+    tot = float(np.median(tot_ms))
+    step = float(np.median(step_ms))
+    return {
+        "time_tot_median_ms": tot,
+        "python_overhead_median_ms": float(np.median(np.subtract(step_ms, tot_ms))),
+        "step_over_time_tot": step / tot if tot > 0 else math.nan,
+    }
 
 
 def _stats(step_ms, fb_ms, wall_ms, err, U, ctrl: PositionNmpc, status) -> dict:
@@ -188,6 +213,8 @@ def nmhe_bench(log: dict, backend: Backend) -> dict:
     every = round(100 / est.rate_hz)
     samples = list(range(0, len(X), every))
     times: list[float] = []
+    tot: list[float] = []
+    own_time = hasattr(est.solver, "time_tot_ms")
     i = 0
     # only full-window solves count; a short (quick) log is fed again until 60 solves are timed
     while len(times) < max(60, len(samples) - est.config.M - 5) and i < 20 * len(samples) + 200:
@@ -195,13 +222,15 @@ def nmhe_bench(log: dict, backend: Backend) -> dict:
         out = est.update(i * every * 0.01, measurement12(X[k], U[k]), U[k])
         if out.info["ready"] > 0.5:
             times.append(out.info["solve_time_ms"])
+            if own_time:
+                tot.append(est.solver.time_tot_ms)
         i += 1
-    times = times[5:]
+    times, tot = times[5:], tot[5:]
     return {
         "step_median_ms": float(np.median(times)),
         "step_max_ms": float(np.max(times)),
         "estimate": [float(v) for v in out.params],
-    }
+    } | _own_time(times, tot)
 
 
 def _isolated(fn, *args):
@@ -266,6 +295,9 @@ def format_table(result: dict) -> str:
             lines.append(f"{name:<12}  skipped: {r['skipped']}")
             continue
         lines.append(f"{name:<12}" + "".join(f"{r[c]:>20.4g}" for c in cols))
+    for name, r in result["backends"].items():
+        if "time_tot_median_ms" in r:
+            lines.append(_own_line(f"NMPC {name}", r))
     if "speedup_acados_vs_dompc" in result:
         lines.append(f"acados speed-up vs do-mpc: {result['speedup_acados_vs_dompc']:.1f}x")
     for name, r in result.get("nmhe", {}).items():
@@ -275,4 +307,14 @@ def format_table(result: dict) -> str:
             lines.append(
                 f"NMHE {name:<12} step median {r['step_median_ms']:.3f} ms, max {r['step_max_ms']:.3f} ms"
             )
+            if "time_tot_median_ms" in r:
+                lines.append(_own_line(f"NMHE {name}", r))
     return "\n".join(lines)
+
+
+def _own_line(label: str, r: dict) -> str:
+    return (
+        f"{label}: own time_tot median {r['time_tot_median_ms']:.3f} ms, step/time_tot "
+        f"{r['step_over_time_tot']:.2f}, Python overhead median "
+        f"{r['python_overhead_median_ms']:.3f} ms"
+    )

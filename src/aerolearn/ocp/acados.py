@@ -389,11 +389,21 @@ class _Fast:
             solver.capsule,
         )
         self.phase = ctypes.c_int(0)
+        self.nlp_get = lib.ocp_nlp_get
+        self.nlp_get.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_char_p, ctypes.c_void_p]
+        self.nlp_get.restype = None
+        self.solver = solver.nlp_solver
+        self._time = ctypes.c_double(0.0)
 
     def rti(self, phase: int) -> int:
         self.phase.value = phase
         self.opts_set(self.cfg, self.opts, b"rti_phase", ctypes.byref(self.phase))
         return int(self.solve_fn(self.capsule))
+
+    def time_tot(self) -> float:
+        """acados' own ``time_tot`` of the last solver call, s."""
+        self.nlp_get(self.cfg, self.solver, b"time_tot", ctypes.byref(self._time))
+        return float(self._time.value)
 
     def model_set(self, fn: int, k0: int, k1: int, field: bytes, data: np.ndarray, stride: int):
         """``fn(stage k, field, data[k - k0])`` for ``k0 <= k < k1`` (``stride = 0``: same data)."""
@@ -466,6 +476,7 @@ class AcadosSolver(OcpSolver):
         finally:
             os.chdir(cwd)
         self._f = _Fast(self._s, model_name)
+        self._t_tot_prep = self._t_tot_fb = 0.0
         self._buf = np.zeros(max(desc.nx, desc.nu, desc.ny, desc.ny_0, desc.ny_e, 1) ** 2)
 
     # -------------------------------------------------------------- helpers
@@ -541,9 +552,19 @@ class AcadosSolver(OcpSolver):
         self._dirty.add("guess")
 
     # -------------------------------------------------------------- phases
+    @property
+    def time_tot_ms(self) -> float:
+        """acados' own solver time (``time_tot``) of the last preparation plus feedback, ms.
+
+        The step time that :class:`~aerolearn.ocp.info.SolveInfo` reports adds aerolearn's
+        Python work (data pushed through ctypes, the input plan read back) to this.
+        """
+        return 1e3 * (self._t_tot_prep + self._t_tot_fb)
+
     def _prepare(self) -> None:
         self._push()
         self._prep_status = self._f.rti(1)
+        self._t_tot_prep = self._f.time_tot()
 
     def _feedback(self) -> tuple[SolveStatus, float, float, int]:
         d, f = self.desc, self._f
@@ -553,6 +574,7 @@ class AcadosSolver(OcpSolver):
             self._set(f.cons_set, 0, 1, b"lbx", self.x0)
             self._set(f.cons_set, 0, 1, b"ubx", self.x0)
         code = f.rti(2)
+        self._t_tot_fb = f.time_tot()
         status = _STATUS.get(code, SolveStatus.SOLVER_ERROR)
         u0 = self._get_rows(b"u", d.nu, 1)[0]
         if status.ok and not np.all(np.isfinite(u0)):
