@@ -124,6 +124,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from aerolearn.bench.ocp import format_table, run_ocp_benchmark
 
         result = run_ocp_benchmark(quick=args.quick, out=None)
+    elif args.what == "build":
+        from aerolearn.bench.build import format_table, run_build_benchmark
+
+        result = run_build_benchmark(quick=args.quick)
     else:
         from aerolearn.bench.flc import format_table, run_flc_benchmark
 
@@ -166,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quick", action="store_true")
     d.set_defaults(fn=_cmd_demo)
     b = sub.add_parser("bench", help="benchmarks that report numbers")
-    b.add_argument("what", choices=("sim", "ocp", "flc"))
+    b.add_argument("what", choices=("sim", "ocp", "flc", "build"))
     b.add_argument("--quick", action="store_true")
     b.add_argument("--out", help="write the result as JSON")
     b.set_defaults(fn=_cmd_bench)

@@ -91,3 +91,27 @@ def test_linearization_outputs_are_dense_columns(name):
     lin = stage_linearization(shipped_description(name, 3))[0]
     for i in range(lin.n_out()):
         assert lin.sparsity_out(i).is_dense() and lin.size2_out(i) == 1
+
+
+def test_build_benchmark_table_and_cli_choice():
+    from aerolearn.bench.build import SHIPPED, format_table
+    from aerolearn.cli import build_parser
+
+    row = {
+        "generated_c_bytes": 1000,
+        "cold_build_s": 1.0,
+        "compiler_max_rss_mb": 50.0,
+        "warm_load_s": 0.1,
+    }
+    result = {"ocps": {n: {"casadi-rti": row, "acados": {"skipped": "absent"}} for n in SHIPPED}}
+    text = format_table(result)
+    assert all(n in text for n in SHIPPED) and "skipped: absent" in text
+    args = build_parser().parse_args(["bench", "build", "--out", "x.json"])
+    assert args.what == "build" and args.out == "x.json"
+
+
+def test_shipped_descriptions_take_the_horizon():
+    assert shipped_description("nmpc", 12).N == 12
+    assert shipped_description("nmhe", 12).N == 12
+    with pytest.raises(ValueError, match="unknown OCP"):
+        shipped_description("gp-nmpc")

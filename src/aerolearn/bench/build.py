@@ -132,11 +132,15 @@ def run_build_benchmark(
     ocps: tuple[str, ...] = SHIPPED,
     backends: tuple[Backend, ...] = BUILT_BACKENDS,
     out: Path | None = None,
+    quick: bool = False,
 ) -> dict:
     """Measure every OCP in ``ocps`` on every backend; optionally write JSON to ``out``.
 
-    Returns ``{"ocps": {name: {backend: stats or {"skipped": reason}}}}`` (see :func:`measure`).
+    ``quick`` measures the ``casadi-rti`` backend only. Returns ``{"ocps": {name: {backend:
+    stats or {"skipped": reason}}}}`` (see :func:`measure`).
     """
+    if quick:
+        backends = tuple(b for b in backends if b is Backend.CASADI_RTI)
     result: dict = {"ocps": {}}
     for name in ocps:
         result["ocps"][name] = {b.value: measure(name, b) for b in backends}
