@@ -131,18 +131,60 @@ def test_acados_nmhe_recovers_parameters():
     assert np.allclose(out["p"], [1.6, 0.7, -0.4], rtol=5e-3)
 
 
-def test_unavailable_reason_is_clear():
-    from aerolearn.ocp.acados import hpipm_owner
+def test_mixing_without_a_private_hpipm_is_a_clear_error(monkeypatch):
+    import aerolearn.ocp.acados as acados_mod
+    from aerolearn.errors import BackendUnavailableError, SolverError
 
     closed_loop(Backend.CASADI_RTI, 0.02)  # maps casadi's hpipm into this process
-    assert hpipm_owner() == "casadi"
-    from aerolearn.errors import BackendUnavailableError
-    from aerolearn.ocp import acados_available
-    from aerolearn.ocp.acados import load_acados
+    assert acados_mod.hpipm_owner() == "casadi"
 
-    ok, why = acados_available()
-    if not ok:
-        assert "process" in why or "acados" in why
-    else:  # pragma: no cover - acados was loaded before casadi's hpipm
-        with pytest.raises(BackendUnavailableError):
-            load_acados()
+    def no_copy(lib_dir):
+        raise SolverError("no copy in this test")
+
+    monkeypatch.setattr(acados_mod, "_ACADOS", None)
+    monkeypatch.setattr(acados_mod, "private_libraries", no_copy)
+    try:
+        import acados  # noqa: F401
+    except ImportError:
+        pytest.skip("acados not installed")
+    with pytest.raises(BackendUnavailableError, match="separate process"):
+        acados_mod.load_acados()
+
+
+MIXED = """
+from aerolearn.models import GRAVITY, translational_ode
+from aerolearn.ocp import Backend, build_solver, tracking_ocp
+from aerolearn.ocp.acados import hpipm_owner
+import warnings
+warnings.simplefilter("error", RuntimeWarning)  # a QP-solver fallback would be an error
+M = 1.442; T = np.deg2rad(20)
+LBU = np.array([-T, -T, -np.inf, 0.5 * M * GRAVITY]); UBU = np.array([T, T, np.inf, 1.7 * M * GRAVITY])
+d = tracking_ocp("mixed", translational_ode(), 30, 0.01, [22, 25, 20, 1.3, 1.3, 2.0],
+    [23, 24, 80, 0.012], [40, 40, 40, 2, 2, 2], (None, None, LBU, UBU),
+    p0=np.array([M, 0, 0, 0]), u_guess=np.array([0, 0, 0, M * GRAVITY]))
+X0 = np.array([0, 0, 0.5, 0, 0, 0.0]); Y = np.r_[1.0, 0, 1.5, 0, 0, 0, 0, 0, 0, M * GRAVITY]
+order = [Backend(b) for b in ORDER]
+solvers = [build_solver(d, b) for b in order]  # built one after the other, then solved in turn
+out = {"qp": [getattr(s, "qp_solver", None) and s.qp_solver.value for s in solvers]}
+for s in solvers:
+    s.set_reference(Y, Y[:6])
+for _ in range(40):
+    infos = [s.solve(X0) for s in solvers]
+out["ok"] = [i.ok for i in infos]
+out["U"] = [s.solution[1].tolist() for s in solvers]
+i = build_solver(d, Backend.IPOPT); i.set_reference(Y, Y[:6]); i.solve(X0)
+out["U_ipopt"] = i.solution[1].tolist()
+out["owner"] = hpipm_owner()
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.parametrize("order", [("acados", "casadi-rti"), ("casadi-rti", "acados")])
+def test_acados_and_casadi_rti_share_one_process_in_any_order(order):
+    out = run_isolated(f"ORDER = {list(order)!r}\n" + MIXED)
+    assert out["ok"] == [True, True]
+    # casadi-rti kept casadi's own HPIPM, acados its HPIPM under a private soname
+    assert "hpipm" in out["qp"] and out["owner"] == "casadi"
+    U_ref = np.array(out["U_ipopt"])
+    for U in out["U"]:
+        assert np.max(np.abs(np.array(U) - U_ref)) <= 1e-4

@@ -234,7 +234,7 @@ def nmhe_bench(log: dict, backend: Backend) -> dict:
 
 
 def _isolated(fn, *args):
-    """Run ``fn(*args)`` in a fresh process: acados and casadi's hpipm cannot share one."""
+    """Run ``fn(*args)`` in a fresh process, so that no backend's timings see another's state."""
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
         return pool.submit(fn, *args).result()

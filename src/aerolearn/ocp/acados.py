@@ -8,10 +8,14 @@ and with the ``comma-deps-acados`` wheel (acados v0.2.2), whose quirks are handl
 * ``libacados.so`` has no RPATH, so blasfeo, hpipm, qpOASES_e and acados are preloaded by path
   before a solver is created (``RTLD_LOCAL``: the generated solver finds them by soname);
 * acados' ``libhpipm.so`` and casadi's (used by the casadi-rti backend) share the soname
-  ``libhpipm.so`` but not their ABI, so the first one loaded serves both and the other crashes.
-  acados therefore refuses to load into a process where casadi's hpipm is already mapped, and
-  casadi-rti falls back to another QP solver where acados is loaded: run the two backends in
-  separate processes (the benchmark does);
+  ``libhpipm.so`` but not their ABI, so the first one loaded would serve both and the other
+  would crash. acados' libraries are therefore copied once into ``<cache>/acados-lib/<hash>``
+  with HPIPM renamed to :data:`PRIVATE_HPIPM` (its ``DT_SONAME`` and ``libacados.so``'s
+  ``DT_NEEDED``, edited in place in the ELF string table, :func:`rename_in_dynstr`), and the
+  generated solvers link and load against that copy: both backends then live in one process in
+  any order. Where the copy cannot be made, acados refuses to load into a process where casadi's
+  hpipm is mapped (a clear :class:`~aerolearn.errors.BackendUnavailableError`), and casadi-rti
+  falls back to another QP solver where acados' own ``libhpipm.so`` is mapped;
 * the wheel vendors casadi 3.6.7, but aerolearn needs the installed 3.8.x: checked on load;
 * v0.2.2 multiplies the stage costs (not the terminal cost) by ``Ts``: stage weights are passed as
   ``W / Ts`` so that acados minimises exactly the common objective.
@@ -120,6 +124,100 @@ class AcadosOptions:
             raise ConfigError("hpipm_mode: expected an HpipmMode")
 
 
+#: acados' HPIPM is loaded under this soname (the length of ``libhpipm.so``: the rename edits the
+#: ELF string table in place), so that casadi's ``libhpipm.so`` can live in the same process
+PRIVATE_HPIPM = "libhpipa.so"
+
+
+def _dynstr_span(data: bytes) -> tuple[int, int]:
+    """File offset and size of the ``.dynstr`` section of a little-endian ELF64 file."""
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        raise SolverError("not a little-endian ELF64 file")
+    shoff = int.from_bytes(data[0x28:0x30], "little")
+    shentsize = int.from_bytes(data[0x3A:0x3C], "little")
+    shnum = int.from_bytes(data[0x3C:0x3E], "little")
+    shstrndx = int.from_bytes(data[0x3E:0x40], "little")
+
+    def header(i: int) -> tuple[int, int, int]:
+        h = data[shoff + i * shentsize : shoff + (i + 1) * shentsize]
+        name = int.from_bytes(h[0:4], "little")
+        return name, int.from_bytes(h[24:32], "little"), int.from_bytes(h[32:40], "little")
+
+    _, str_off, _ = header(shstrndx)
+    for i in range(shnum):
+        name, off, size = header(i)
+        end = data.index(b"\0", str_off + name)
+        if data[str_off + name : end] == b".dynstr":
+            return off, size
+    raise SolverError("no .dynstr section")
+
+
+def rename_in_dynstr(src: Path, dst: Path, renames: dict[str, str]) -> None:
+    """Copy the shared library ``src`` to ``dst`` with whole strings of its dynamic string table
+    (``DT_SONAME``, ``DT_NEEDED`` entries) renamed to names of the same length.
+
+    Raises
+    ------
+    SolverError
+        when ``src`` is not an ELF64 library or a name is missing or of another length.
+    """
+    data = bytearray(src.read_bytes())
+    off, size = _dynstr_span(bytes(data))
+    table = bytes(data[off : off + size])
+    for old, new in renames.items():
+        if len(old) != len(new):
+            raise SolverError(f"{old} -> {new}: names must have the same length")
+        pattern = b"\0" + old.encode() + b"\0"
+        if pattern not in table:
+            raise SolverError(f"{src.name}: {old} is not in its dynamic string table")
+        table = table.replace(pattern, b"\0" + new.encode() + b"\0")
+    data[off : off + size] = table
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}")
+    tmp.write_bytes(bytes(data))
+    os.chmod(tmp, 0o755)
+    os.replace(tmp, dst)
+
+
+def private_libraries(lib_dir: Path) -> Path:
+    """A copy of acados' libraries in the cache in which HPIPM has a soname of its own.
+
+    ``libhpipm.so`` becomes :data:`PRIVATE_HPIPM` (its ``DT_SONAME`` and ``libacados.so``'s
+    ``DT_NEEDED``), so the dynamic loader never hands acados' HPIPM to casadi's HPIPM plugin or
+    casadi's to acados (the two builds share the soname, not the ABI). blasfeo needs nothing:
+    acados' is ``libblasfeo.so``, casadi's ``libblasfeo.so.0``. ``libhpipm.so`` in the copy is a
+    link to the renamed file, for the generated solvers' ``-lhpipm``. Returns the directory.
+    """
+    names = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so", "libacados.so")
+    h = hashlib.sha256(PRIVATE_HPIPM.encode())
+    for name in names:
+        path = lib_dir / name
+        if path.exists():
+            h.update(name.encode() + path.read_bytes())
+    directory = cache_dir("acados-lib", h.hexdigest()[:16])
+    done = directory / ".complete"
+    if done.exists():
+        return directory
+    for entry in lib_dir.iterdir():
+        if entry.name.startswith("libqpOASES_e.so") or entry.name == "libblasfeo.so":
+            tmp = directory / f".{entry.name}.{os.getpid()}"
+            tmp.write_bytes(entry.read_bytes())
+            os.chmod(tmp, 0o755)
+            os.replace(tmp, directory / entry.name)
+    rename_in_dynstr(
+        lib_dir / "libhpipm.so", directory / PRIVATE_HPIPM, {"libhpipm.so": PRIVATE_HPIPM}
+    )
+    rename_in_dynstr(
+        lib_dir / "libacados.so", directory / "libacados.so", {"libhpipm.so": PRIVATE_HPIPM}
+    )
+    link = directory / "libhpipm.so"
+    if not link.is_symlink():
+        tmp = directory / f".libhpipm.so.{os.getpid()}"
+        tmp.symlink_to(PRIVATE_HPIPM)
+        os.replace(tmp, link)
+    done.write_text("ok\n")
+    return directory
+
+
 def hpipm_owner() -> str | None:
     """Which ``libhpipm.so`` is mapped into this process: ``"casadi"``, ``"other"`` or ``None``."""
     try:
@@ -144,11 +242,6 @@ def load_acados() -> SimpleNamespace:
         raise BackendUnavailableError(
             f"acados backend: casadi 3.8.x required, found {ca.__version__}"
         )
-    if hpipm_owner() == "casadi":
-        raise BackendUnavailableError(
-            "acados backend: casadi's hpipm plugin is already loaded in this process and shares the "
-            "soname libhpipm.so with acados' incompatible build; use acados in a separate process"
-        )
     try:
         import acados as wheel  # the comma-deps-acados wheel
 
@@ -163,7 +256,19 @@ def load_acados() -> SimpleNamespace:
                 "(ACADOS_SOURCE_DIR) was found; install with `pip install aerolearn[acados]`"
             ) from None
         lib_dir = Path(src) / "lib"
-    for name in ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so", "libacados.so"):
+    try:
+        lib_dir = private_libraries(lib_dir)
+        hpipm_name, private = PRIVATE_HPIPM, True
+    except (SolverError, OSError, ValueError) as exc:
+        if hpipm_owner() == "casadi":
+            raise BackendUnavailableError(
+                "acados backend: casadi's hpipm plugin is already loaded in this process and "
+                "shares the soname libhpipm.so with acados' incompatible build, and acados' "
+                f"libraries could not be given a soname of their own ({exc}); use acados in a "
+                "separate process, or before any casadi-rti solver"
+            ) from None
+        hpipm_name, private = "libhpipm.so", False
+    for name in ("libblasfeo.so", hpipm_name, "libqpOASES_e.so", "libacados.so"):
         path = lib_dir / name
         if path.exists():
             try:
@@ -186,7 +291,11 @@ def load_acados() -> SimpleNamespace:
             f"acados backend: importing acados replaced casadi by {ca.__version__}"
         )
     _ACADOS = SimpleNamespace(
-        AcadosModel=AcadosModel, AcadosOcp=AcadosOcp, AcadosOcpSolver=AcadosOcpSolver
+        AcadosModel=AcadosModel,
+        AcadosOcp=AcadosOcp,
+        AcadosOcpSolver=AcadosOcpSolver,
+        lib_dir=lib_dir,
+        private_hpipm=private,
     )
     return _ACADOS
 
@@ -228,6 +337,8 @@ def _build_ocp(desc: OcpDescription, options: AcadosOptions, code_dir: Path, mod
     model.f_expl_expr = d.f(x, u, p)
     model.f_impl_expr = model.xdot - model.f_expl_expr
     ocp = lib.AcadosOcp()
+    # link and load against the copy with acados' HPIPM under its own soname
+    ocp.acados_lib_path = str(lib.lib_dir)
     ocp.model = model
     ocp.dims.N = d.N
     cost = ocp.cost
@@ -438,7 +549,7 @@ class AcadosSolver(OcpSolver):
         self.options = options or AcadosOptions()
         lib = load_acados()
         key = desc.structure_hash(
-            "acados-v0.2|"
+            f"acados-v0.2|{lib.lib_dir}|"
             + "|".join(
                 str(v)
                 for v in (
