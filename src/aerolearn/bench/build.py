@@ -7,7 +7,7 @@ temporary cache (``AEROLEARN_CACHE``): *cold*, code generation, gcc and loading;
 process builds it again on the same cache: *warm*, loading the cached library. Each process
 reports the wall time of the solver's construction (the OCP description is built before the
 clock starts), the bytes of generated C (``.c``/``.h`` files the build left in the cache) and
-the peak resident memory of its largest child process (the compiler), in MB.
+the peak resident memory of the largest compiler process (polled from ``/proc``), in MB.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import resource
 import tempfile
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -80,25 +80,79 @@ def _code_bytes(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.suffix in (".c", ".h"))
 
 
+class _PeakRss(threading.Thread):
+    """Polls this process's descendants (the compiler, ``make``) for their peak resident memory.
+
+    ``VmHWM`` of every non-Python descendant, every 10 ms: a forked Python child counts the
+    parent's pages until it executes the compiler, so Python processes are left out.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.peak_kb = 0
+        self._stop_event = threading.Event()
+
+    def _descendants(self) -> list[int]:
+        parent: dict[int, int] = {}
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                try:
+                    stat = Path(f"/proc/{entry}/stat").read_text()
+                except OSError:
+                    continue
+                parent[int(entry)] = int(stat.rsplit(")", 1)[1].split()[1])
+        mine, frontier = [], [os.getpid()]
+        while frontier:
+            p = frontier.pop()
+            kids = [c for c, pp in parent.items() if pp == p]
+            mine += kids
+            frontier += kids
+        return mine
+
+    def run(self) -> None:
+        while not self._stop_event.wait(0.01):
+            for pid in self._descendants():
+                try:
+                    status = Path(f"/proc/{pid}/status").read_text()
+                except OSError:
+                    continue
+                fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+                if fields.get("Name", "").strip().startswith("python"):
+                    continue
+                hwm = fields.get("VmHWM", "0 kB").split()[0]
+                self.peak_kb = max(self.peak_kb, int(hwm))
+
+    def stop(self) -> int:
+        """Stop polling; return the peak seen, kB."""
+        self._stop_event.set()
+        self.join()
+        return self.peak_kb
+
+
 def build_once(name: str, backend: Backend, cache: str, horizon: int | None = None) -> dict:
     """Build the solver of ``name`` on ``backend`` with ``AEROLEARN_CACHE=cache`` (this process).
 
     Returns ``{"build_s", "generated_c_bytes", "compiler_max_rss_mb"}``: the solver's
     construction time (s), the bytes of ``.c``/``.h`` files under the cache afterwards and the
-    peak resident memory of the largest child process (MB; 0 when nothing was compiled).
+    peak resident memory of the largest compiler process seen (MB; 0 when nothing was compiled;
+    sampled every 10 ms, see :class:`_PeakRss`).
     """
     from aerolearn.ocp import build_solver
 
     os.environ["AEROLEARN_CACHE"] = cache
     desc = shipped_description(name, horizon)
+    probe = _PeakRss()
+    probe.start()
     t0 = time.perf_counter()
-    build_solver(desc, backend)
-    build_s = time.perf_counter() - t0
-    rss_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    try:
+        build_solver(desc, backend)
+    finally:
+        build_s = time.perf_counter() - t0
+        peak_kb = probe.stop()
     return {
         "build_s": build_s,
         "generated_c_bytes": _code_bytes(Path(cache)),
-        "compiler_max_rss_mb": rss_kb / 1024.0,
+        "compiler_max_rss_mb": peak_kb / 1024.0,
     }
 
 
