@@ -433,6 +433,25 @@ int al_params(param_fn fn, void *capsule, int k0, int k1, double *data, int np) 
     return status;
 }
 
+/* the measured state as both bounds of stage 0 */
+int al_x0(model_set_fn fn, void *cfg, void *dims, void *in, double *x0) {
+    int s = fn(cfg, dims, in, 0, "lbx", x0);
+    int t = fn(cfg, dims, in, 0, "ubx", x0);
+    return s ? s : t;
+}
+
+/* yref of stage 0 (y0), stages 1..N-1 (rows of y, stride ny) and N (ye) */
+int al_yref(model_set_fn fn, void *cfg, void *dims, void *in, int N, double *y0, double *y,
+            int ny, double *ye) {
+    int status = fn(cfg, dims, in, 0, "yref", y0);
+    for (int k = 1; k < N; ++k) {
+        int s = fn(cfg, dims, in, k, "yref", y + (long)k * ny);
+        if (s && !status) status = s;
+    }
+    int s = fn(cfg, dims, in, N, "yref", ye);
+    return status ? status : s;
+}
+
 void al_shift(out_fn get, out_fn set, void *cfg, void *dims, void *out, int n, const char *field,
               double *buf) {
     for (int k = 0; k < n; ++k) {
@@ -467,6 +486,8 @@ def _shim() -> ctypes.CDLL:
         lib.al_params.argtypes = [vp, vp, ci, ci, vp, ci]
         lib.al_shift.argtypes = [vp, vp, vp, vp, vp, ci, cp, vp]
         lib.al_shift.restype = None
+        lib.al_x0.argtypes = [vp, vp, vp, vp, vp]
+        lib.al_yref.argtypes = [vp, vp, vp, vp, ci, vp, vp, ci, vp]
         _SHIM = lib
     return _SHIM
 
@@ -532,6 +553,24 @@ class _Fast:
             self.update_params, self.capsule, 0, P.shape[0], P.ctypes.data, P.shape[1]
         )
 
+    def x0(self, x0: np.ndarray) -> None:
+        """Stage 0's ``lbx`` and ``ubx`` from ``x0`` (one C call)."""
+        self.shim.al_x0(self.cons_set, self.cfg, self.dims, self.inp, x0.ctypes.data)
+
+    def yref(self, y0: np.ndarray, Y: np.ndarray, ye: np.ndarray) -> None:
+        """References of every stage: ``y0``, rows ``1..N-1`` of ``Y (N, ny)``, ``ye``."""
+        self.shim.al_yref(
+            self.cost_set,
+            self.cfg,
+            self.dims,
+            self.inp,
+            Y.shape[0],
+            y0.ctypes.data,
+            Y.ctypes.data,
+            Y.shape[1],
+            ye.ctypes.data,
+        )
+
     def shift(self, field: bytes, n: int, buf: np.ndarray) -> None:
         """Stage ``k + 1``'s ``field`` into stage ``k`` for ``k < n``."""
         self.shim.al_shift(
@@ -588,6 +627,8 @@ class AcadosSolver(OcpSolver):
             os.chdir(cwd)
         self._f = _Fast(self._s, model_name)
         self._t_tot_prep = self._t_tot_fb = 0.0
+        self._x0buf = np.zeros(desc.nx)
+        self._u0buf = np.zeros((1, desc.nu))
         self._buf = np.zeros(max(desc.nx, desc.nu, desc.ny, desc.ny_0, desc.ny_e, 1) ** 2)
 
     # -------------------------------------------------------------- helpers
@@ -607,10 +648,10 @@ class AcadosSolver(OcpSolver):
     def _push(self) -> None:
         d, f = self.desc, self._f
         if "ref" in self._dirty:
-            self._set(f.cost_set, 0, 1, b"yref", self.yref_0)
-            if d.N > 1:
-                self._set(f.cost_set, 1, d.N, b"yref", self.yref[1:])
-            self._set(f.cost_set, d.N, d.N + 1, b"yref", self.yref_e)
+            self._refs = tuple(
+                np.ascontiguousarray(v, dtype=float) for v in (self.yref_0, self.yref, self.yref_e)
+            )
+            f.yref(*self._refs)
         if "param" in self._dirty and d.np:
             f.params(np.ascontiguousarray(self.P, dtype=float))
         if "weight" in self._dirty:
@@ -682,13 +723,14 @@ class AcadosSolver(OcpSolver):
         if self._dirty:
             self._prepare()
         if d.initial_state is InitialState.FIXED:
-            self._set(f.cons_set, 0, 1, b"lbx", self.x0)
-            self._set(f.cons_set, 0, 1, b"ubx", self.x0)
+            self._x0buf[:] = self.x0
+            f.x0(self._x0buf)
         code = f.rti(2)
         self._t_tot_fb = f.time_tot()
         status = _STATUS.get(code, SolveStatus.SOLVER_ERROR)
-        u0 = self._get_rows(b"u", d.nu, 1)[0]
-        if status.ok and not np.all(np.isfinite(u0)):
+        f.out_rows(f.out_get, 0, 1, b"u", self._u0buf, d.nu)
+        # NaN and inf propagate into the sum
+        if status.ok and not math.isfinite(float(self._u0buf.sum())):
             status = SolveStatus.NAN_DETECTED
         if not status.ok:
             self._s.reset()
