@@ -399,10 +399,11 @@ class CasadiRtiSolver(OcpSolver):
         qp, self.qp_solver = None, None
         for q in order:
             if q is QpSolver.HPIPM and hpipm_owner() == "other":
-                # acados' libhpipm.so is loaded and would serve casadi's plugin (same soname)
+                # acados' own libhpipm.so is loaded (its private copy could not be made) and
+                # would serve casadi's plugin (same soname)
                 warnings.warn(
-                    "casadi-rti: acados is loaded in this process; using a fallback QP "
-                    "solver instead of hpipm",
+                    "casadi-rti: acados' libhpipm.so is loaded in this process; using a "
+                    "fallback QP solver instead of hpipm",
                     RuntimeWarning,
                     stacklevel=2,
                 )
@@ -419,11 +420,11 @@ class CasadiRtiSolver(OcpSolver):
         self._xs, self._us = _stage_slices(desc)
         nw = H_sp.size1()
         nz = d.N * (d.nx + d.nu)
-        # the QP reads the linearization's outputs in place; b serves as both lba and uba
         # evaluated through an MX wrapper: casadi 3.8.2's HPIPM plugin called through a
         # FunctionBuffer directly solves, but leaves its first solution in the output buffers
         ins = [ca.MX.sym(n, qp.sparsity_in(i)) for i, n in enumerate(qp.name_in())]
         qp = ca.Function(f"{qp.name()}_call", ins, qp.call(ins), qp.name_in(), qp.name_out())
+        # the QP reads the linearization's outputs in place; b serves as both lba and uba
         b = np.zeros(A_sp.size1())
         self._qp = _Buffered(qp, inputs={"lba": b, "uba": b})
         qi = self._qp.inputs
