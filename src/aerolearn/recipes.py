@@ -25,6 +25,7 @@ Controllers know no experiment: the recipes import controllers, never the other 
 from __future__ import annotations
 
 import enum
+import functools
 import importlib
 import inspect
 import warnings
@@ -56,6 +57,17 @@ THESIS_NMHE_MASS = (1.35, 2.0, 1.85)
 THESIS_NMHE_FORCE = 4.0
 
 
+@functools.cache
+def default_backend() -> tuple[Backend, str | None]:
+    """acados wherever it loads, else casadi-rti with the reason (checked once per process)."""
+    from aerolearn.ocp import acados_available
+
+    ok, why = acados_available()
+    if ok:
+        return Backend.ACADOS, None
+    return Backend.CASADI_RTI, f"acados unavailable ({why}): flown with casadi-rti"
+
+
 def mass_scale(vehicle: VehicleParams) -> float:
     """``m / 1.442``: the flown vehicle's take-off mass over the thesis tricopter's."""
     return vehicle.mass / THESIS_MASS
@@ -84,6 +96,7 @@ class Built:
     command_bounds : (lower, upper) command bounds, command units, or None
     estimate_bounds : parameter name -> (lower, upper) bound of the estimator, parameter units
     notes : plain-words remarks about choices the recipe made for this vehicle and scenario
+    backend : the OCP backend that flies (None: no OCP)
     """
 
     controller: Any
@@ -91,6 +104,7 @@ class Built:
     command_bounds: tuple[list[float], list[float]] | None = None
     estimate_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    backend: str | None = None
 
 
 @dataclass(frozen=True)
@@ -145,7 +159,8 @@ class LearningOptions:
 
     Attributes
     ----------
-    backend : OCP backend of NMPC and NMHE (``casadi-rti``, ``acados``, ``ipopt``)
+    backend : OCP backend of NMPC and NMHE (``casadi-rti``, ``acados``, ``ipopt``); unset: acados
+        wherever it loads, else casadi-rti (the run's ``backend`` meta and notes say which flew)
     nmpc_rate_hz, nmhe_rate_hz : thesis: 50 and 30 Hz
     nmhe_params : estimated parameters, ``"m,Fx,Fy"`` or ``"m"``
     mass_bounds : NMHE mass bounds, kg; unset: the rule of the module docstring (thesis (3.7):
@@ -159,7 +174,7 @@ class LearningOptions:
         ``nmpc-nmhe``, chapter 5's for ``gp-nmpc``)
     """
 
-    backend: Backend = Backend.CASADI_RTI
+    backend: Backend | None = None
     nmpc_rate_hz: float = 50.0
     nmhe_rate_hz: float = 30.0
     nmhe_params: NmheParams = NmheParams.MASS_FORCES
@@ -174,7 +189,17 @@ class LearningOptions:
             "learning.input_reference",
             "an InputReference ('feedforward' or 'constant')",
         )
-        require(isinstance(self.backend, Backend), "learning.backend", "an OCP Backend")
+        require(
+            self.backend is None or isinstance(self.backend, Backend),
+            "learning.backend",
+            "an OCP Backend",
+        )
+
+    def resolved_backend(self) -> tuple[Backend, str | None]:
+        """The backend to fly and, when acados was wanted but could not load, why not."""
+        if self.backend is not None:
+            return self.backend, None
+        return default_backend()
         require(
             isinstance(self.nmhe_params, NmheParams), "learning.nmhe_params", "'m,Fx,Fy' or 'm'"
         )
@@ -389,13 +414,15 @@ class NmpcRecipe:
 
         opt = settings.learning
         vehicle = setting.vehicle
+        backend, why = opt.resolved_backend()
+        notes: tuple[str, ...] = () if why is None else (why,)
         weights: dict[str, Any] = {}
         if opt.nmpc_weights is NmpcWeights.THESIS_5:
             from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
 
             weights = {"W_x": W_X_CH5, "W_u": W_U_CH5, "W_N": W_N_CH5}
         cfg = PositionNmpcConfig(
-            backend=opt.backend,
+            backend=backend,
             mass=vehicle.mass,
             bound_mass=THESIS_BOUND_MASS * mass_scale(vehicle),
             mass_range=(min(0.3, 0.5 * vehicle.mass), max(5.0, 2.0 * vehicle.mass)),
@@ -408,17 +435,16 @@ class NmpcRecipe:
         bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
         bounds[0][2], bounds[1][2] = -np.pi, np.pi
         if not self.with_nmhe:
-            return Built(ctrl, command_bounds=bounds)
+            return Built(ctrl, command_bounds=bounds, notes=notes, backend=backend.value)
         from aerolearn.estimation.nmhe import Nmhe, NmheConfig
 
         names = opt.nmhe_params.names
         mass_bounds, warning = opt.nmhe_mass_bounds(setting)
-        notes: tuple[str, ...] = ()
         if warning is not None:
             warnings.warn(f"{label}: {warning}", BoundsWarning, stacklevel=2)
-            notes = (warning,)
+            notes = (*notes, warning)
         ncfg = NmheConfig(
-            backend=opt.backend,
+            backend=backend,
             rate_hz=float(opt.nmhe_rate_hz),
             estimate=names,
             mass_bounds=mass_bounds,
@@ -428,7 +454,12 @@ class NmpcRecipe:
         est = Nmhe(ncfg, name="nmhe")
         est_bounds = {n: tuple(float(b) for b in est.bounds[n]) for n in names}
         return Built(
-            ctrl, estimator=est, command_bounds=bounds, estimate_bounds=est_bounds, notes=notes
+            ctrl,
+            estimator=est,
+            command_bounds=bounds,
+            estimate_bounds=est_bounds,
+            notes=notes,
+            backend=backend.value,
         )
 
 
@@ -445,7 +476,8 @@ class GpNmpcRecipe:
 
         opt, gp = settings.learning, settings.gp
         vehicle = setting.vehicle
-        extra: dict[str, Any] = {"backend": opt.backend}
+        backend, why = opt.resolved_backend()
+        extra: dict[str, Any] = {"backend": backend}
         if opt.nmpc_weights is NmpcWeights.THESIS_3_6:
             from aerolearn.control.nmpc import PositionNmpcConfig
 
@@ -464,7 +496,8 @@ class GpNmpcRecipe:
         ctrl = gp_nmpc.GpNmpc(cfg, name=label)
         bounds = ([float(v) for v in ctrl.nmpc.lbu], [float(v) for v in ctrl.nmpc.ubu])
         bounds[0][2], bounds[1][2] = -np.pi, np.pi
-        return Built(ctrl, command_bounds=bounds)
+        notes = () if why is None else (why,)
+        return Built(ctrl, command_bounds=bounds, notes=notes, backend=backend.value)
 
 
 # ----------------------------------------------------------------------------- registry

@@ -60,7 +60,12 @@ def fly(
         seed=seed,
         command_bounds=built.command_bounds,
         estimate_bounds=built.estimate_bounds,
-        meta={"label": label, "recipe_notes": list(built.notes), **(meta or {})},
+        meta={
+            "label": label,
+            "recipe_notes": list(built.notes),
+            "backend": built.backend,
+            **(meta or {}),
+        },
         progress=progress,
     )
 
@@ -149,6 +154,8 @@ def fly_labels(
         run["z_error_max_m"] = float(np.max(np.abs(log.pos[:, 2] - log.ref_pos[:, 2])))
         if log.meta.get("recipe_notes"):
             run["recipe_notes"] = list(log.meta["recipe_notes"])
+        if log.meta.get("backend"):
+            run["backend"] = log.meta["backend"]
         runs[label] = run
     return logs, runs
 

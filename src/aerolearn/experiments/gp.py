@@ -78,7 +78,7 @@ class GpLearningOptions:
 
     Attributes
     ----------
-    backend : OCP backend (``casadi-rti``, ``acados``)
+    backend : OCP backend (``casadi-rti``, ``acados``; unset: acados wherever it loads)
     nmpc_rate_hz, nmhe_rate_hz : control and NMHE rates, Hz
     nmpc_weights : the weights of *every* NMPC label: ``thesis-3.6`` (default: the stronger set
         for all three on this simulator) or ``thesis-5`` (ch.5, W_N = 1.5 W_x)
@@ -93,7 +93,7 @@ class GpLearningOptions:
     gp_long_s : sub-GP1's data, s (thesis 15)
     """
 
-    backend: str = "casadi-rti"
+    backend: str | None = None
     nmpc_rate_hz: float = 50.0
     nmhe_rate_hz: float = 30.0
     nmpc_weights: str = "thesis-3.6"
@@ -107,7 +107,11 @@ class GpLearningOptions:
     gp_long_s: float = 15.0
 
     def __post_init__(self) -> None:
-        require(self.backend in ("casadi-rti", "acados"), "learning.backend", "casadi-rti|acados")
+        require(
+            self.backend in (None, "casadi-rti", "acados"),
+            "learning.backend",
+            "casadi-rti or acados (unset: acados where it loads)",
+        )
         require(self.nmpc_weights in ("thesis-5", "thesis-3.6"), "learning.nmpc_weights", "?")
         require(
             self.input_reference in ("feedforward", "constant", "thesis-nmhe"),
@@ -134,7 +138,7 @@ class GpLearningOptions:
     ) -> LabelSettings:
         """The recipes' typed overrides for a vehicle of ``mass`` kg (and a variant's changes)."""
         learning = LearningOptions(
-            backend=Backend(self.backend),
+            backend=None if self.backend is None else Backend(self.backend),
             nmpc_rate_hz=self.nmpc_rate_hz,
             nmhe_rate_hz=self.nmhe_rate_hz,
             nmhe_params=NmheParams(self.nmhe_params),

@@ -315,6 +315,13 @@ def _run_notes(result: ExperimentResult, rel: dict[str, Any], quick: bool) -> li
                 + "; ".join(problems)
                 + "."
             )
+    flown = {lab: lg.meta["backend"] for lab, lg in result.logs.items() if lg.meta.get("backend")}
+    if flown:
+        notes.append(
+            "OCP backend that flew: " + ", ".join(f"{lab} {b}" for lab, b in flown.items()) + "."
+        )
+    for label, lg in result.logs.items():
+        notes += [f"{label}: {n}" for n in lg.meta.get("recipe_notes") or []]
     for label, r in rel.items():
         notes += metrics.reliability_notes(label, r)
         if label in result.logs:
