@@ -121,3 +121,16 @@ def test_aggregated_repeats_warn_on_the_worst_repeat():
     agg = metrics.aggregate([metrics.summary(planted_log(0.0)), metrics.summary(planted_log(0.3))])
     notes = metrics.reliability_notes("x", agg)
     assert any("30.0 %" in n for n in notes)
+
+
+def test_estimator_resets_and_rejections_are_reported(tmp_path):
+    log = planted_log(0.0)
+    n = len(log)
+    log.est["resets"] = np.r_[np.zeros(100), np.ones(100), np.full(n - 200, 2.0)]
+    rej = np.zeros(n)
+    rej[[10, 11, 12]] = 1.0
+    log.est["rejected"] = rej
+    rel = metrics.solver_reliability(log)["estimator"]
+    assert rel["resets"] == 2 and rel["rejected_fraction"] == pytest.approx(3 / n)
+    text, _ = _report(tmp_path, {"nmpc-nmhe": log})
+    assert "the estimator reset 2 times" in text and "1.0 % of the logged estimator" in text

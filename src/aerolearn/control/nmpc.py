@@ -174,6 +174,14 @@ class PositionNmpc:
         )
 
     def _update_params(self, estimate: EstimateOutput | None) -> bool:
+        if estimate is not None and estimate.info.get("trusted", 1.0) < 0.5 and self._estimated:
+            # the estimator reset (outliers, a stale window): fly the nominal model until it
+            # trusts its estimate again (the estimator's log records the reset)
+            c = self.config
+            self.params = np.array([c.mass, 0.0, 0.0, 0.0])
+            self.solver.set_parameters(self.params)
+            self._estimated = False
+            return False
         if estimate is None or estimate.info.get("ready", 1.0) < 0.5:
             # no estimate yet, or the estimator's window is not full: keep the nominal model
             return False

@@ -15,6 +15,18 @@ diag(0.633, ..., 0.316, ...)``, ``P_L = diag(0.1, 0.1, 0.1, 0.0316, 0.1, 0.1)``;
 The arrival cost ``(xbar_L, pbar_L)`` starts at ``(0, [1.85, 0.1, 0.1])`` and is updated with
 the estimate of the second window node after each solve. Until ``M`` samples have arrived the
 prior is returned. Non-finite samples are skipped; the estimate stays finite and inside (3.7).
+
+Gating (:class:`NmheConfig` ``innovation_gate``, ``max_rejections``, ``max_age_s``): a sample
+whose velocity departs from the model's one-step prediction (from the previous sample, the
+previous inputs and the current estimate), or whose attitude jumps from the previous sample, by
+more than ``innovation_gate`` of the measurement standard deviations ``1 / W_meas`` is an outlier
+and is rejected (``info["rejected"] = 1``). More than ``max_rejections`` rejections in a row mean
+that the data really changed: the estimator resets. So does a gap of more than ``max_age_s`` since
+the last accepted sample (a stale window). A reset (``info["reset"] = 1``, counted in
+``info["resets"]``) empties the window and restarts from the prior; until the window is full
+again the estimate is not to be trusted (``info["trusted"] = 0``) and a controller that reads
+``trusted`` (:class:`~aerolearn.control.nmpc.PositionNmpc`) flies its nominal parameters.
+The defaults reject nothing in the shipped experiments' flights.
 """
 
 from __future__ import annotations
@@ -26,7 +38,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from aerolearn.config import from_mapping, load_toml, require
+from aerolearn.config import (
+    from_mapping,
+    load_toml,
+    require,
+    require_finite,
+    require_int,
+    require_positive,
+)
 from aerolearn.errors import ShapeError
 from aerolearn.estimation.window import solve_window
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
@@ -55,6 +74,10 @@ class NmheConfig:
     mass_bounds : bounds of ``m``, kg (3.7: 1.35-2.0)
     force_bound : bound of ``|Fx|, |Fy|``, N (3.7: 4)
     mass_prior : arrival-cost prior of ``m`` and the OCP's nominal mass, kg (3.7: 1.85)
+    innovation_gate : outlier threshold, in measurement standard deviations ``1 / W_meas``
+        (``inf``: no gating)
+    max_rejections : consecutive rejections after which the estimator resets
+    max_age_s : gap since the last accepted sample after which it resets, s
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -69,6 +92,9 @@ class NmheConfig:
     mass_bounds: tuple[float, float] = (1.35, 2.0)
     force_bound: float = 4.0
     mass_prior: float = _PRIOR["m"]
+    innovation_gate: float = 12.0
+    max_rejections: int = 5
+    max_age_s: float = 0.5
 
     def __post_init__(self) -> None:
         require(
@@ -76,6 +102,11 @@ class NmheConfig:
         )
         require(self.force_bound > 0, "force_bound", "must be positive (N)")
         require(self.mass_prior > 0, "mass_prior", "must be positive (kg)")
+        require(self.innovation_gate > 0, "innovation_gate", "must be positive (std devs)")
+        require_int(self.max_rejections, "max_rejections", 0)
+        require_positive(self.max_age_s, "max_age_s", "s")
+        for f in ("W_meas", "W_process", "P_arrival_x"):
+            require_finite(getattr(self, f), f, "weights must be finite")
         require(self.M >= 2, "M", "must be >= 2")
         require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
         require(
@@ -138,16 +169,52 @@ class Nmhe:
             rk4_steps=c.rk4_steps,
         )
         self.solver = build_solver(self.desc, c.backend)
+        self._vel = velocity_ode()
+        self._nominal, self._est_idx = nominal, list(est_idx)
+        self._sigma = 1.0 / np.asarray(c.W_meas[:6], dtype=float)
         self.reset()
 
     def reset(self) -> None:
-        """Empty the window and restart from the prior."""
+        """Empty the window and restart from the prior (and forget the gating's history)."""
+        self._restart()
+        self._resets = 0
+        self._rejected_in_row = 0
+        self._t_last: float | None = None
+
+    def _restart(self) -> None:
+        """The reset path: empty window, prior arrival cost and estimate, solver warm start gone."""
         self.solver.reset()
         self._z: deque[np.ndarray] = deque(maxlen=self.config.M)
         self._xbar = np.asarray(self.config.prior_x, dtype=float)
         self._pbar = self.prior_p.copy()
         self.estimate = self.prior_p.copy()
         self._primed = False
+
+    def innovation(
+        self, t: float, z: np.ndarray, predicted: bool = False
+    ) -> float | tuple[float, np.ndarray]:
+        """The largest normalised innovation of sample ``z = [v(3), attitude(3), F_z]`` at ``t``.
+
+        Velocity: against the model's prediction from the previous sample with the current
+        estimate; attitude: against the previous sample (angles wrapped). In measurement standard
+        deviations ``1 / W_meas``; 0 without a previous sample. With ``predicted``, also the
+        predicted sample (velocity predicted, attitude held, ``F_z`` of ``z``).
+        """
+        if not self._z or self._t_last is None:
+            return (0.0, z) if predicted else 0.0
+        prev = self._z[-1]
+        dt = t - self._t_last
+        p = self._nominal.copy()
+        p[self._est_idx] = self.estimate
+        u = np.concatenate([prev[3:6], prev[6:7]])
+        vdot = np.asarray(self._vel(prev[:3], u, p)).reshape(-1)
+        v_pred = prev[:3] + dt * vdot
+        dv = z[:3] - v_pred
+        da = (z[3:6] - prev[3:6] + np.pi) % (2 * np.pi) - np.pi
+        nu = float(np.max(np.abs(np.concatenate([dv, da])) / self._sigma))
+        if not predicted:
+            return nu
+        return nu, np.concatenate([v_pred, prev[3:6], z[6:7]])
 
     def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
         """Fold in the 12-state ``measurement`` at ``t`` (s) and the applied ``command`` (4,)."""
@@ -159,8 +226,26 @@ class Nmhe:
             )
         if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
             return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
+        c = self.config
         v = to_translational(meas)[3:6]
-        self._z.append(np.concatenate([v, meas[6:9], cmd[3:4]]))
+        z = np.concatenate([v, meas[6:9], cmd[3:4]])
+        self._event = {"rejected": 0.0, "reset": 0.0, "innovation": 0.0}
+        if self._t_last is not None and t - self._t_last > c.max_age_s:
+            self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
+        nu, z_pred = self.innovation(t, z, predicted=True)
+        self._event["innovation"] = nu
+        if nu > c.innovation_gate:
+            self._rejected_in_row += 1
+            if self._rejected_in_row <= c.max_rejections:
+                # keep the window on its time grid: the sample becomes the model's prediction
+                self._event["rejected"] = 1.0
+                z = z_pred
+            else:
+                self._reset_event()  # the data really changed: start again from it
+        if not self._event["rejected"]:
+            self._rejected_in_row = 0
+        self._t_last = t
+        self._z.append(z)
         if len(self._z) < self.config.M:
             return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
         Z = np.array(self._z)
@@ -183,10 +268,21 @@ class Nmhe:
         self.solver.shift()
         return self._output(info, skipped=False)
 
+    def _reset_event(self) -> None:
+        self._restart()
+        self._resets += 1
+        self._rejected_in_row = 0
+        self._event["reset"] = 1.0
+
     def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
         record = info.as_dict()
         record["skipped"] = 1.0 if skipped else 0.0
         record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
+        ev = getattr(self, "_event", None) or {"rejected": 0.0, "reset": 0.0, "innovation": 0.0}
+        record |= ev
+        record["resets"] = float(self._resets)
+        record["trusted"] = record["ready"]
+        self._event = None
         est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
         for i, n in enumerate(self.names):
             record[f"est_{n}"] = float(est[i])

@@ -396,6 +396,7 @@ def solver_reliability(log: Log, window: Window = None) -> dict[str, dict[str, A
         solver name (``controller``, ``controller:h``, ``estimator``, ...) -> ``steps``,
         ``failures``, ``failures_per_1000``, ``fallbacks``, ``fallbacks_per_1000`` (None where
         not logged), ``solve_time_p99_ms``, ``period_ms`` (one control or estimator period),
+        ``resets`` and ``rejected_fraction`` where the estimator gates its samples,
         ``solve_time_p99_over_period`` and ``solve_time_overruns`` (steps slower than the period) where timed.
     """
     sub = _select(log, window)
@@ -422,6 +423,12 @@ def solver_reliability(log: Log, window: Window = None) -> dict[str, dict[str, A
             rec |= {"fallbacks": n_fb, "fallbacks_per_1000": _per_1000(n_fb, steps)}
         else:
             rec |= {"fallbacks": None, "fallbacks_per_1000": None}
+        if pre + "resets" in cols:  # estimator gating (a cumulative count)
+            r = np.asarray(cols[pre + "resets"], dtype=float)[rows]
+            rec["resets"] = int(np.nanmax(r)) if np.any(np.isfinite(r)) else 0
+        if pre + "rejected" in cols:
+            rj = np.asarray(cols[pre + "rejected"], dtype=float)[rows]
+            rec["rejected_fraction"] = _f(np.mean(rj > 0.5)) if steps else math.nan
         if pre + "solve_time_ms" in cols:
             tm = np.asarray(cols[pre + "solve_time_ms"], dtype=float)[rows]
             tm = tm[np.isfinite(tm)]
@@ -500,6 +507,16 @@ def reliability_notes(
             notes.append(
                 f"{label}: the {s}'s solver failed on {int(fails)} steps "
                 f"({g('failures_per_1000'):.1f} per 1,000 steps)."
+            )
+        resets, rej = g("resets"), g("rejected_fraction")
+        if _is_num(resets) and resets > 0:
+            notes.append(
+                f"{label}: the {s} reset {int(resets)} times (outliers in a row or a stale "
+                "window); the controller flew its nominal parameters until the window refilled."
+            )
+        if _is_num(rej) and rej > 0:
+            notes.append(
+                f"{label}: {100 * rej:.1f} % of the logged {s} samples were rejected as outliers."
             )
         p99, per = g("solve_time_p99_ms"), g("period_ms")
         if _is_num(p99) and _is_num(per) and p99 > per:
