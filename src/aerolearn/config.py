@@ -203,12 +203,31 @@ def require_finite(value: Any, field: str, message: str = "must be finite") -> N
         raise ConfigError(f"{field}: {message}, got {value!r}")
 
 
-def require_positive(value: Any, field: str, unit: str = "") -> None:
-    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is a finite number > 0
-    (in ``unit``, shown in the message)."""
+def require_number(value: Any, field: str) -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is one finite real number
+    (not a bool, not a sequence)."""
+    if isinstance(value, list | tuple) or _numbers(value) is None:
+        raise ConfigError(f"{field}: expected a number, got {value!r}")
     require_finite(value, field)
-    nums = _numbers(value) or []
-    require(all(v > 0 for v in nums), field, f"must be positive{f' ({unit})' if unit else ''}")
+
+
+def require_vector(value: Any, n: int | None, field: str) -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is a list or tuple of finite
+    numbers (or a 1-D array), of length ``n`` when given."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
+    if not isinstance(value, list | tuple) or _numbers(value) is None:
+        raise ConfigError(f"{field}: expected a list of numbers, got {value!r}")
+    if n is not None and len(value) != n:
+        raise ConfigError(f"{field}: expected {n} values, got {len(value)}")
+    require_finite(value, field)
+
+
+def require_positive(value: Any, field: str, unit: str = "") -> None:
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is one finite number > 0
+    (in ``unit``, shown in the message)."""
+    require_number(value, field)
+    require(value > 0, field, f"must be positive{f' ({unit})' if unit else ''}")
 
 
 def require_int(value: Any, field: str, minimum: int | None = None) -> None:
@@ -221,11 +240,11 @@ def require_int(value: Any, field: str, minimum: int | None = None) -> None:
 
 
 def require_weights(value: Any, n: int, field: str) -> None:
-    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` holds ``n`` finite
-    non-negative numbers (a cost's weights)."""
-    nums = _numbers(value)
-    require(
-        nums is not None and len(nums) == n, field, f"needs {n} non-negative weights, got {value!r}"
-    )
+    """Raise a :class:`ConfigError` naming ``field`` unless ``value`` is a list or tuple of ``n``
+    finite non-negative numbers, or a 1-D array of them (a cost's weights)."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
+    if not isinstance(value, list | tuple) or _numbers(value) is None or len(value) != n:
+        raise ConfigError(f"{field}: needs {n} non-negative weights, got {value!r}")
     require_finite(value, field, "weights must be finite")
-    require(all(v >= 0 for v in nums or []), field, f"{n} weights must be >= 0, got {value!r}")
+    require(all(v >= 0 for v in value), field, f"{n} weights must be >= 0, got {value!r}")

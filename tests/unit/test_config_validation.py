@@ -8,7 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from aerolearn.config import require_finite, require_int, require_weights
+from aerolearn.config import (
+    require_finite,
+    require_int,
+    require_number,
+    require_vector,
+    require_weights,
+)
 from aerolearn.control.nmpc import PositionNmpcConfig
 from aerolearn.control.pid import PidConfig, PidController
 from aerolearn.errors import ConfigError, ParameterError, ShapeError
@@ -104,3 +110,18 @@ def test_shared_validation_helpers():
     for bad in ((1.0,), (1.0, -1.0), (1.0, math.nan), (math.nan, 1.0)):
         with pytest.raises(ConfigError, match=r"^w:"):
             require_weights(bad, 2, "w")
+
+
+def test_scalars_and_vectors_are_told_apart():
+    # found by the property tests: an empty list passed a vacuous "all finite" and then crashed
+    for bad in ([], [1.0], "1", None, True, math.inf):
+        with pytest.raises(ConfigError, match=r"^x:"):
+            require_number(bad, "x")
+    require_number(np.float64(1.5), "x")
+    for bad in (0.0, [1.0], [1.0, "a"], (1.0, math.nan)):
+        with pytest.raises(ConfigError, match=r"^v:"):
+            require_vector(bad, 2, "v")
+    require_vector((0.3, 5.0), 2, "v")
+    for kwargs in ({"phi_ref": []}, {"Ts": []}, {"mass_range": 0.0}, {"tilt_max_deg": [20.0]}):
+        with pytest.raises(ConfigError):
+            PositionNmpcConfig(**kwargs)

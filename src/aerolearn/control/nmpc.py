@@ -82,9 +82,10 @@ class PositionNmpcConfig:
 
     def __post_init__(self) -> None:
         from aerolearn.config import (
-            require_finite,
             require_int,
+            require_number,
             require_positive,
+            require_vector,
             require_weights,
         )
 
@@ -94,17 +95,18 @@ class PositionNmpcConfig:
         require_weights(self.W_x, 6, "W_x")
         require_weights(self.W_u, 4, "W_u")
         require_weights(self.W_N, 6, "W_N")
-        require_finite(self.phi_ref, "phi_ref")
+        require_number(self.phi_ref, "phi_ref")
         require(abs(self.phi_ref) < math.pi / 2, "phi_ref", "must be within (-90, 90) deg (rad)")
         require_positive(self.mass, "mass", "kg")
         require_positive(self.bound_mass, "bound_mass", "kg")
-        require_finite((self.fz_min, self.fz_max), "fz_min")
+        require_number(self.fz_min, "fz_min")
+        require_number(self.fz_max, "fz_max")
         require(0 <= self.fz_min < self.fz_max, "fz_min", "need 0 <= fz_min < fz_max")
-        require_finite(self.tilt_max_deg, "tilt_max_deg")
+        require_number(self.tilt_max_deg, "tilt_max_deg")
         require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
-        require_finite(self.mass_range, "mass_range")
+        require_vector(self.mass_range, 2, "mass_range")
         require(
-            len(self.mass_range) == 2 and 0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
+            0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
             "mass_range",
             "must contain mass",
         )

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from aerolearn.config import require, require_finite, require_positive, require_weights
+from aerolearn.config import require, require_number, require_positive, require_weights
 from aerolearn.errors import ShapeError
 from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
 from aerolearn.models.params import GRAVITY, VehicleParams
@@ -51,9 +51,10 @@ class PidConfig:
     def __post_init__(self) -> None:
         for f in ("kp_pos", "kp_vel", "ki_vel"):
             require_weights(getattr(self, f), 3, f"pid.{f}")
-        require_finite(self.max_tilt_deg, "pid.max_tilt_deg")
+        require_number(self.max_tilt_deg, "pid.max_tilt_deg")
         require(0 < self.max_tilt_deg < 90, "pid.max_tilt_deg", "must be in (0, 90)")
-        require_finite((self.thrust_min_g, self.thrust_max_g), "pid.thrust_min_g")
+        require_number(self.thrust_min_g, "pid.thrust_min_g")
+        require_number(self.thrust_max_g, "pid.thrust_max_g")
         require(
             0 <= self.thrust_min_g < self.thrust_max_g, "pid.thrust_min_g", "must be < thrust_max_g"
         )

@@ -42,9 +42,9 @@ from aerolearn.config import (
     from_mapping,
     load_toml,
     require,
-    require_finite,
     require_int,
     require_positive,
+    require_vector,
 )
 from aerolearn.errors import ShapeError
 from aerolearn.estimation.window import solve_window
@@ -105,8 +105,8 @@ class NmheConfig:
         require(self.innovation_gate > 0, "innovation_gate", "must be positive (std devs)")
         require_int(self.max_rejections, "max_rejections", 0)
         require_positive(self.max_age_s, "max_age_s", "s")
-        for f in ("W_meas", "W_process", "P_arrival_x"):
-            require_finite(getattr(self, f), f, "weights must be finite")
+        for f, n in (("W_meas", 7), ("W_process", None), ("P_arrival_x", 3)):
+            require_vector(getattr(self, f), n, f)
         require(self.M >= 2, "M", "must be >= 2")
         require(self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
         require(
