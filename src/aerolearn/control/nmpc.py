@@ -88,10 +88,10 @@ class PositionNmpcConfig:
 
     def __post_init__(self) -> None:
         from aerolearn.config import (
-            require_finite,
             require_int,
             require_number,
             require_positive,
+            require_vector,
             require_weights,
         )
 
@@ -105,18 +105,14 @@ class PositionNmpcConfig:
         require(abs(self.phi_ref) < math.pi / 2, "phi_ref", "must be within (-90, 90) deg (rad)")
         require_positive(self.mass, "mass", "kg")
         require_positive(self.bound_mass, "bound_mass", "kg")
-        require_finite((self.fz_min, self.fz_max), "fz_min")
+        require_number(self.fz_min, "fz_min")
+        require_number(self.fz_max, "fz_max")
         require(0 <= self.fz_min < self.fz_max, "fz_min", "need 0 <= fz_min < fz_max")
         require_number(self.tilt_max_deg, "tilt_max_deg")
         require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
+        require_vector(self.mass_range, 2, "mass_range")
         require(
-            isinstance(self.mass_range, list | tuple) and len(self.mass_range) == 2,
-            "mass_range",
-            f"expected (lo, hi) in kg, got {self.mass_range!r}",
-        )
-        require_finite(self.mass_range, "mass_range")
-        require(
-            len(self.mass_range) == 2 and 0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
+            0 < self.mass_range[0] <= self.mass <= self.mass_range[1],
             "mass_range",
             "must contain mass",
         )
@@ -214,6 +210,14 @@ class PositionNmpc:
         )
 
     def _update_params(self, estimate: EstimateOutput | None) -> bool:
+        if estimate is not None and estimate.info.get("trusted", 1.0) < 0.5 and self._estimated:
+            # the estimator reset (outliers, a stale window): fly the nominal model until it
+            # trusts its estimate again (the estimator's log records the reset)
+            c = self.config
+            self.params = np.array([c.mass, 0.0, 0.0, 0.0])
+            self.solver.set_parameters(self.params)
+            self._estimated = False
+            return False
         if estimate is None or estimate.info.get("ready", 1.0) < 0.5:
             # no estimate yet, or the estimator's window is not full: keep the nominal model
             return False
