@@ -234,7 +234,8 @@ class Nmhe:
             self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
         nu, z_pred = self.innovation(t, z, predicted=True)
         self._event["innovation"] = nu
-        if nu > c.innovation_gate:
+        # the gate needs an estimate to predict with: none before the first solve after a (re)start
+        if self._primed and nu > c.innovation_gate:
             self._rejected_in_row += 1
             if self._rejected_in_row <= c.max_rejections:
                 # keep the window on its time grid: the sample becomes the model's prediction
