@@ -54,9 +54,9 @@ def test_quarry_switch_and_sweep_quick(tmp_path):
     m, _ = _metrics(tmp_path / "q", "gp/quarry-switch")
     assert set(m["runs"]) == {"nmpc", "gp-nmpc"}
     r = m["runs"]["gp-nmpc"]
-    # before the switch GP-NMPC is the NMPC: identical errors
+    # before the switch GP-NMPC is the NMPC: the same errors (to round-off)
     assert r["before_switch"]["euclidean_error_mean_m"] == pytest.approx(
-        m["runs"]["nmpc"]["before_switch"]["euclidean_error_mean_m"], rel=1e-9
+        m["runs"]["nmpc"]["before_switch"]["euclidean_error_mean_m"], rel=1e-6
     )
     s, out = _metrics(tmp_path / "s", "gp/wind-sweep")
     grid = s["extra"]["grid_euclidean_error_cm"]

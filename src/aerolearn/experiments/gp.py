@@ -540,7 +540,7 @@ class QuarrySwitchExperiment(Experiment):
     def quick_config(self, cfg: QuarrySwitchConfig) -> QuarrySwitchConfig:
         return replace(
             cfg,
-            path=replace(cfg.path, width=3.0, z_max=cfg.path.z_min),
+            path=replace(cfg.path, width=6.0, z_max=cfg.path.z_min),
             switch_s=5.0,
             learning=replace(cfg.learning, gp_long_s=3.0),
         )
