@@ -33,7 +33,7 @@ from aerolearn.experiments.studies import StudyGroup, level_study
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import LabelSettings, LearningOptions
 from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
-from aerolearn.scenarios import Scenario
+from aerolearn.scenarios import Scenario, start_ramp_s
 from aerolearn.sim.disturbances import (
     FanGust,
     GroundEffect,
@@ -169,13 +169,14 @@ class PayloadDropConfig:
         )
 
     def schedule(self) -> tuple[float, tuple[float, ...]]:
-        """(duration, drop times) in s."""
+        """(duration, drop times) in s; the start-up ramp delays every lap by half its length."""
         lap = 2 * math.pi * self.radius / self.speed
+        half_ramp = 0.5 * start_ramp_s(self.speed)
         times = tuple(
-            lap * (self.first_drop_laps + i * self.laps_between_drops)
+            half_ramp + lap * (self.first_drop_laps + i * self.laps_between_drops)
             for i in range(len(self.drops))
         )
-        return times[-1] + lap * self.laps_after, times
+        return times[-1] + lap * self.laps_after + half_ramp, times
 
 
 @register
@@ -200,6 +201,7 @@ class PayloadDropExperiment(Experiment):
             z=cfg.z,
             duration=duration,
             center=(-cfg.radius, 0.0),
+            ramp=start_ramp_s(cfg.speed),
         )
         return Scenario(
             name="circle with four payload drops (thesis §3.4.1.3 case 1)",
@@ -436,7 +438,12 @@ class WindCircleExperiment(_WindBase):
 
     def reference(self, cfg: WindConfig) -> Any:
         return SlantedCircle(
-            radius=1.0, speed=0.5, center=(0.0, 0.0, 1.0), tilt=0.3, duration=cfg.duration
+            radius=1.0,
+            speed=0.5,
+            center=(0.0, 0.0, 1.0),
+            tilt=0.3,
+            duration=cfg.duration,
+            ramp=start_ramp_s(0.5),
         )
 
 
@@ -485,7 +492,7 @@ def _level_scenario(kind: str, level: int, cfg: LevelStudyConfig) -> tuple[Scena
     """Level ``level`` of the payload or wind study, and its evaluation window."""
     if kind == "payload":
         drop = sum(PAYLOAD_DROPS[: level + 1])
-        ref = Circle(radius=1.5, speed=1.0, z=1.5, duration=cfg.duration)
+        ref = Circle(radius=1.5, speed=1.0, z=1.5, duration=cfg.duration, ramp=start_ramp_s(1.0))
         dist: tuple = (PayloadDrop(times=(cfg.duration / 4,), drops=(drop,)),)
         window = (cfg.duration / 4, cfg.duration)
     else:

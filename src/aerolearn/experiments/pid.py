@@ -11,7 +11,7 @@ from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext,
 from aerolearn.experiments.flight import FlightConfig, check_labels, fly_labels
 from aerolearn.parallel import derive_seed
 from aerolearn.references import Circle
-from aerolearn.scenarios import Scenario
+from aerolearn.scenarios import Scenario, start_ramp_s
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,12 @@ class PidCircle(Experiment):
     def scenario(self, cfg: PidCircleConfig) -> Scenario:
         """The undisturbed circle (``scenarios/circle.toml``)."""
         ref = Circle(
-            radius=cfg.radius, speed=cfg.speed, z=cfg.z, laps=cfg.laps, center=(-cfg.radius, 0.0)
+            radius=cfg.radius,
+            speed=cfg.speed,
+            z=cfg.z,
+            laps=cfg.laps,
+            center=(-cfg.radius, 0.0),
+            ramp=start_ramp_s(cfg.speed),
         )
         return Scenario(name="circle without disturbances", flight=cfg.flight, reference=ref)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -52,7 +53,7 @@ from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import FlcOptions, LabelSettings
 from aerolearn.references import FigureEight, Hover, SinusoidalHover, TwoHeightCircle
-from aerolearn.scenarios import Scenario
+from aerolearn.scenarios import Scenario, start_ramp_s
 from aerolearn.sim.disturbances import (
     FanGust,
     GroundEffect,
@@ -294,10 +295,17 @@ class MassVariationExperiment(Experiment):
 
     def scenario(self, cfg: MassVariationConfig) -> Scenario:
         """The figure-8 with a drop after every lap (``scenarios/mass-variation-figure8.toml``)."""
+        peak_speed = 2 * math.pi / cfg.period * math.hypot(cfg.length / 2, cfg.width)
         ref = FigureEight(
-            length=cfg.length, width=cfg.width, z=cfg.z, period=cfg.period, laps=float(cfg.laps)
+            length=cfg.length,
+            width=cfg.width,
+            z=cfg.z,
+            period=cfg.period,
+            laps=float(cfg.laps),
+            ramp=start_ramp_s(peak_speed),
         )
-        times = tuple(cfg.period * (i + 1) for i in range(len(cfg.drops)))
+        # a drop at the end of every lap (the start-up ramp delays each lap by half its length)
+        times = tuple(ref.ramp / 2 + cfg.period * (i + 1) for i in range(len(cfg.drops)))
         return Scenario(
             name="figure-8 with payload drops (thesis §4.5.3 case I)",
             flight=cfg.flight,

@@ -129,6 +129,23 @@ def _kind_of(obj: Any, classes: Mapping[Any, type], what: str) -> Any:
     raise ConfigError(f"{what}: {type(obj).__name__} cannot be written to a scenario file")
 
 
+#: mean acceleration of the start-up ramp of a moving reference, m/s^2 (see :func:`start_ramp_s`)
+START_ACCELERATION = 0.5
+
+
+def start_ramp_s(speed: float) -> float:
+    """Start-up (and stop) ramp of a reference that cruises at ``speed`` (m/s), s.
+
+    The rule every shipped scenario follows: a moving reference starts from rest and reaches its
+    speed along the quintic smoothstep of :func:`aerolearn.references.ramp_profile` over
+    ``speed / 0.5 m/s^2`` (peak acceleration 1.875 x 0.5 = 0.94 m/s^2), at least 1 s and at most
+    5 s; it slows down to rest the same way at the end. (Before, references started at full
+    speed and the start-up transient dominated the short runs' means.)
+    """
+    require(math.isfinite(speed) and speed >= 0, "speed", "must be a speed >= 0 (m/s)")
+    return float(min(5.0, max(1.0, speed / START_ACCELERATION)))
+
+
 def mass_range(
     vehicle: VehicleParams | float,
     disturbances: Sequence[Any],
@@ -378,4 +395,5 @@ __all__ = [
     "scenario_from_mapping",
     "scenario_path",
     "shipped_scenarios",
+    "start_ramp_s",
 ]
