@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -62,7 +63,10 @@ class PidCircle(Experiment):
             z=cfg.z,
             laps=cfg.laps,
             center=(-cfg.radius, 0.0),
-            ramp=start_ramp_s(cfg.speed),
+            # the start rule, at most half the motion (a fast short circle still flies)
+            ramp=min(
+                start_ramp_s(cfg.speed), 0.5 * cfg.laps * 2 * math.pi * cfg.radius / cfg.speed
+            ),
         )
         return Scenario(name="circle without disturbances", flight=cfg.flight, reference=ref)
 
