@@ -14,7 +14,17 @@ ESTIMATING = ("nmpc-nmhe",)
 
 
 def _experiments_with_scenarios() -> list[str]:
-    return [n for n in base.names() if hasattr(base.get(n), "scenario")]
+    """Experiments that fly the registry's labels on a scenario (the cascade has labels of its own,
+    whose estimates are K_F and K_tau)."""
+    from aerolearn.recipes import registered_labels
+
+    out = []
+    for n in base.names():
+        exp = base.get(n)
+        labels = getattr(exp.default_config(), "controllers", ())
+        if hasattr(exp, "scenario") and set(labels) <= set(registered_labels()):
+            out.append(n)
+    return out
 
 
 def test_the_estimating_labels_are_the_ones_with_an_estimator():

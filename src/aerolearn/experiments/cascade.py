@@ -32,6 +32,7 @@ from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
 from aerolearn.references import Square
+from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
 from aerolearn.sim.log import Log
 from aerolearn.sim.runner import RunnerConfig, simulate
@@ -228,6 +229,23 @@ def flown_vehicle(cfg: CascadeSquareConfig) -> VehicleParams:
     return load_vehicle(cfg.vehicle, omega_max=cfg.omega_max)
 
 
+def cascade_scenario(cfg: CascadeSquareConfig) -> Scenario:
+    """The Talon's square with K_F/K_tau drift and §3.4.2.2's noise (``talon-square.toml``)."""
+    noise = CASCADE_NOISE if cfg.noise else (0.0,) * 12
+    drift = CoefficientDrift(
+        amplitude_kf=cfg.drift_amplitude,
+        amplitude_ktau=cfg.drift_amplitude,
+        period=cfg.drift_period,
+    )
+    return Scenario(
+        name="Talon tricopter square with K_F / K_tau drift (thesis §3.4.2)",
+        flight=FlightConfig(vehicle=cfg.vehicle, noise_std=noise),
+        reference=cfg.reference(),
+        disturbances=(drift,),
+        x0=(0.0, 0.0, 0.0),
+    )
+
+
 def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
     """One seeded flight of run label ``label``."""
     vehicle = flown_vehicle(cfg)
@@ -238,13 +256,10 @@ def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool 
         name=label,
     )
     est = CascadeNmhe(CascadeNmheConfig(backend=cfg.backend), vehicle=vehicle) if learn else None
-    ref = cfg.reference()
-    noise = CASCADE_NOISE if cfg.noise else (0.0,) * 12
-    drift = CoefficientDrift(
-        amplitude_kf=cfg.drift_amplitude,
-        amplitude_ktau=cfg.drift_amplitude,
-        period=cfg.drift_period,
-    )
+    scenario = cascade_scenario(cfg)
+    ref = scenario.reference
+    noise = scenario.flight.noise_std
+    drift = scenario.disturbances[0]
     return simulate(
         vehicle,
         ctrl,
@@ -300,6 +315,11 @@ class CascadeSquareExperiment(Experiment):
         "square with ±20 % coefficient square waves (thesis §3.4.2, Fig. 3.13)."
     )
     config_cls = CascadeSquareConfig
+    scenario_file = "talon-square"
+
+    def scenario(self, cfg: CascadeSquareConfig) -> Scenario:
+        """The flight of both cascade labels (:func:`cascade_scenario`)."""
+        return cascade_scenario(cfg)
 
     def quick_config(self, cfg: CascadeSquareConfig) -> CascadeSquareConfig:
         return replace(cfg, laps=1, speed=1.0, t_start=1.5)
