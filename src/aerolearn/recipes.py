@@ -687,7 +687,10 @@ class CheckedController:
 
 @dataclass(frozen=True)
 class ClassRecipe:
-    """A user's controller class as a recipe: ``cls(vehicle)`` (or ``cls()``), checked each step.
+    """A user's controller class as a recipe, checked each step.
+
+    Built as ``cls(vehicle=...)`` when it takes a ``vehicle`` argument, else ``cls(vehicle)`` when
+    it needs one positional argument, else ``cls()``.
 
     The class may define ``command_bounds`` (lower, upper) and ``estimator`` attributes on its
     instances; they are used when present.
@@ -709,7 +712,18 @@ class ClassRecipe:
             params = inspect.signature(self.cls).parameters
         except (TypeError, ValueError):
             params = {}
-        ctrl = self.cls(setting.vehicle) if len(params) >= 1 else self.cls()
+        required = [
+            p
+            for p in params.values()
+            if p.default is inspect.Parameter.empty
+            and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+        ]
+        if "vehicle" in params:
+            ctrl = self.cls(vehicle=setting.vehicle)
+        elif required:
+            ctrl = self.cls(setting.vehicle)
+        else:
+            ctrl = self.cls()
         bounds = getattr(ctrl, "command_bounds", None)
         if callable(bounds):
             bounds = bounds()

@@ -22,9 +22,9 @@ needs_log = pytest.mark.skipif(
 @needs_log
 @pytest.mark.xfail(
     strict=True,
-    reason="known regression (issue #14): the per-stage casadi-rti NMHE hits HPIPM's iteration "
-    "limit on the replay's first 39 windows (the QP data equal the whole-problem oracle's to "
-    "1e-16; the whole-problem solver converged); the estimate recovers afterwards",
+    reason="known regression since the per-stage casadi-rti (issue #14), cause not found: the "
+    "replay's NMHE hits HPIPM's iteration limit on its first 39 windows (0 before that merge, "
+    "with or without the NMHE gating); the estimate recovers afterwards",
 )
 def test_replay_nmhe_solves_every_window(tmp_path):
     out = tmp_path / "rep"
