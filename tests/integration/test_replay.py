@@ -20,20 +20,6 @@ needs_log = pytest.mark.skipif(
 
 
 @needs_log
-@pytest.mark.xfail(
-    strict=True,
-    reason="known regression since the per-stage casadi-rti (issue #14), cause not found: the "
-    "replay's NMHE hits HPIPM's iteration limit on its first 39 windows (0 before that merge, "
-    "with or without the NMHE gating); the estimate recovers afterwards",
-)
-def test_replay_nmhe_solves_every_window(tmp_path):
-    out = tmp_path / "rep"
-    assert main(["replay", str(ULG), "--estimator", "nmhe", "--out", str(out)]) == 0
-    doc = json.loads((out / "metrics.json").read_text())
-    assert doc["runs"]["replay-nmhe"]["solver_failures"] == 0
-
-
-@needs_log
 def test_replay_nmhe_recovers_px4_hover_thrust(tmp_path):
     out = tmp_path / "rep"
     assert main(["replay", str(ULG), "--estimator", "nmhe", "--out", str(out)]) == 0
@@ -44,6 +30,7 @@ def test_replay_nmhe_recovers_px4_hover_thrust(tmp_path):
     run = doc["runs"]["replay-nmhe"]
     # the airborne part: take-off at ~19 s, descent below 0.15 m before ~26 s
     assert 18.8 < run["airborne_from_s"] < 19.8 and 25.0 < run["airborne_to_s"] < 27.0
+    assert run["solver_failures"] == 0
     # the independent least-squares fit of the accelerometer agrees
     assert abs(run["hover_thrust_ls"] - px4) / px4 < 0.05
     for f in ("report.md", "estimates.png", "innovations.png", "flight.png", "commands.png"):

@@ -16,7 +16,8 @@ The arrival cost ``(xbar_L, pbar_L)`` starts at ``(0, [1.85, 0.1, 0.1])`` and is
 the estimate of the second window node after each solve. Until ``M`` samples have arrived the
 prior is returned. Non-finite samples are skipped; the estimate stays finite and inside (3.7).
 
-Gating (:class:`NmheConfig` ``innovation_gate``, ``max_rejections``, ``max_age_s``): a sample
+Gating (:class:`NmheConfig` ``innovation_gate``, ``max_rejections``, ``max_age_s``), once the
+estimator has settled (``M`` successful window solves after a start or reset): a sample
 whose velocity departs from the model's one-step prediction (from the previous sample, the
 previous inputs and the current estimate), or whose attitude jumps from the previous sample, by
 more than ``innovation_gate`` of the measurement standard deviations ``1 / W_meas`` is an outlier
@@ -189,6 +190,7 @@ class Nmhe:
         self._pbar = self.prior_p.copy()
         self.estimate = self.prior_p.copy()
         self._primed = False
+        self._solves = 0  # successful window solves since this (re)start
 
     def innovation(
         self, t: float, z: np.ndarray, predicted: bool = False
@@ -234,8 +236,10 @@ class Nmhe:
             self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
         nu, z_pred = self.innovation(t, z, predicted=True)
         self._event["innovation"] = nu
-        # the gate needs an estimate to predict with: none before the first solve after a (re)start
-        if self._primed and nu > c.innovation_gate:
+        # the gate predicts with the current estimate: it waits until the estimator has settled,
+        # M successful window solves after a (re)start (one solve from a poor prior can land far
+        # off, and gating against it would replace good data by a bad prediction)
+        if self._solves >= c.M and nu > c.innovation_gate:
             self._rejected_in_row += 1
             if self._rejected_in_row <= c.max_rejections:
                 # keep the window on its time grid: the sample becomes the model's prediction
@@ -264,6 +268,7 @@ class Nmhe:
         if X is None:
             self._primed = False
             return self._output(info, skipped=False)
+        self._solves += 1
         self.estimate = np.clip(X[-1, nx:], self.lbp, self.ubp)
         self._xbar, self._pbar = X[1, :nx].copy(), np.clip(X[1, nx:], self.lbp, self.ubp)
         self.solver.shift()
