@@ -27,7 +27,7 @@ Known data (documented modelling choices, both needed for the predictions to be 
 
 ``K_F, K_tau`` come from an estimate named ``("KF", "Ktau")`` (the NMHE), else the nominal
 values. With ``use_state_estimate`` and an estimate whose info has ``xhat_0..xhat_11``, the
-NMHE's filtered state replaces the measurement. Faults (SPEC §9): a non-finite state, reference or
+NMHE's filtered state replaces the measurement. Faults: a non-finite state, reference or
 failed solve of either loop is reported (``status``, ``fallback``); the shifted previous command
 plan is applied for at most ``max_fallback_steps`` samples, then the hover trim, and the solvers'
 memory is reset. Every command is finite and inside ``[0, omega_max] x [-mu_max, mu_max]``.

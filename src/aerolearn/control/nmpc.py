@@ -3,7 +3,7 @@
 The OCP is (3.1) on aerolearn's 6-state translational model (world-frame velocities, see
 :mod:`aerolearn.models.dynamics`) with inputs ``[phi, theta, psi, F_z]`` and online parameters
 ``[m, F_x, F_y, F_z,dist]``; an estimator's ``m, Fx, Fy`` (if given) replace the nominal ones
-and the thrust reference becomes ``m g``. Faults (SPEC §9): a non-finite state, reference or
+and the thrust reference becomes ``m g``. Faults: a non-finite state, reference or
 failed solve is reported in the info record (``status``, ``fallback``) and the controller applies
 the shifted previous plan for at most ``max_fallback_steps`` samples, then a hover command, and
 resets the solver memory; every command is finite and inside the input bounds.

@@ -1,4 +1,4 @@
-"""Run metrics (SPEC §10) as pure functions of a :class:`~aerolearn.sim.log.Log`.
+"""Run metrics as pure functions of a :class:`~aerolearn.sim.log.Log`.
 
 Every metric reads the *true* state (``log.state``), never the measurement (which may contain NaN
 dropouts), and takes an optional evaluation ``window = (t0, t1)`` in s selecting the rows with

@@ -752,7 +752,7 @@ class WindLevelsExperiment(Experiment):
         d0 = _d_hat0(cfg)
         notes = [
             *_common_notes(cfg, d0),
-            "Fan speed levels of SPEC §2 (2.4-3.0, 3.3-3.7, 3.8-4.2 m/s at the hover point); the "
+            "Fan speed levels of the thesis's ch. 3 (2.4-3.0, 3.3-3.7, 3.8-4.2 m/s at the hover point); the "
             "thesis's ch. 4 levels are not given. Each repeat draws its own fan speeds and "
             "turbulence from its seed.",
         ]

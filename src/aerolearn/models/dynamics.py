@@ -3,7 +3,7 @@
 Everything that needs a model — the NMPC and NMHE problems, the FLC, the plant simulator — builds on
 the functions of this module, so that they all agree by construction (and tests prove it).
 
-Conventions (thesis §2.3, SPEC §1): world frame z up; body frame x forward, y left, z along thrust.
+Conventions (thesis §2.3): world frame z up; body frame x forward, y left, z along thrust.
 
 * 12-state rigid body ``x = [x, y, z, u, v, w, phi, theta, psi, p, q, r]``: world position (m), body
   velocity (m/s), ZYX Euler angles (rad), body rates (rad/s); kinematics (2.27), force equations

@@ -171,7 +171,7 @@ class VehicleParams:
         return math.sqrt(self.hover_thrust / (self.n_rotors * self.KF))
 
     def rotor_positions(self) -> np.ndarray:
-        """Rotor hub positions in the body x-y plane, (n_rotors, 2), m (conventions of SPEC §1)."""
+        """Rotor hub positions in the body x-y plane, (n_rotors, 2), m (x forward, y left; see the class docstring)."""
         l1, l2, l3 = self.l1, self.l2, self.l3
         if self.kind is VehicleKind.QUADROTOR:
             return np.array([[l1, -l2], [-l1, l2], [l1, l2], [-l1, -l2]])

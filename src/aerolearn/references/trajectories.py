@@ -1,4 +1,4 @@
-"""The thesis's reference trajectories (SPEC §3) as frozen, validated dataclasses.
+"""The thesis's reference trajectories as frozen, validated dataclasses.
 
 Every class implements :class:`~aerolearn.references.base.Reference`: ``duration`` (s),
 ``evaluate(t)`` and ``window(t0, dt, n)``. Velocities and accelerations are the analytic time

@@ -1,4 +1,4 @@
-"""Composable, seeded disturbances of the plant (SPEC §2).
+"""Composable, seeded disturbances of the plant: the conditions of the thesis's flights.
 
 Each disturbance is a frozen dataclass. The plant calls :meth:`Disturbance.reset` once per run with
 its own random generator (spawned from the run's seed, so adding a disturbance does not change the
