@@ -111,5 +111,10 @@ def test_bench_sim_reports_real_time_factor(capsys, tmp_path):
     out = tmp_path / "sim.json"
     assert main(["bench", "sim", "--quick", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
-    assert doc["no disturbance"]["real_time_factor"] > 0
+    for case in ("no disturbance", "payload + ground effect + fans"):
+        r = doc[case]
+        assert r["compiled"] is True and r["simulated_s"] == pytest.approx(5.0)
+        # the factor is simulated time over wall time, as reported
+        assert r["real_time_factor"] == pytest.approx(r["simulated_s"] / r["wall_s"])
+        assert r["wall_s"] > 0
     assert "real-time factor" in capsys.readouterr().out

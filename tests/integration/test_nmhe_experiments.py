@@ -90,3 +90,7 @@ def test_sl_flc_and_nmpc_nmhe_fly_the_identical_scenario():
     np.testing.assert_array_equal(a.ref_pos[ia], b.ref_pos[ib])
     np.testing.assert_array_equal(a.truth[:1], b.truth[:1])
     assert a.meta["seed"] == b.meta["seed"]
+    # the check has power: another seed draws other fan speeds, so another force at t = 0
+    other = replace(cfg, controllers=("sl-flc",))
+    c = exp.run(other, RunContext(seed=CTX.seed + 1, quick=True, progress=False)).logs["sl-flc"]
+    assert not np.allclose(c.truth[0, 1:4], a.truth[0, 1:4])

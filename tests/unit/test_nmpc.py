@@ -107,13 +107,24 @@ def test_estimate_updates_model(ctrl):
     ctrl.reset()
 
 
+def _plan(ctrl):
+    """The input plan of one cold step from a fixed state off the reference."""
+    ctrl.reset()
+    meas = measurement12(np.array([0.3, -0.2, 0.5, 0, 0, 0]), np.array([0, 0, 0, MASS * GRAVITY]))
+    ctrl.step(0.0, meas, CircleReference(), None)
+    return ctrl._plan.copy()
+
+
 def test_weights_change_without_rebuild(ctrl):
     solver = ctrl.solver
-    _, a = _fly(ctrl, 40)
-    ctrl.set_weights(W_u=[230, 240, 80, 0.12])
-    _, b = _fly(ctrl, 40)
-    assert ctrl.solver is solver and abs(a[-1]["cost"] - b[-1]["cost"]) > 1e-3
-    ctrl.set_weights()
+    a = _plan(ctrl)
+    ctrl.set_weights(W_u=[230, 240, 80, 0.12])  # 10x heavier inputs: a gentler plan
+    b = _plan(ctrl)
+    assert ctrl.solver is solver
+    assert not np.allclose(a, b, atol=1e-4)
+    assert np.abs(b[:, :2]).max() < np.abs(a[:, :2]).max()  # less tilt with costlier inputs
+    ctrl.set_weights()  # back to the config's weights: the first plan again
+    np.testing.assert_allclose(_plan(ctrl), a, atol=1e-9)
 
 
 def test_quick_closed_loop_statistics():
