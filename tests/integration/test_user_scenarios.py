@@ -11,20 +11,6 @@ from pathlib import Path
 
 import pytest
 
-QUAD = """
-kind = "quadrotor"
-mass = 1.0
-l1 = 0.12
-l2 = 0.12
-Ixx = 0.011
-Iyy = 0.011
-Izz = 0.02
-KF = 6.0e-6
-Ktau = 1.0e-7
-rotor_radius = 0.1
-omega_max = 1100.0
-"""
-
 SCENARIO = """
 name = "my quadrotor: circle with two payload drops"
 x0 = [0.0, 0.0, 1.5]
@@ -87,9 +73,9 @@ class BareArray(LevelPd):
 
 
 @pytest.fixture(scope="module")
-def user_dir(tmp_path_factory) -> Path:
+def user_dir(tmp_path_factory, user_quad_toml) -> Path:
     d = tmp_path_factory.mktemp("user")
-    (d / "myquad.toml").write_text(QUAD)
+    (d / "myquad.toml").write_text(user_quad_toml)
     (d / "drops.toml").write_text(SCENARIO)
     (d / "userpkg").mkdir()
     (d / "userpkg" / "__init__.py").write_text("")

@@ -18,20 +18,6 @@ from aerolearn.scenarios import (
 )
 from aerolearn.sim.disturbances import FanGust, PayloadDrop
 
-QUAD = """
-kind = "quadrotor"
-mass = 1.0
-l1 = 0.12
-l2 = 0.12
-Ixx = 0.011
-Iyy = 0.011
-Izz = 0.02
-KF = 6.0e-6
-Ktau = 1.0e-7
-rotor_radius = 0.1
-omega_max = 1100.0
-"""
-
 
 def test_every_experiment_scenario_ships_in_sync():
     checked = 0
@@ -46,8 +32,8 @@ def test_every_experiment_scenario_ships_in_sync():
     assert checked >= 8
 
 
-def test_round_trip_and_relative_vehicle_path(tmp_path):
-    (tmp_path / "myquad.toml").write_text(QUAD)
+def test_round_trip_and_relative_vehicle_path(tmp_path, user_quad_toml):
+    (tmp_path / "myquad.toml").write_text(user_quad_toml)
     sc = Scenario(
         name="figure of my own",
         flight=FlightConfig(vehicle=str(tmp_path / "myquad.toml"), mass=1.1),
