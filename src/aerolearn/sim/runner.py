@@ -27,7 +27,7 @@ import math
 import time
 import warnings
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,7 +39,13 @@ from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.progress import progress_bar
 from aerolearn.references.base import Reference, RefSample
 from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect, merge_static
-from aerolearn.sim.interfaces import CommandKind, Controller, EstimateOutput, Estimator
+from aerolearn.sim.interfaces import (
+    CommandKind,
+    Controller,
+    ControlOutput,
+    EstimateOutput,
+    Estimator,
+)
 from aerolearn.sim.log import TRUTH_NAMES, Log
 from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
 from aerolearn.sim.sensors import Sensor, SensorConfig
@@ -388,10 +394,28 @@ class _Recorder:
         )
 
 
+@dataclass(frozen=True)
+class ControllerEvent:
+    """What a controller sees at one of its events (yielded by :meth:`_Flight.events`).
+
+    Attributes
+    ----------
+    k : plant tick of the event
+    t : time, s
+    measurement : the measured 12-state (see :mod:`aerolearn.sim.interfaces`)
+    ref : the reference at ``t``
+    """
+
+    k: int
+    t: float
+    measurement: np.ndarray
+    ref: RefSample
+
+
 class _Flight:
     """One flight in progress: the plant's extended state and each event of the loop.
 
-    The loop (:meth:`run`) visits only event ticks; at each it runs, in this order, the exit checks,
+    The loop (:meth:`events`, driven by :meth:`run`) visits only event ticks; at each it runs, in this order, the exit checks,
     the disturbance update, the sensor's history, the estimator event, the controller event
     (measurement, fly-away check, command, logging) and the release of due (delayed) commands, then
     advances the plant to the next event.
@@ -453,13 +477,28 @@ class _Flight:
         self.estimate = self.estimator.update(t, m_e, self.applied.copy())
         self.rec.first_estimate(self.estimate)
 
-    def controller_event(self, k: int, t: float, x: np.ndarray) -> ExitStatus | None:
-        """Measure, check for a fly-away, ask the controller, queue its command and log the row."""
+    def observe(self, t: float, x: np.ndarray) -> tuple[np.ndarray, RefSample] | ExitStatus:
+        """The controller event's first half: measure, evaluate the reference, check for a fly-away.
+
+        Returns ``(measurement, reference sample)``, or ``FLY_AWAY`` when the true position is
+        more than ``fly_away_m`` from the reference.
+        """
         meas = self.sensor.measure(t, x)
         ref = self.reference.evaluate(t)
         if np.linalg.norm(x[0:3] - ref.pos[0]) > self.cfg.fly_away_m:
             return ExitStatus.FLY_AWAY
-        out = self.controller.step(t, meas, self.reference, self.estimate)
+        return meas, ref
+
+    def command(
+        self,
+        k: int,
+        t: float,
+        x: np.ndarray,
+        meas: np.ndarray,
+        ref: RefSample,
+        out: ControlOutput,
+    ) -> None:
+        """The controller event's second half: queue the command ``out`` and log the row."""
         cmd = np.asarray(out.command, dtype=float)
         if cmd.shape != (4,):
             raise ShapeError(
@@ -469,7 +508,6 @@ class _Flight:
         self.rec.record(
             t, x, meas, ref, cmd, self.z[18:22], self.effects.truth(), out.info, self.estimate
         )
-        return None
 
     def release_due_commands(self, k: int) -> None:
         while self.pending and self.pending[0][0] <= k:
@@ -485,7 +523,14 @@ class _Flight:
         )
 
     # ---------------------------------------------------------------------- loop
-    def run(self, bar: Any | None) -> None:
+    def events(self, bar: Any | None = None) -> Generator[ControllerEvent, ControlOutput, None]:
+        """The loop as a generator, one step per controller event.
+
+        It yields a :class:`ControllerEvent` (tick, time, measurement, reference sample) at each
+        controller event and expects the :class:`ControlOutput` for it back (``send``); it returns
+        when the flight ends (``status`` and ``exit_time`` then say how). :meth:`run` drives it with
+        ``self.controller``; :mod:`aerolearn.envs` drives it with an agent's actions.
+        """
         sch = self.sch
         k = 0
         while True:
@@ -503,16 +548,30 @@ class _Flight:
             if self.estimator and k % sch.every_e == 0:
                 self.estimator_event(t, x)
             if k % sch.every_c == 0 and not self.rec.full:
-                status = self.controller_event(k, t, x)
-                if status is not None:
-                    self.status, self.exit_time = status, t
+                seen = self.observe(t, x)
+                if isinstance(seen, ExitStatus):
+                    self.status, self.exit_time = seen, t
                     return
+                meas, ref = seen
+                out = yield ControllerEvent(k, t, meas, ref)
+                self.command(k, t, x, meas, ref, out)
             self.release_due_commands(k)
             if k >= sch.n_ticks:
                 return
             nxt = sch.next_event(k, self.pending)
             self.advance(k, nxt)
             k = nxt
+
+    def run(self, bar: Any | None) -> None:
+        """Fly to the end with ``self.controller`` answering every controller event."""
+        loop = self.events(bar)
+        ev = next(loop, None)
+        while ev is not None:
+            out = self.controller.step(ev.t, ev.measurement, self.reference, self.estimate)
+            try:
+                ev = loop.send(out)
+            except StopIteration:
+                ev = None
 
 
 def _meta(
@@ -561,6 +620,68 @@ def _meta(
     return meta_out
 
 
+def start_flight(
+    vehicle: VehicleParams,
+    controller: Controller,
+    reference: Reference,
+    duration: float,
+    *,
+    x0: np.ndarray | None = None,
+    estimator: Estimator | None = None,
+    disturbances: Sequence[Disturbance] = (),
+    config: RunnerConfig | None = None,
+    seed: int = 0,
+    initial_command: Sequence[float] | None = None,
+) -> _Flight:
+    """The seeded flight that :func:`simulate` flies, ready at ``t = 0`` (nothing run yet).
+
+    Checks the inputs, builds the plant, the event grid, the sensor and the disturbances' random
+    streams (``SeedSequence(seed)`` spawns one for the sensor, then one per disturbance), resets the
+    controller and estimator and places the vehicle at ``x0`` (default: at rest at the reference's
+    start). :func:`simulate` runs it with ``controller``; :mod:`aerolearn.envs` steps its
+    :meth:`_Flight.events` generator with an agent's commands (``controller`` then only gives the
+    rate). Parameters as :func:`simulate`.
+    """
+    cfg = config or RunnerConfig()
+    require(
+        duration > 0 and math.isfinite(duration), "duration", "must be a positive number of seconds"
+    )
+    require(controller.rate_hz > 0, "controller.rate_hz", "must be positive")
+    disturbances = tuple(disturbances)
+    for d in disturbances:
+        if not isinstance(d, Disturbance):
+            raise ConfigError(f"disturbances: {d!r} is not a Disturbance")
+        d.check_vehicle(vehicle)
+    static = merge_static(disturbances)
+    model = build_plant(vehicle, cfg, static)
+    schedule = _Schedule.of(cfg, controller, estimator, static, duration)
+
+    ss = np.random.SeedSequence(seed)
+    sensor_ss, *dist_ss = ss.spawn(1 + len(disturbances))
+    sensor = Sensor(cfg.sensors, np.random.default_rng(sensor_ss))
+    for d, s in zip(disturbances, dist_ss, strict=True):
+        d.reset(np.random.default_rng(s), duration)
+    controller.reset()
+    if estimator:
+        estimator.reset()
+    ref0 = reference.evaluate(0.0)
+    x = _as_state(x0) if x0 is not None else initial_state(ref0.pos[0], float(ref0.yaw[0]))
+    return _Flight(
+        vehicle,
+        controller,
+        reference,
+        estimator,
+        disturbances,
+        cfg,
+        schedule,
+        model,
+        sensor,
+        x,
+        initial_command,
+        duration,
+    )
+
+
 def simulate(
     vehicle: VehicleParams,
     controller: Controller,
@@ -597,28 +718,18 @@ def simulate(
     progress : show a progress bar over simulated time
     """
     cfg = config or RunnerConfig()
-    require(
-        duration > 0 and math.isfinite(duration), "duration", "must be a positive number of seconds"
+    flight = start_flight(
+        vehicle,
+        controller,
+        reference,
+        duration,
+        x0=x0,
+        estimator=estimator,
+        disturbances=disturbances,
+        config=cfg,
+        seed=seed,
+        initial_command=initial_command,
     )
-    require(controller.rate_hz > 0, "controller.rate_hz", "must be positive")
-    disturbances = tuple(disturbances)
-    for d in disturbances:
-        if not isinstance(d, Disturbance):
-            raise ConfigError(f"disturbances: {d!r} is not a Disturbance")
-        d.check_vehicle(vehicle)
-    static = merge_static(disturbances)
-    model = build_plant(vehicle, cfg, static)
-    schedule = _Schedule.of(cfg, controller, estimator, static, duration)
-
-    ss = np.random.SeedSequence(seed)
-    sensor_ss, *dist_ss = ss.spawn(1 + len(disturbances))
-    sensor = Sensor(cfg.sensors, np.random.default_rng(sensor_ss))
-    for d, s in zip(disturbances, dist_ss, strict=True):
-        d.reset(np.random.default_rng(s), duration)
-    controller.reset()
-    if estimator:
-        estimator.reset()
-
     feas, problems = reference_feasibility(vehicle, reference, duration, cfg)
     if problems:
         warnings.warn(
@@ -626,23 +737,7 @@ def simulate(
             FeasibilityWarning,
             stacklevel=2,
         )
-    ref0 = reference.evaluate(0.0)
-    x = _as_state(x0) if x0 is not None else initial_state(ref0.pos[0], float(ref0.yaw[0]))
     wall0 = time.perf_counter()
-    flight = _Flight(
-        vehicle,
-        controller,
-        reference,
-        estimator,
-        disturbances,
-        cfg,
-        schedule,
-        model,
-        sensor,
-        x,
-        initial_command,
-        duration,
-    )
     bar = progress_bar(
         total=round(duration), unit="s", desc=controller.name, disable=not progress, leave=False
     )
