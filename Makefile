@@ -16,7 +16,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/pip install -q $(TORCH)
 	# the acados wheel vendors an old casadi; install casadi 3.8 after it (via the package deps)
 	$(BIN)/pip install -q "comma-deps-acados>=0.2.2"
-	$(BIN)/pip install -q -e ".[dev,bench,ray,logs,tuning]" "casadi>=3.8,<3.9"
+	$(BIN)/pip install -q -e ".[dev,bench,ray,logs,tuning,rl]" "casadi>=3.8,<3.9"
 	@touch $(STAMP)
 
 install: $(STAMP)
