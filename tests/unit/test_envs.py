@@ -58,6 +58,18 @@ def test_the_module_id_form_imports_the_registration():
     assert isinstance(env.unwrapped, FlightEnv)
 
 
+def test_a_vector_of_envs_steps_each_with_its_seed():
+    envs = gym.make_vec("aerolearn/Hover-v0", num_envs=2, vectorization_mode="sync", duration=1.0)
+    hover = np.array([[0.0, 0.0, 0.0, 14.146]] * 2)  # rad, rad, rad, N
+    obs, _ = envs.reset(seed=[4, 4])
+    np.testing.assert_array_equal(obs[0], obs[1])
+    obs, *_ = envs.step(hover)
+    np.testing.assert_array_equal(obs[0], obs[1])
+    obs, _ = envs.reset(seed=[4, 5])
+    assert not np.array_equal(obs[0], obs[1])  # another sensor noise
+    envs.close()
+
+
 def test_aerolearn_imports_without_gymnasium():
     code = (
         "import sys; import aerolearn, aerolearn.cli, aerolearn.sim.runner, aerolearn.scenarios; "

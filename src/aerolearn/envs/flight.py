@@ -372,7 +372,7 @@ class FlightEnv(gym.Env):
         if terminated or truncated:
             self._done = True
             if not terminated:
-                status = self._tracking_status()
+                status = tracking_status(self._tracking(), self.runner_config)
         return self._obs.copy(), float(reward), terminated, truncated, self._info(status, t)
 
     def render(self) -> np.ndarray | None:
@@ -432,8 +432,7 @@ class FlightEnv(gym.Env):
             None,
             {"scenario": self.scenario.name, "source": "aerolearn.envs"},
         )
-        n = f.rec.n
-        meta["tracking"] = tracking_figures(f.rec.rows["state"][:n, 0:3], f.rec.rows["ref_pos"][:n])
+        meta["tracking"] = self._tracking()
         meta["feasibility"] = dict(self.feasibility)
         return f.rec.to_log(meta)
 
@@ -454,10 +453,10 @@ class FlightEnv(gym.Env):
         v = rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
         return ep, float(np.linalg.norm(v - ref.vel[0]))
 
-    def _tracking_status(self) -> ExitStatus:
+    def _tracking(self) -> dict[str, float]:
+        """The runner's tracking figures of the episode so far (m)."""
         rec = self._flight.rec
-        fig = tracking_figures(rec.rows["state"][: rec.n, 0:3], rec.rows["ref_pos"][: rec.n])
-        return tracking_status(fig, self.runner_config)
+        return tracking_figures(rec.rows["state"][: rec.n, 0:3], rec.rows["ref_pos"][: rec.n])
 
     def _info(self, status: ExitStatus, t: float) -> dict[str, Any]:
         f = self._flight
