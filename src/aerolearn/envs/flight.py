@@ -225,10 +225,12 @@ class FlightEnv(gym.Env):
             "render_mode",
             f"must be None or one of {self.metadata['render_modes']}",
         )
+        runner_config = sc.flight.runner_config()
+        ll_rate = 1.0 / runner_config.plant.tick
         require(
-            isinstance(control_rate_hz, int | float) and control_rate_hz > 0,
+            isinstance(control_rate_hz, int | float) and 0 < control_rate_hz <= ll_rate,
             "control_rate_hz",
-            "must be a positive rate (Hz)",
+            f"must be a rate in (0, {ll_rate:g}] Hz (the low-level loop's rate)",
         )
         require(0 < max_tilt_deg < 90, "max_tilt_deg", "must be in (0, 90) deg")
         if duration is not None:
@@ -239,11 +241,12 @@ class FlightEnv(gym.Env):
         self.reward_config = reward or RewardConfig()
         self.render_mode = render_mode
         self.vehicle: VehicleParams = sc.flight.load_vehicle()
-        self.runner_config = sc.flight.runner_config()
+        self.runner_config = runner_config
         self.duration = float(duration if duration is not None else sc.flight_time)
         # the disturbances keep their per-run realisation: this environment's own copies
         self._disturbances = copy.deepcopy(tuple(sc.disturbances))
         self._agent = _Agent(float(control_rate_hz))
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.dt}
         feas, problems = reference_feasibility(
             self.vehicle, sc.reference, self.duration, self.runner_config
         )
@@ -278,10 +281,8 @@ class FlightEnv(gym.Env):
     @property
     def dt(self) -> float:
         """Time between two agent decisions, s (whole low-level ticks)."""
-        if self._flight is not None:
-            return self._flight.sch.every_c * self._flight.sch.tick
         tick = self.runner_config.plant.tick
-        return max(1, round(1.0 / (self._agent.rate_hz * tick))) * tick
+        return round(1.0 / (self._agent.rate_hz * tick)) * tick
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
