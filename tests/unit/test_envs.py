@@ -292,7 +292,7 @@ def test_bad_configuration_is_rejected_by_name():
         FlightEnv(render_mode="human")
     with pytest.raises(ConfigError, match="max_tilt_deg"):
         FlightEnv(max_tilt_deg=95.0)
-    with pytest.raises(ConfigError, match=r"control_rate_hz.*500 Hz"):
+    with pytest.raises(ConfigError, match=r"control_rate_hz.*500\] Hz"):
         FlightEnv(control_rate_hz=1000.0)
 
 
