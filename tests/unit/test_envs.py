@@ -71,10 +71,22 @@ def test_a_vector_of_envs_steps_each_with_its_seed():
 
 
 def test_aerolearn_imports_without_gymnasium():
-    code = (
-        "import sys; import aerolearn, aerolearn.cli, aerolearn.sim.runner, aerolearn.scenarios; "
-        "assert 'gymnasium' not in sys.modules, 'gymnasium imported'"
-    )
+    # a Python in which gymnasium cannot be imported: aerolearn works, aerolearn.envs says why not
+    code = """
+import sys
+class NoGym:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] == "gymnasium":
+            raise ModuleNotFoundError("No module named 'gymnasium'")
+sys.meta_path.insert(0, NoGym())
+import aerolearn, aerolearn.cli, aerolearn.sim.runner, aerolearn.scenarios
+try:
+    import aerolearn.envs
+except ImportError as exc:
+    assert "aerolearn[rl]" in str(exc), exc
+else:
+    raise AssertionError("aerolearn.envs imported without gymnasium")
+"""
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
