@@ -415,10 +415,10 @@ class ControllerEvent:
 class _Flight:
     """One flight in progress: the plant's extended state and each event of the loop.
 
-    The loop (:meth:`events`, driven by :meth:`run`) visits only event ticks; at each it runs, in this order, the exit checks,
-    the disturbance update, the sensor's history, the estimator event, the controller event
-    (measurement, fly-away check, command, logging) and the release of due (delayed) commands, then
-    advances the plant to the next event.
+    The loop (:meth:`events`, driven by :meth:`run`) visits only event ticks; at each it runs, in
+    this order, the exit checks, the disturbance update, the sensor's history, the estimator event,
+    the controller event (measurement, fly-away check, command, logging) and the release of due
+    (delayed) commands, then advances the plant to the next event.
     """
 
     def __init__(
