@@ -178,6 +178,47 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_learn_gp(args: argparse.Namespace) -> int:
+    from aerolearn.config import from_mapping, load_toml
+    from aerolearn.io import load_flight_log
+    from aerolearn.io.learning import ThrustModel
+    from aerolearn.learning.from_log import AXES, learn_gp_prior
+    from aerolearn.learning.gp import MixtureConfig
+
+    log = load_flight_log(args.log, rate_hz=args.rate)
+    if args.mass:
+        mass = float(args.mass)
+    else:
+        from aerolearn.tuning.tuner import vehicle_of
+
+        name = args.vehicle or log.meta.get("vehicle")
+        try:
+            mass = vehicle_of(str(name)).mass
+        except AerolearnError:
+            raise ConfigError(
+                f"learn-gp: the nominal model needs the vehicle's mass: give --vehicle or --mass "
+                f"(the log's vehicle {name!r} is not a known vehicle)"
+            ) from None
+    mix = from_mapping(MixtureConfig, load_toml(args.config), args.config) if args.config else None
+    thrust = ThrustModel(mass_kg=mass, hover_thrust=args.hover_thrust or 0.0)
+    prior = learn_gp_prior(log, mass, args.rate, mix, thrust, source=str(args.log))
+    out = Path(args.out) if args.out else Path(f"gp-prior-{Path(args.log).stem}.npz")
+    prior.save(out)
+    m = prior.metrics
+    print(
+        f"GP prior from {args.log}: {m['samples']:.0f} samples at {args.rate:g} Hz, mass {mass} kg"
+    )
+    print("axis  mean target [N]  GP mean [N]  signal var  noise var  lengthscales min..max")
+    for ax, h in zip(AXES, prior.hypers, strict=True):
+        print(
+            f"{ax:4s}  {m[f'force_mean_{ax}_N']:+15.4f}  {m[f'gp_force_mean_{ax}_N']:+11.4f}  "
+            f"{h.signal_var:10.3g}  {h.noise_var:9.3g}  "
+            f"{min(h.lengthscales):.3g}..{max(h.lengthscales):.3g}"
+        )
+    print(f"written: {out} (use it as gp.prior / GpNmpcConfig.prior)")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from aerolearn.compare import compare
 
@@ -200,6 +241,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         sessions=args.sessions,
         model=args.model,
         data=args.data,
+        logs=args.log,
         seed=args.seed,
         workers=args.workers,
         address=args.address,
@@ -262,6 +304,23 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--config", help="TOML file of replay settings (ReplayConfig)")
     rp.add_argument("--out", help="output directory (default runs/replay-<log name>)")
     rp.set_defaults(fn=_cmd_replay)
+    lg = sub.add_parser("learn-gp", help="learn a GP-NMPC prior (data, hyperparameters) from a log")
+    lg.add_argument("log", help="flight log: .ulg, .csv/.parquet (docs/logs.md) or aerolearn .npz")
+    lg.add_argument("--vehicle", help="vehicle TOML file or shipped name (its mass)")
+    lg.add_argument(
+        "--mass", type=float, help="mass of the nominal model, kg (instead of --vehicle)"
+    )
+    lg.add_argument(
+        "--hover-thrust", type=float, help="normalized hover thrust (default: the log's)"
+    )
+    lg.add_argument(
+        "--rate", type=float, default=50.0, help="GP-NMPC control rate, Hz (default 50)"
+    )
+    lg.add_argument(
+        "--config", help="TOML of the mixture settings (MixtureConfig: lags, long_s, ...)"
+    )
+    lg.add_argument("--out", help="prior file (default gp-prior-<log name>.npz)")
+    lg.set_defaults(fn=_cmd_learn_gp)
     c = sub.add_parser("compare", help="metrics of finished runs side by side")
     c.add_argument("dirs", nargs="+", help="run directories holding metrics.json")
     c.add_argument("--out", help="directory for compare.md and compare.png (default runs/compare)")
@@ -273,7 +332,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--episodes", type=int, default=500)
     t.add_argument("--sessions", type=int, default=1)
     t.add_argument("--model", help="DNN checkpoint (default: train one)")
-    t.add_argument("--data", help="flight log (CSV/Parquet) to train the DNN from")
+    t.add_argument(
+        "--data", help="table (CSV/Parquet, docs/tuning.md layout) to train the DNN from"
+    )
+    t.add_argument(
+        "--log",
+        action="append",
+        help="flight log to train the DNN from (.ulg, or .csv/.parquet of docs/logs.md); repeatable",
+    )
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--workers", type=int, default=1)
     t.add_argument("--address")

@@ -284,6 +284,7 @@ class GpOptions:
     switch_time : the NMPC uses the GP from this time on, s (data is collected before)
     long_s : seconds of data in sub-GP1 (thesis 15)
     window : samples in sub-GP2's sliding window (thesis 200)
+    prior : GP prior file learned from a flight log (``aerolearn learn-gp``); "" = none
     """
 
     kernel: str = "se"
@@ -292,6 +293,7 @@ class GpOptions:
     switch_time: float = 0.0
     long_s: float = 15.0
     window: int = 200
+    prior: str = ""
 
     def __post_init__(self) -> None:
         require(self.kernel in ("se", "pseudo-periodic"), "gp.kernel", "'se' or 'pseudo-periodic'")
@@ -492,6 +494,7 @@ class GpNmpcRecipe:
             variance_use=gp_nmpc.VarianceUse(gp.variance),
             switch_time=float(gp.switch_time),
             rate_hz=float(opt.nmpc_rate_hz),
+            prior=gp.prior,
         )
         ctrl = gp_nmpc.GpNmpc(cfg, name=label)
         bounds = ([float(v) for v in ctrl.nmpc.lbu], [float(v) for v in ctrl.nmpc.ubu])

@@ -91,11 +91,13 @@ class ReplayConfig:
         return from_mapping(cls, load_toml(path), where=str(path))
 
 
-def resample_log(log: Log, rate_hz: float) -> Log:
+def resample_log(log: Log, rate_hz: float, hold_command: bool = False) -> Log:
     """``log`` linearly interpolated onto a uniform time base at ``rate_hz`` (Hz).
 
     Yaw is unwrapped before and wrapped after interpolation; ``ctrl`` columns ``landed`` and
-    ``gap`` are held (zero order). A log already uniform at ``rate_hz`` is returned unchanged.
+    ``gap`` are held (zero order), and so are ``command`` and ``actuators`` with
+    ``hold_command`` (a command applies from its sample to the next). A log already uniform at
+    ``rate_hz`` is returned unchanged.
     """
     t = log.t
     dt = np.diff(t)
@@ -125,8 +127,10 @@ def resample_log(log: Log, rate_hz: float) -> Log:
         ref_pos=lin(log.ref_pos),
         ref_vel=lin(log.ref_vel),
         ref_yaw=state[:, 8].copy(),
-        command=lin(log.command),
-        actuators=lin(log.actuators) if log.actuators.shape[1] else np.zeros((n, 0)),
+        command=hold(log.command) if hold_command else lin(log.command),
+        actuators=(hold if hold_command else lin)(log.actuators)
+        if log.actuators.shape[1]
+        else np.zeros((n, 0)),
         truth=np.zeros((n, log.truth.shape[1])) if log.truth.shape[1] == 0 else lin(log.truth),
         estimate=np.zeros((n, 0)) if log.estimate.shape[1] == 0 else lin(log.estimate),
         ctrl=ctrl,

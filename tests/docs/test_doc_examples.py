@@ -11,7 +11,7 @@ import pytest
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 #: documents whose ```python blocks are complete programs
-RUNNABLE = ("experiments.md",)
+RUNNABLE = ("experiments.md", "learn-from-log.md")
 
 
 def _examples() -> list[tuple[str, int, str]]:

@@ -21,7 +21,8 @@
    by ``confidence`` standard deviations of the stage-0 force (a constraint back-off, active only
    when a bound is approached), ``NONE`` ignores it.
 
-Until the mixture is ready (the first ``long_s`` seconds) and before ``switch_time`` the NMPC flies
+Until the mixture is ready (the first ``long_s`` seconds, or at once with a prior learned from a
+log: ``prior``, :mod:`aerolearn.learning.from_log`) and before ``switch_time`` the NMPC flies
 the nominal model (zero disturbance), collecting data all the while (the thesis's real flight,
 §5.5.2, flew 42 s of plain NMPC first). A mixture axis that fails numerically falls back to zero
 (the nominal model) with a warning and a counter (``gp_fallback_count`` in the log): the NMPC never
@@ -73,6 +74,29 @@ def chapter5_nmpc(mass: float, **overrides) -> PositionNmpcConfig:
     return replace(cfg, **overrides)
 
 
+def residual_force(
+    stepper,
+    mass: float,
+    dt: float,
+    x0: np.ndarray,
+    att0: np.ndarray,
+    fz0: float,
+    x1: np.ndarray,
+    att1: np.ndarray,
+) -> np.ndarray:
+    """The GP target ``xi`` (3,) of one interval, N: ``m (v_1 - f_d(x_0, u_0)_v) / dt``.
+
+    ``stepper`` is the nominal translational model discretized over ``dt`` (s) (``rk4`` of
+    :func:`aerolearn.models.translational_ode`); ``x0``, ``x1`` are 6-states ``[pos, world
+    velocity]`` at the two ends, ``att0``, ``att1`` the measured ZYX attitudes (rad; their mean is
+    the interval's input) and ``fz0`` the thrust command applied over it (N).
+    """
+    u = np.array([*(0.5 * (np.asarray(att0) + np.asarray(att1))), fz0])
+    p = np.array([mass, 0.0, 0.0, 0.0])
+    xp = np.asarray(stepper(x0, u, p)).ravel()
+    return mass * (np.asarray(x1)[3:6] - xp[3:6]) / dt
+
+
 class VarianceUse(enum.Enum):
     """How the GP's predicted variance enters the NMPC."""
 
@@ -97,6 +121,9 @@ class GpNmpcConfig:
     force_limit : predicted forces are clipped to ``+-force_limit``, N (a safety net)
     switch_time : the NMPC uses the GP only from this time on, s (data is collected before)
     rate_hz : control (and GP sample) rate, Hz (None: ``1 / nmpc.Ts``)
+    prior : a GP prior file (``aerolearn learn-gp``, :class:`aerolearn.learning.from_log.GpPrior`):
+        sub-GP1 starts with its logged data and hyperparameters, so the GP is ready from the
+        first sample ("" = none: sub-GP1 collects ``mixture.long_s`` seconds first)
     """
 
     nmpc: PositionNmpcConfig = field(default_factory=lambda: chapter5_nmpc(1.442))
@@ -108,6 +135,7 @@ class GpNmpcConfig:
     force_limit: float = 20.0
     switch_time: float = 0.0
     rate_hz: float | None = None
+    prior: str = ""
 
     def __post_init__(self) -> None:
         require(self.rate_hz is None or self.rate_hz > 0, "rate_hz", "must be positive (Hz)")
@@ -164,6 +192,11 @@ class GpNmpc:
         self.nmpc = PositionNmpc(c.nmpc, name=name)
         self.rate_hz = float(c.rate_hz or self.nmpc.rate_hz)
         self._mixture_given = mixture
+        self._prior = None
+        if c.prior and mixture is None:
+            from aerolearn.learning.from_log import GpPrior
+
+            self._prior = GpPrior.load(c.prior)
         self._ode = translational_ode()
         self._steppers: dict[float, object] = {}
         self._base_lbu = self.nmpc.lbu.copy()
@@ -182,6 +215,8 @@ class GpNmpc:
         dt = 1.0 / self.rate_hz
         if self._mixture_given is not None:
             self.mixture = self._mixture_given
+        elif self._prior is not None:
+            self.mixture = self._prior.mixture(self.config.mixture, dt)
         else:
             self.mixture = DisturbanceMixture(self.config.mixture, n_axes=3, dt=dt)
         self._prev: tuple[float, np.ndarray, np.ndarray, float] | None = None
@@ -203,10 +238,7 @@ class GpNmpc:
         dt = t - t0
         if not dt > 1e-6:
             return None
-        u = np.array([*(0.5 * (att0 + att)), fz0])
-        p = np.array([self.mass, 0.0, 0.0, 0.0])
-        xp = np.asarray(self._stepper(dt)(x0, u, p)).ravel()
-        return self.mass * (x6[3:6] - xp[3:6]) / dt
+        return residual_force(self._stepper(dt), self.mass, dt, x0, att0, fz0, x6, att)
 
     def stage_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-stage forces (N+1, 3) from the mixture's horizon prediction, and their variance."""

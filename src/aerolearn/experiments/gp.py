@@ -91,6 +91,8 @@ class GpLearningOptions:
     gp_moment_matching : moment-matched horizon prediction
     gp_variance : ``tighten`` (bound back-off) or ``none``
     gp_long_s : sub-GP1's data, s (thesis 15)
+    gp_prior : a GP prior learned from a flight log (``aerolearn learn-gp``): sub-GP1 starts
+        with its data and hyperparameters ("" = none)
     """
 
     backend: str | None = None
@@ -105,6 +107,7 @@ class GpLearningOptions:
     gp_moment_matching: bool = True
     gp_variance: str = "tighten"
     gp_long_s: float = 15.0
+    gp_prior: str = ""
 
     def __post_init__(self) -> None:
         require(
@@ -153,6 +156,7 @@ class GpLearningOptions:
             variance=self.gp_variance,
             switch_time=gp_switch_time,
             long_s=self.gp_long_s,
+            prior=self.gp_prior,
         )
         return LabelSettings(learning=learning, gp=gp)
 

@@ -66,6 +66,13 @@ class TrainModelConfig:
     vehicle : vehicle name or TOML path (thesis: the micro quadrotor)
     n_flights : physics-plant flights; duration : s per flight
     csv : a user log (CSV/Parquet layout of :mod:`aerolearn.tuning.data`) to train from instead
+    logs : flight logs to train from instead (``.ulg``, ``.csv``/``.parquet`` in the layout of
+        ``docs/logs.md``, aerolearn ``.npz`` logs; :func:`aerolearn.tuning.data.from_logs`); a
+        normalized thrust becomes newtons with the vehicle's mass and ``hover_thrust``
+    log_chunk_s : the logs' segments are cut into flights of at most this long, s (the
+        validation split is by flight)
+    hover_thrust : normalized hover thrust of the logged vehicle (0: from each log)
+    max_thrust_N : thrust at full command, N (0: ``mass g / hover_thrust``)
     train : training settings
     """
 
@@ -73,11 +80,19 @@ class TrainModelConfig:
     n_flights: int = 120
     duration: float = 20.0
     csv: str = ""
+    logs: tuple[str, ...] = ()
+    log_chunk_s: float = 5.0
+    hover_thrust: float = 0.0
+    max_thrust_N: float = 0.0
     train: TrainConfig = field(default_factory=lambda: TrainConfig(max_epochs=150, patience=15))
 
     def __post_init__(self) -> None:
         require(self.n_flights >= 2, "n_flights", "must be >= 2")
         require(self.duration > 1, "duration", "must exceed 1 s")
+        require(not (self.csv and self.logs), "logs", "give either csv or logs, not both")
+        require(self.log_chunk_s >= 0, "log_chunk_s", "must be >= 0 (s; 0 = no cut)")
+        require(0 <= self.hover_thrust <= 1, "hover_thrust", "must be in [0, 1] (0 = from log)")
+        require(self.max_thrust_N >= 0, "max_thrust_N", "must be >= 0 (N)")
 
 
 def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -> Any:
@@ -88,6 +103,18 @@ def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -
     out_dir.mkdir(parents=True, exist_ok=True)
     if cfg.csv:
         ds = load_table(cfg.csv)
+    elif cfg.logs:
+        from aerolearn.io.learning import ThrustModel
+        from aerolearn.tuning.data import from_logs
+
+        thrust = ThrustModel(vehicle_of(cfg.vehicle).mass, cfg.hover_thrust, cfg.max_thrust_N)
+        ds, notes = from_logs(
+            list(cfg.logs),
+            thrust=thrust,
+            chunk_s=cfg.log_chunk_s,
+            min_s=(cfg.train.window + 2) / 50,
+        )
+        (out_dir / "dataset-notes.txt").write_text("\n".join(notes) + "\n")
     else:
         ds = collect_flights(
             vehicle_of(cfg.vehicle), cfg.n_flights, cfg.duration, seed=seed, progress=progress
@@ -141,11 +168,23 @@ class TrainModel(Experiment):
                 ),
             ],
             notes=[
-                "Data: the ch. 6 NMPC (pre-tuned set or random sets of (6.4)) on the physics "
-                "plant over random setpoints with Gaussian command excitation, 50 Hz.",
+                _data_note(cfg, ctx.out_dir),
                 "Targets are state increments; positions enter relative to the current one.",
             ],
         )
+
+
+def _data_note(cfg: TrainModelConfig, out_dir: Path) -> str:
+    if cfg.logs:
+        extra = out_dir / "dataset-notes.txt"
+        how = extra.read_text().strip().replace("\n", "; ") if extra.is_file() else ""
+        return f"Data: the flight logs {', '.join(cfg.logs)} at 50 Hz ({how})."
+    if cfg.csv:
+        return f"Data: the user table {cfg.csv} (50 Hz)."
+    return (
+        "Data: the ch. 6 NMPC (pre-tuned set or random sets of (6.4)) on the physics "
+        "plant over random setpoints with Gaussian command excitation, 50 Hz."
+    )
 
 
 def resolve_model(path: str, ctx: RunContext, vehicle: str = "quad-micro") -> Path:

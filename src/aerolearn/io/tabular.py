@@ -167,9 +167,22 @@ def read_table(path: str | Path, gap_factor: float = 5.0, min_gap_s: float = 0.2
     )
 
 
-def log_columns(log: Log) -> dict[str, np.ndarray]:
-    """The columns of the table layout for a flight :class:`Log` (as read by this package)."""
+def log_columns(log: Log, max_thrust_N: float | None = None) -> dict[str, np.ndarray]:
+    """The columns of the table layout for a flight :class:`Log` (as read by this package).
+
+    A simulator log (``command_kind = "attitude-thrust"``, thrust in N) is written as a flight
+    log with the normalized thrust ``F_z / max_thrust_N`` (N) in ``thrust`` and ``cmd_thrust``,
+    and ``hover_thrust_ref = m g / max_thrust_N`` when its meta has the weight
+    (``meta["hover_thrust"]``, N); ``max_thrust_N`` is then required.
+    """
     from aerolearn.models.dynamics import rotation_zyx
+
+    sim = log.meta.get("command_kind") == "attitude-thrust" and "thrust" not in log.ctrl
+    if sim and not (max_thrust_N and max_thrust_N > 0):
+        raise LogFormatError(
+            "a simulator log's thrust is in N: writing it as a flight table needs max_thrust_N "
+            "(e.g. n_rotors KF omega_max^2 of the vehicle)"
+        )
 
     s = log.state
     R = rotation_zyx(s[:, 6], s[:, 7], s[:, 8])  # (3, 3, n)
@@ -181,22 +194,33 @@ def log_columns(log: Log) -> dict[str, np.ndarray]:
         cols[k] = v_world[:, i]
     for i, k in enumerate(("phi", "theta", "psi", "p", "q", "r")):
         cols[k] = s[:, 6 + i]
-    cols["thrust"] = log.ctrl["thrust"]
+    command = np.array(log.command, dtype=float)
+    if sim:
+        command[:, 3] /= max_thrust_N
+        cols["thrust"] = command[:, 3].copy()
+    else:
+        cols["thrust"] = log.ctrl["thrust"]
     for i, k in enumerate(("cmd_phi", "cmd_theta", "cmd_psi", "cmd_thrust")):
-        cols[k] = log.command[:, i]
+        cols[k] = command[:, i]
     for k in ("acc_x", "acc_y", "acc_z", "landed"):
         if k in log.ctrl:
             cols[k] = log.ctrl[k]
-    for i in range(log.actuators.shape[1]):
-        cols[f"motor_{i + 1}"] = log.actuators[:, i]
+    if not sim:
+        for i in range(log.actuators.shape[1]):
+            cols[f"motor_{i + 1}"] = log.actuators[:, i]
+    elif float(log.meta.get("hover_thrust", 0) or 0) > 0:
+        cols["hover_thrust_ref"] = np.full(len(log), float(log.meta["hover_thrust"]) / max_thrust_N)
     return cols
 
 
-def write_table(log: Log, path: str | Path) -> Path:
-    """Write ``log`` in this module's layout as CSV (or Parquet for a ``.parquet`` path)."""
+def write_table(log: Log, path: str | Path, max_thrust_N: float | None = None) -> Path:
+    """Write ``log`` in this module's layout as CSV (or Parquet for a ``.parquet`` path).
+
+    ``max_thrust_N`` (N): for a simulator log, see :func:`log_columns`.
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    cols = log_columns(log)
+    cols = log_columns(log, max_thrust_N)
     if p.suffix.lower() == ".parquet":
         try:
             import pyarrow as pa

@@ -6,7 +6,12 @@ command ``[phi, theta, psi, F_z]`` (rad, rad, rad, N) applied from that sample t
 It saves to one ``.npz`` and has a content hash (:meth:`FlightDataset.hash`) that model checkpoints
 carry.
 
-User logs (:func:`load_table`): one row per 50 Hz sample with the named columns of
+Flight logs (:func:`dataset_from_log`, :func:`from_logs`): any aerolearn
+:class:`~aerolearn.sim.log.Log` — a simulator log, or a PX4 ULog / CSV / Parquet flight log in the
+layout of ``docs/logs.md`` read by :mod:`aerolearn.io` — resampled to 50 Hz, with the
+normalized thrust converted to newtons (``docs/learn-from-log.md``).
+
+User tables of this module's own layout (:func:`load_table`): one row per 50 Hz sample with the named columns of
 :data:`CSV_COLUMNS` (any order, extra columns ignored) and an optional integer ``flight`` column
 separating flights (rows of one flight consecutive, in time order). ``.csv`` is read with numpy,
 ``.parquet`` with pandas/pyarrow.
@@ -20,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aerolearn.errors import ConfigError, ShapeError
+from aerolearn.errors import ConfigError, LogFormatError, ShapeError
 
 #: state columns of a user log (units: m, m/s in the body frame, rad, rad/s)
 STATE_COLUMNS: tuple[str, ...] = (
@@ -154,6 +159,91 @@ def load_table(path: str | Path, rate_hz: float = 50.0) -> FlightDataset:
     cuts = np.nonzero(np.diff(flight) != 0)[0] + 1
     idx = np.split(np.arange(state.shape[0]), cuts)
     return FlightDataset([state[i] for i in idx], [cmd[i] for i in idx], rate_hz)
+
+
+def dataset_from_log(
+    log,
+    rate_hz: float = 50.0,
+    thrust=None,
+    chunk_s: float = 0.0,
+    min_s: float = 1.0,
+    airborne: bool | None = None,
+    use_meas: bool = False,
+) -> tuple[FlightDataset, list[str]]:
+    """The 50 Hz dataset of one aerolearn :class:`~aerolearn.sim.log.Log`, and notes on it.
+
+    Any log works: a simulator log with attitude-thrust commands (N), or a flight log read by
+    :func:`aerolearn.io.load_flight_log` (ULog, CSV/Parquet: normalized thrust, converted with
+    ``thrust``, a :class:`~aerolearn.io.learning.ThrustModel`). The log is resampled onto
+    ``rate_hz`` (states linearly, commands held), the airborne part of a recorded flight kept, and
+    split into flights at gaps and non-finite samples (:func:`aerolearn.io.learning.learning_segments`).
+
+    Parameters
+    ----------
+    log : the log
+    rate_hz : dataset rate, Hz (the DNN's: 50)
+    thrust : normalized thrust -> N (recorded flights); None: mass unknown (then an error)
+    chunk_s : cut each segment into flights of at most this many seconds (0: no cut), so that a
+        single log gives the several flights that :meth:`FlightDataset.split` validates on
+    min_s : segments (and chunks) shorter than this are dropped, s (at least the DNN's window)
+    airborne, use_meas : see :func:`~aerolearn.io.learning.learning_segments`
+
+    Raises
+    ------
+    LogFormatError
+        naming what is missing (command kind, thrust scale, airborne part, long-enough segment).
+    """
+    from aerolearn.io.learning import learning_segments
+
+    n_min = max(2, round(min_s * rate_hz))
+    data = learning_segments(
+        log, rate_hz, thrust, airborne=airborne, use_meas=use_meas, min_samples=n_min
+    )
+    states, cmds = [], []
+    step = round(chunk_s * rate_hz) if chunk_s > 0 else 0
+    for seg in data.segments:
+        n = len(seg.t)
+        cuts = range(0, n, step) if step else [0]
+        for a in cuts:
+            b = min(n, a + step) if step else n
+            if b - a >= n_min:
+                states.append(seg.state[a:b])
+                cmds.append(seg.command[a:b])
+    if not states:
+        raise LogFormatError(f"no flight of {min_s:g} s after cutting into {chunk_s:g} s chunks")
+    notes = [*data.notes, f"{len(states)} flight(s), {sum(len(s) for s in states)} samples"]
+    return FlightDataset(states, cmds, float(rate_hz)), notes
+
+
+def from_logs(
+    paths,
+    rate_hz: float = 50.0,
+    thrust=None,
+    chunk_s: float = 0.0,
+    min_s: float = 1.0,
+) -> tuple[FlightDataset, list[str]]:
+    """One dataset of several flight logs (paths or :class:`~aerolearn.sim.log.Log` objects).
+
+    Each log is read with :func:`aerolearn.io.load_flight_log` (``.ulg``, ``.csv``,
+    ``.parquet``, ``.npz``) and converted by :func:`dataset_from_log` (same parameters); errors
+    name the file.
+    """
+    from aerolearn.io import load_flight_log
+
+    states, cmds, notes = [], [], []
+    for p in paths:
+        name = getattr(p, "meta", {}).get("label", "log") if not isinstance(p, str | Path) else p
+        try:
+            log = p if not isinstance(p, str | Path) else load_flight_log(p, rate_hz=rate_hz)
+            ds, n = dataset_from_log(log, rate_hz, thrust, chunk_s, min_s)
+        except LogFormatError as exc:
+            raise LogFormatError(f"{name}: {exc}") from None
+        states += ds.states
+        cmds += ds.commands
+        notes += [f"{Path(str(name)).name}: {x}" for x in n]
+    if not states:
+        raise LogFormatError("from_logs: no log given")
+    return FlightDataset(states, cmds, float(rate_hz)), notes
 
 
 def _random_weights(rng: np.random.Generator):

@@ -200,6 +200,7 @@ class DnnModel:
     dataset_hash : SHA-256 of the training dataset
     history : per-epoch ``train_loss``/``val_loss`` (standardized MSE)
     metrics : one-step and open-loop errors on the validation flights (see :func:`evaluate_model`)
+        and the zero-order-hold baseline's (:func:`zero_order_hold_errors`)
     kinematic_position : integrate the next position from the current and predicted world
         velocities (trapezoidal) instead of using the network's position output; the network's
         small position-increment bias otherwise acts as a phantom velocity that the NMPC, which
@@ -329,6 +330,7 @@ def train_model(
         best_state or net.state_dict(), norm, cfg.window, dataset.rate_hz, dataset.hash(), hist
     )
     model.metrics = evaluate_model(model, val)
+    model.metrics.update(zero_order_hold_errors(val, cfg.window))
     model.metrics["epochs"] = float(len(hist["val_loss"]))
     model.metrics["train_samples"] = float(ttr.shape[0])
     model.metrics["val_samples"] = float(tva.shape[0])
@@ -390,6 +392,21 @@ def evaluate_model(
         "open_loop_pos_err_2s_p90": float(np.percentile(fin, 90)) if fin else math.nan,
         "open_loop_pos_mean_err_2s": float(np.mean(mean)) if mean else math.nan,
     }
+
+
+def zero_order_hold_errors(dataset: FlightDataset, window: int) -> dict[str, float]:
+    """One-step errors of the zero-order-hold baseline ``x_{k+1} = x_k`` on ``dataset``.
+
+    The same samples and keys as the one-step part of :func:`evaluate_model`, prefixed ``zoh_``
+    (m, m/s, rad, rad/s): the RMS of the state increments. A model that learned anything from
+    correctly aligned data beats it.
+    """
+    _, y = windows(dataset, window)
+    rm = np.sqrt(np.mean(y**2, axis=0))
+    out = {}
+    for name, sl in zip(("pos", "vel", "att", "rate"), LANES, strict=True):
+        out[f"zoh_one_step_{name}_rmse"] = float(np.sqrt(np.mean(rm[sl] ** 2)))
+    return out
 
 
 class DnnPlant:

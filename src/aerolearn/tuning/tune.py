@@ -1,6 +1,6 @@
 """``aerolearn tune``: tune the ch. 6 NMPC for a user's vehicle and flight character.
 
-Steps: a DNN model (given, trained from the user's CSV/Parquet log, or trained on physics-plant
+Steps: a DNN model (given, trained from the user's flight logs or CSV/Parquet table, or trained on physics-plant
 flights of the vehicle), ``sessions`` active-exploration sessions on the DNN plant (Algorithm 1,
 eps 0.5, lambda 20 %, heuristic on) graded with the chosen :class:`FlightCharacter`, and the best
 sets written as :class:`~aerolearn.control.nmpc.PositionNmpcConfig` TOML files (``OUT`` is the
@@ -29,6 +29,7 @@ def tune(
     n_best: int = 3,
     model: str | None = None,
     data: str | None = None,
+    logs: list[str] | None = None,
     seed: int = 0,
     workers: int = 1,
     address: str | None = None,
@@ -45,7 +46,9 @@ def tune(
     episodes, sessions : episodes per session, sessions (in parallel with ``workers``)
     n_best : how many sets to write
     model : DNN checkpoint (else one is trained next to ``out``)
-    data : user log (CSV/Parquet) to train the model from (else physics-plant flights)
+    data : user table (CSV/Parquet, :mod:`aerolearn.tuning.data` layout) to train the model from
+    logs : flight logs (``.ulg``, ``.csv``/``.parquet`` of ``docs/logs.md``) to train it from
+        (else physics-plant flights); their thrust is scaled with the vehicle's mass
     seed : base seed; workers, address : Ray
     quick : small data and training (a smoke test)
     progress : progress bars
@@ -57,7 +60,7 @@ def tune(
     work = out.parent / f"{out.stem}-work"
     veh = vehicle_of(vehicle)
     if not model:
-        cfg = TrainModelConfig(vehicle=vehicle, csv=data or "")
+        cfg = TrainModelConfig(vehicle=vehicle, csv=data or "", logs=tuple(logs or ()))
         if quick:
             cfg = TrainModel().quick_config(cfg)
         train_dnn(cfg, work, derive_seed(seed, "data"), progress)

@@ -1,0 +1,297 @@
+"""A GP-NMPC prior from a flight log: disturbance data and hyperparameters learned offline.
+
+The GP-NMPC (:mod:`aerolearn.control.gp_nmpc`, thesis §5.4) learns a world disturbance force
+online: per control interval the target is ``xi = m (v_{k+1} - f_d(x_k, u_k)_v) / dt`` (N), the
+measured velocity minus the nominal model's prediction from the commands (the one CasADi model,
+:func:`aerolearn.models.translational_ode`), and its sub-GP1 (§5.4.1) waits ``long_s`` seconds
+for data before it fits the hyperparameters by evidence maximization (5.9). :func:`learn_gp_prior`
+does that step on a *logged* flight instead:
+
+1. the log (simulator, or PX4 ULog / CSV / Parquet via :mod:`aerolearn.io`) becomes gap-free
+   segments at the controller's rate with ``[phi, theta, psi, F_z]`` commands in N
+   (:func:`aerolearn.io.learning.learning_segments`; a normalized thrust is scaled with
+   :class:`~aerolearn.io.learning.ThrustModel`);
+2. the targets ``xi`` are formed per interval exactly as the controller forms them
+   (:func:`aerolearn.control.gp_nmpc.residual_force`), and the mixture's inputs (the lagged
+   targets and their differences, :meth:`aerolearn.learning.gp.DisturbanceMixture.features`);
+3. sub-GP1's data (as many samples as ``long_s`` seconds at ``long_stride`` would give, evenly
+   spaced over the whole log) and the per-axis hyperparameters (:func:`fit_hyperparameters`).
+
+The result, a :class:`GpPrior`, is saved as ``.npz`` and loaded by the GP-NMPC
+(``GpNmpcConfig.prior``, recipe option ``gp.prior``): its mixture is *ready from the first
+sample* with the logged long-term data and hyperparameters, the sliding window filling with the new
+flight's data as usual. ``aerolearn learn-gp LOG`` is the command-line path.
+
+A recorded flight has no force sensor: ``xi`` holds everything the nominal model misses (wind,
+drag, a thrust-scale error, a mass error: a wrong ``T_h`` or mass shows as a vertical force).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aerolearn.config import require
+from aerolearn.errors import ConfigError, LogFormatError
+from aerolearn.learning.gp import (
+    DisturbanceMixture,
+    GaussianProcess,
+    Hyperparameters,
+    KernelKind,
+    MixtureConfig,
+    fit_hyperparameters,
+)
+from aerolearn.sim.log import Log
+
+AXES = ("x", "y", "z")
+
+
+@dataclass
+class DisturbanceData:
+    """Per-interval GP targets of a log.
+
+    Attributes
+    ----------
+    t : (n,) end time of each interval, s
+    xi : (n, 3) world residual force of each interval, N
+    segment : (n,) index of the log segment each interval belongs to
+    rate_hz : sample rate, Hz
+    notes : how the data was made
+    """
+
+    t: np.ndarray
+    xi: np.ndarray
+    segment: np.ndarray
+    rate_hz: float
+    notes: list[str] = field(default_factory=list)
+
+
+def disturbance_targets(
+    log: Log,
+    mass_kg: float,
+    rate_hz: float = 50.0,
+    thrust: Any = None,
+    use_meas: bool = True,
+    airborne: bool | None = None,
+) -> DisturbanceData:
+    """The GP-NMPC's targets ``xi`` (N) over a log (module docstring, step 2).
+
+    Parameters
+    ----------
+    log : any aerolearn log with attitude-thrust commands
+    mass_kg : the model mass of the nominal model, kg (the GP-NMPC's ``nmpc.mass``)
+    rate_hz : sample rate, Hz (the GP-NMPC's control rate: its mixture's features are per sample)
+    thrust : :class:`~aerolearn.io.learning.ThrustModel` for normalized thrust (default: the
+        vehicle of ``mass_kg`` with the log's hover thrust)
+    use_meas : the measured state (what the controller sees) rather than the true state
+    airborne : keep only the airborne part (None: when the log has a land detector column)
+    """
+    from aerolearn.control.gp_nmpc import residual_force
+    from aerolearn.io.learning import ThrustModel, learning_segments
+    from aerolearn.models import rk4, to_translational, translational_ode
+
+    require(mass_kg > 0, "mass_kg", "must be positive (kg)")
+    thrust = thrust or ThrustModel(mass_kg=mass_kg)
+    data = learning_segments(log, rate_hz, thrust, airborne=airborne, use_meas=use_meas)
+    dt = 1.0 / rate_hz
+    step = rk4(translational_ode(), dt, 2)
+    ts, xs, segs = [], [], []
+    for i, seg in enumerate(data.segments):
+        x6 = np.array([to_translational(s) for s in seg.state])
+        att = seg.state[:, 6:9]
+        for k in range(len(seg.t) - 1):
+            xs.append(
+                residual_force(
+                    step, mass_kg, dt, x6[k], att[k], seg.command[k, 3], x6[k + 1], att[k + 1]
+                )
+            )
+            ts.append(seg.t[k + 1])
+            segs.append(i)
+    return DisturbanceData(
+        np.asarray(ts), np.asarray(xs).reshape(-1, 3), np.asarray(segs), rate_hz, data.notes
+    )
+
+
+@dataclass
+class GpPrior:
+    """Long-term GP data and hyperparameters for the GP-NMPC's sub-GP1 (thesis §5.4.1).
+
+    Attributes
+    ----------
+    hypers : per axis x, y, z, the evidence-maximizing :class:`Hyperparameters` (N, N²)
+    A : (3, n1, 2 lags) inputs (lagged targets and differences, N); Y : (3, n1) targets, N
+    T : (n1,) sample times, s, shifted so that the last one is ``-1 / rate_hz``
+    rate_hz : sample rate of the data, Hz (must be the GP-NMPC's control rate)
+    lags : the mixture's lags; kernel : its kernel (``KernelKind`` value)
+    mass_kg : the nominal model's mass the targets were formed with, kg
+    metrics : summary numbers: per axis the targets' mean and standard deviation
+        (``force_mean_x_N``, ``force_std_x_N``), the mean of the GP's one-step predictions over
+        every sample of the log (``gp_force_mean_x_N``) and their rms error
+        (``gp_residual_rms_x_N``), the hyperparameters, sample counts
+    source : the log it came from
+    """
+
+    hypers: list[Hyperparameters]
+    A: np.ndarray
+    Y: np.ndarray
+    T: np.ndarray
+    rate_hz: float
+    lags: int
+    kernel: str
+    mass_kg: float
+    metrics: dict[str, float] = field(default_factory=dict)
+    source: str = ""
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``.npz`` (arrays plus JSON metadata); :meth:`load` reads it."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "hypers": [asdict(h) for h in self.hypers],
+            "rate_hz": self.rate_hz,
+            "lags": self.lags,
+            "kernel": self.kernel,
+            "mass_kg": self.mass_kg,
+            "metrics": self.metrics,
+            "source": self.source,
+            "format": "aerolearn-gp-prior-1",
+        }
+        with p.open("wb") as fh:
+            np.savez_compressed(fh, A=self.A, Y=self.Y, T=self.T, meta=np.array(json.dumps(meta)))
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> GpPrior:
+        """Read a prior written by :meth:`save`; :class:`LogFormatError` if it is not one."""
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                A, Y, T = z["A"], z["Y"], z["T"]
+            if meta.get("format") != "aerolearn-gp-prior-1":
+                raise ValueError("unknown format")
+            hypers = [
+                Hyperparameters(**{**h, "lengthscales": tuple(h["lengthscales"])})
+                for h in meta["hypers"]
+            ]
+        except FileNotFoundError:
+            raise LogFormatError(f"{p}: no such GP prior file") from None
+        except Exception as exc:
+            raise LogFormatError(
+                f"{p}: not a GP prior written by aerolearn learn-gp ({exc})"
+            ) from None
+        return cls(
+            hypers,
+            A,
+            Y,
+            T,
+            float(meta["rate_hz"]),
+            int(meta["lags"]),
+            str(meta["kernel"]),
+            float(meta["mass_kg"]),
+            dict(meta.get("metrics", {})),
+            str(meta.get("source", "")),
+        )
+
+    def mixture(self, config: MixtureConfig | None = None, dt: float | None = None):
+        """A :class:`DisturbanceMixture` whose sub-GP1 is this prior (ready from the start).
+
+        ``config`` must have the prior's lags and kernel and ``dt`` (s) its sample interval;
+        :class:`~aerolearn.errors.ConfigError` names the mismatch.
+        """
+        cfg = config or MixtureConfig(lags=self.lags, kernel=KernelKind(self.kernel))
+        dt = 1.0 / self.rate_hz if dt is None else dt
+        if cfg.lags != self.lags:
+            raise ConfigError(f"gp prior: has {self.lags} lags, the mixture {cfg.lags}")
+        if cfg.kernel.value != self.kernel:
+            raise ConfigError(f"gp prior: kernel {self.kernel}, the mixture {cfg.kernel.value}")
+        if abs(dt * self.rate_hz - 1.0) > 1e-6:
+            raise ConfigError(
+                f"gp prior: learned at {self.rate_hz:g} Hz, the controller samples at "
+                f"{1 / dt:g} Hz (learn it again with --rate {1 / dt:g})"
+            )
+        mix = DisturbanceMixture(cfg, n_axes=3, dt=dt)
+        mix.set_long_term(self.hypers, self.A, self.Y, self.T)
+        return mix
+
+    def predict(self, A: np.ndarray) -> np.ndarray:
+        """The GP's posterior means (5.11) (m, 3), N, at inputs ``A`` (3, m, 2 lags)."""
+        A = np.asarray(A, float)
+        out = np.zeros((A.shape[1], 3))
+        for i, h in enumerate(self.hypers):
+            gp = GaussianProcess(h, self.A[i], self.Y[i], self.T if h.periodic else None)
+            t = np.zeros(A.shape[1]) if h.periodic else None
+            out[:, i] = gp.predict(A[i], t)[0]
+        return out
+
+
+def learn_gp_prior(
+    log: Log,
+    mass_kg: float,
+    rate_hz: float = 50.0,
+    mixture: MixtureConfig | None = None,
+    thrust: Any = None,
+    use_meas: bool = True,
+    airborne: bool | None = None,
+    source: str = "",
+) -> GpPrior:
+    """Disturbance data of ``log`` and the GP hyperparameters fitted on it (module docstring).
+
+    Parameters
+    ----------
+    log, mass_kg, rate_hz, thrust, use_meas, airborne : see :func:`disturbance_targets`
+    mixture : the GP-NMPC's mixture settings (lags, kernel, ``long_s``, ``long_stride``,
+        ``fit_samples``); sub-GP1 gets ``round(long_s rate_hz / long_stride)`` samples
+
+    Raises
+    ------
+    LogFormatError
+        when the log has fewer usable intervals than the mixture needs (``lags + 11``).
+    """
+    cfg = mixture or MixtureConfig()
+    data = disturbance_targets(log, mass_kg, rate_hz, thrust, use_meas, airborne)
+    L = cfg.lags
+    probe = DisturbanceMixture(cfg, n_axes=3, dt=1.0 / rate_hz)
+    rows_a, rows_y, rows_t = [], [], []
+    for s in np.unique(data.segment):
+        xi, t = data.xi[data.segment == s], data.t[data.segment == s]
+        for j in range(L + 1, len(xi)):
+            rows_a.append(probe.features(xi[j - L - 1 : j]))
+            rows_y.append(xi[j])
+            rows_t.append(t[j])
+    if len(rows_y) < 10:
+        raise LogFormatError(
+            f"only {len(rows_y)} GP samples in the log: the mixture's {L} lags need {L + 1} "
+            "intervals of history per segment, and the fit at least 10 samples"
+        )
+    A_all = np.stack(rows_a, axis=1)  # (3, m, D)
+    Y_all = np.asarray(rows_y).T  # (3, m)
+    T = np.asarray(rows_t)
+    n1 = min(len(T), max(10, round(cfg.long_s * rate_hz / cfg.long_stride)))
+    idx = np.unique(np.linspace(0, len(T) - 1, n1).round().astype(int))
+    A, Y, T = A_all[:, idx], Y_all[:, idx], T[idx]
+    T = T - T[-1] - 1.0 / rate_hz
+    hypers = [
+        fit_hyperparameters(A[i], Y[i], cfg.kernel, T, max_samples=cfg.fit_samples)
+        for i in range(3)
+    ]
+    prior = GpPrior(hypers, A, Y, T, float(rate_hz), L, cfg.kernel.value, float(mass_kg))
+    prior.source = source
+    m: dict[str, float] = {"samples": float(len(rows_y)), "long_term_samples": float(len(T))}
+    pred = prior.predict(A_all)
+    for i, ax in enumerate(AXES):
+        m[f"force_mean_{ax}_N"] = float(np.mean(data.xi[:, i]))
+        m[f"force_std_{ax}_N"] = float(np.std(data.xi[:, i]))
+        m[f"gp_force_mean_{ax}_N"] = float(np.mean(pred[:, i]))
+        m[f"gp_residual_rms_{ax}_N"] = float(np.sqrt(np.mean((pred[:, i] - Y_all[i]) ** 2)))
+        h = hypers[i]
+        m[f"signal_var_{ax}"] = h.signal_var
+        m[f"noise_var_{ax}"] = h.noise_var
+        m[f"lengthscale_min_{ax}"] = float(min(h.lengthscales))
+        m[f"lengthscale_max_{ax}"] = float(max(h.lengthscales))
+    prior.metrics = m
+    return prior
