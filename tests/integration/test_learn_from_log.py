@@ -277,3 +277,10 @@ def test_learn_gp_cli_on_the_px4_log(tmp_path, capsys):
         # without a mass: the error names the flags
         assert main(["learn-gp", str(ULG), "--out", str(out)]) == 2
     assert "--mass" in capsys.readouterr().err
+
+
+def test_tune_takes_logs():
+    from aerolearn.cli import build_parser
+
+    a = build_parser().parse_args(["tune", "quad-micro", "--log", "a.ulg", "--log", "b.csv"])
+    assert a.log == ["a.ulg", "b.csv"]
