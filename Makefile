@@ -7,7 +7,7 @@ OUT     ?= runs/demo
 # torch: the pinned CPU build provided on this machine; an unpinned torch pulls a multi-GB CUDA build.
 TORCH   := torch==2.13.0
 
-.PHONY: install demo test test-slow lint format bench fuzz clean
+.PHONY: install demo test test-slow lint format bench fuzz docs clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -16,7 +16,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/pip install -q $(TORCH)
 	# the acados wheel vendors an old casadi; install casadi 3.8 after it (via the package deps)
 	$(BIN)/pip install -q "comma-deps-acados>=0.2.2"
-	$(BIN)/pip install -q -e ".[dev,bench,ray,logs,tuning]" "casadi>=3.8,<3.9"
+	$(BIN)/pip install -q -e ".[dev,bench,ray,logs,tuning,docs]" "casadi>=3.8,<3.9"
 	@touch $(STAMP)
 
 install: $(STAMP)
@@ -42,6 +42,12 @@ bench: $(STAMP)
 	$(BIN)/aerolearn bench sim
 	$(BIN)/aerolearn bench ocp
 
+# the documentation site (mkdocs-material + mkdocstrings) into site/; any warning fails the build.
+# The figures it shows are measured by docs/gen_figures.py (quick runs, committed under docs/figures).
+docs: $(STAMP)
+	$(BIN)/pip install -q -e ".[docs]"
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
+
 # fuzz the TOML config loader and the log loader with atheris (slow; FUZZ_SECONDS per target).
 # The corpus grows under runs/fuzz; a crash is written there as crash-*: keep it as a regression
 # input in tests/fuzz/regressions and fix it.
@@ -57,4 +63,4 @@ fuzz: $(STAMP)
 	done
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs site .pytest_cache

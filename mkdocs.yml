@@ -59,11 +59,12 @@ plugins:
 nav:
   - Quick start: index.md
   - Tutorials:
-      - "NMPC with NMHE (ch. 3)": ocp.md
-      - "Cascade NMPC-NMHE (ch. 3-4)": cascade.md
-      - "SL-FLC (ch. 4)": slflc.md
-      - "GP-NMPC (ch. 5)": gp.md
-      - "Safe NMPC tuning (ch. 6)": tuning.md
+      - "Ch. 3: NMPC with NMHE": nmhe.md
+      - "Ch. 3: the OCP core": ocp.md
+      - "Ch. 3-4: cascade NMPC-NMHE": cascade.md
+      - "Ch. 4: SL-FLC": slflc.md
+      - "Ch. 5: GP-NMPC": gp.md
+      - "Ch. 6: safe NMPC tuning": tuning.md
   - Guides:
       - Experiments and scenarios: experiments.md
       - Bring your own drone: own-drone.md

@@ -1,0 +1,68 @@
+"""The documentation site builds with ``mkdocs build --strict`` and no warning at all."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import os
+import pkgutil
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+needs_mkdocs = pytest.mark.skipif(
+    importlib.util.find_spec("mkdocs") is None
+    or importlib.util.find_spec("mkdocstrings_handlers") is None,
+    reason="mkdocs / mkdocstrings are not installed (pip install 'aerolearn[docs]')",
+)
+
+
+@needs_mkdocs
+def test_site_builds_strict_without_warnings(tmp_path):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
+    env["NO_MKDOCS_2_WARNING"] = "1"  # mkdocs-material's banner about its successor
+    site = tmp_path / "site"
+    done = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(site)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    log = done.stdout + done.stderr
+    assert done.returncode == 0, log
+    warnings = [ln for ln in log.splitlines() if re.match(r"\s*(WARNING|ERROR)\b", ln)]
+    assert not warnings, "\n".join(warnings)
+
+    # the pages carry what they promise: measured figures and the API entries
+    tutorial = (site / "nmhe" / "index.html").read_text()
+    assert "figures/nmhe-payload-drop-estimates.png" in tutorial
+    for fig in re.findall(r'src="\.\./(figures/[^"]+\.png)"', tutorial):
+        assert (site / fig).is_file(), fig
+    api = (site / "api" / "ocp" / "index.html").read_text()
+    assert 'id="aerolearn.ocp.build_solver"' in api
+    assert 'id="aerolearn.ocp.builders.tracking_ocp"' in api
+
+
+#: the subpackages (and modules) with a page of their own in the API reference
+API = ("models", "ocp", "control", "estimation", "learning", "sim", "scenarios", "recipes")
+API += ("tuning", "io", "experiments")
+
+
+def test_every_public_module_has_its_api_section():
+    missing = []
+    for name in API:
+        page = (ROOT / "docs" / "api" / f"{name}.md").read_text()
+        mod = importlib.import_module(f"aerolearn.{name}")
+        subs = [i.name for i in pkgutil.iter_modules(getattr(mod, "__path__", []))]
+        for sub in (f"aerolearn.{name}", *(f"aerolearn.{name}.{s}" for s in subs)):
+            if not sub.rsplit(".", 1)[1].startswith("_") and f"::: {sub}\n" not in page:
+                missing.append(sub)
+    assert not missing, f"modules without an API section: {missing}"
