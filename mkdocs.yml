@@ -17,8 +17,11 @@ theme:
       toggle:
         icon: material/brightness-4
         name: light mode
+hooks:
+  - docs/hooks.py
 exclude_docs: |
   gen_figures.py
+  hooks.py
   figures/figures.json
 validation:
   omitted_files: warn
@@ -45,6 +48,7 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            docstring_section_style: list
             show_source: false
             show_submodules: true
             show_root_heading: false

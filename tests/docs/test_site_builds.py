@@ -66,3 +66,18 @@ def test_every_public_module_has_its_api_section():
             if not sub.rsplit(".", 1)[1].startswith("_") and f"::: {sub}\n" not in page:
                 missing.append(sub)
     assert not missing, f"modules without an API section: {missing}"
+
+
+def test_the_hook_shows_docstring_text_as_descriptions():
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    html = (
+        "<b><code>seed</code></b> (<code>base seed; see :func:`~aerolearn.parallel.derive_seed`"
+        '</code>, default: <code>0</code>) – <div class="doc-md-description"></div>'
+        "<p>A :class:<code>~aerolearn.sim.log.Log</code> and :mod:<code>aerolearn.io</code></p>"
+    )
+    out = hooks.on_page_content(html)
+    assert "– base seed; see <code>derive_seed</code> (default: <code>0</code>)" in out
+    assert "<p>A <code>Log</code> and <code>aerolearn.io</code></p>" in out
+    assert ":func:" not in out and ":class:" not in out
