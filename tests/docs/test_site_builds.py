@@ -81,3 +81,23 @@ def test_the_hook_shows_docstring_text_as_descriptions():
     assert "– base seed; see <code>derive_seed</code> (default: <code>0</code>)" in out
     assert "<p>A <code>Log</code> and <code>aerolearn.io</code></p>" in out
     assert ":func:" not in out and ":class:" not in out
+
+
+def test_every_figure_is_measured_shown_and_captioned():
+    import json
+
+    figures = ROOT / "docs" / "figures"
+    records = {r["file"]: r for r in json.loads((figures / "figures.json").read_text())}
+    files = {p.name for p in figures.glob("*.png")}
+    assert files and files == set(records), "docs/figures and figures.json disagree"
+    shown = {}
+    for page in (ROOT / "docs").glob("*.md"):
+        text = page.read_text()
+        for m in re.finditer(r"!\[[^\]]*\]\(figures/([^)]+\.png)\)\n\n\*(.*?)\*\n", text, re.S):
+            shown[m.group(1)] = (page.name, m.group(2))
+    assert set(shown) == files, f"figures not shown with a caption: {files - set(shown)}"
+    for name, (page, caption) in shown.items():
+        rec = records[name]
+        assert rec["quick"] and rec["command"].endswith("--quick --seed 0"), rec
+        assert rec["command"] in caption, f"{page}: the caption of {name} names no command"
+        assert "quick run" in caption, f"{page}: the caption of {name} does not say it is quick"
