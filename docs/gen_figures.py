@@ -10,7 +10,7 @@ Each experiment runs as ``aerolearn run NAME --quick --seed 0`` would (through
 :func:`aerolearn.experiments.report.run_experiment`), writing its full report under
 ``runs/docs-figures/``; the chosen figures are copied to ``docs/figures/<name>-<figure>.png`` and
 ``docs/figures/figures.json`` records, per figure, the command, the seed, the wall time, the
-machine's load average and the aerolearn version that made it.
+machine's load average, and the aerolearn version and git commit that made it.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import argparse
 import json
 import os
 import shutil
+import subprocess
 import time
 from pathlib import Path
 
@@ -41,6 +42,20 @@ CHOSEN: dict[str, tuple[str, ...]] = {
 def figure_path(name: str, figure: str) -> Path:
     """Where figure ``figure`` of experiment ``name`` lives in the documentation."""
     return FIGURES / f"{name.replace('/', '-')}-{figure}.png"
+
+
+def source_revision() -> str:
+    """The git commit of the tree that made the figures (``+dirty`` if ``src/`` had changes)."""
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "src"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+    except OSError:
+        return "unknown"
+    return (rev or "unknown") + ("+dirty" if dirty else "")
 
 
 def shows_data(png: Path) -> bool:
@@ -84,6 +99,7 @@ def generate(name: str, figures: tuple[str, ...]) -> list[dict]:
                 "wall_s": round(wall, 1),
                 "load_average_1min_at_start": round(load, 2),
                 "aerolearn": __version__,
+                "source": source_revision(),
             }
         )
     print(f"{name}: {wall:.0f} s, {', '.join(figures)}", flush=True)
