@@ -87,4 +87,5 @@ nav:
       - aerolearn.recipes: api/recipes.md
       - aerolearn.tuning: api/tuning.md
       - aerolearn.io: api/io.md
+      - aerolearn.envs: api/envs.md
       - aerolearn.experiments: api/experiments.md

@@ -53,7 +53,7 @@ def test_site_builds_strict_without_warnings(tmp_path):
 
 #: the subpackages (and modules) with a page of their own in the API reference
 API = ("models", "ocp", "control", "estimation", "learning", "sim", "scenarios", "recipes")
-API += ("tuning", "io", "experiments")
+API += ("tuning", "io", "envs", "experiments")
 
 
 def test_every_public_module_has_its_api_section():
