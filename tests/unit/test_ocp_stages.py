@@ -115,3 +115,42 @@ def test_shipped_descriptions_take_the_horizon():
     assert shipped_description("nmhe", 12).N == 12
     with pytest.raises(ValueError, match="unknown OCP"):
         shipped_description("gp-nmpc")
+
+
+def test_hpipm_iteration_limit_on_a_cold_start_still_moves_the_iterate():
+    # A 1 m step for the 6-state model at Ts = 0.02 s from a hover guess: HPIPM's SPEED mode
+    # reaches its iteration limit on the first QP. Rejecting that step (as QP_FAILURE) left the
+    # iterate, and so the next QP, unchanged: every later step failed and the vehicle never moved.
+    from aerolearn.models import translational_ode
+    from aerolearn.models.dynamics import rk4
+    from aerolearn.ocp import tracking_ocp
+
+    m, g, N, Ts = 1.442, 9.81, 30, 0.02
+    f = translational_ode()
+    hover = np.array([0.0, 0.0, 0.0, m * g])
+    desc = tracking_ocp(
+        "step_ocp_cold",
+        f,
+        N,
+        Ts,
+        W_x=[22, 25, 20, 1.3, 1.3, 2],
+        W_u=[23, 24, 80, 0.012],
+        W_N=[40, 40, 40, 2, 2, 2],
+        bounds=(None, None, [-0.5, -0.5, -np.inf, 0.5 * m * g], [0.5, 0.5, np.inf, 1.7 * m * g]),
+        p0=[m, 0.0, 0.0, 0.0],
+        u_guess=hover,
+    )
+    solver = CasadiRtiSolver(desc, CasadiRtiOptions())
+    target = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    solver.set_reference(np.concatenate([target, hover]), target)
+    x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    solver.set_initial_guess(np.tile(x, (N + 1, 1)), np.tile(hover, (N, 1)))
+    plant = rk4(f, Ts, 2)
+    statuses = []
+    for _ in range(150):  # 3 s
+        statuses.append(solver.solve(x).status)
+        x = np.asarray(plant(x, solver.inputs()[0], [m, 0.0, 0.0, 0.0])).ravel()
+        solver.shift()
+    assert all(s.ok for s in statuses), sorted(set(statuses))
+    assert statuses.count(SolveStatus.SUCCESS) > 140  # the limit is hit on the cold start only
+    assert np.linalg.norm(x[:3] - target[:3]) < 0.02

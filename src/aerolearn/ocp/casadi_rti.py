@@ -495,8 +495,13 @@ class CasadiRtiSolver(OcpSolver):
         self._qp()
         stats = self._qp.stats()
         dw = qo["x"]
+        status = SolveStatus.SUCCESS
         if not stats.get("success", False):
-            return SolveStatus.QP_FAILURE, math.nan, math.nan, 1
+            # as acados' RTI does, HPIPM's iteration limit (its status 1) still yields a usable
+            # step; rejecting it would leave the iterate, and so the next QP, where it was
+            if self.qp_solver is not QpSolver.HPIPM or stats.get("return_status") != 1:
+                return SolveStatus.QP_FAILURE, math.nan, math.nan, 1
+            status = SolveStatus.MAX_ITER
         if not np.all(np.isfinite(dw)):
             return SolveStatus.NAN_DETECTED, math.nan, math.nan, 1
         cost = float(self._lin.outputs["J"][0]) + float(qo["cost"][0])
@@ -511,4 +516,4 @@ class CasadiRtiSolver(OcpSolver):
         self.X[:N] = Z[:, :nx]
         self.X[N] = w_new[nz:]
         self.U[:] = Z[:, nx:]
-        return SolveStatus.SUCCESS, kkt, cost, 1
+        return status, kkt, cost, 1
