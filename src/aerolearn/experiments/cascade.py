@@ -31,6 +31,7 @@ from aerolearn.experiments.flight import check_labels
 from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
+from aerolearn.recipes import Built
 from aerolearn.references import Square
 from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
@@ -246,9 +247,8 @@ def cascade_scenario(cfg: CascadeSquareConfig) -> Scenario:
     )
 
 
-def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
-    """One seeded flight of run label ``label``."""
-    vehicle = flown_vehicle(cfg)
+def build_cascade(label: str, cfg: CascadeSquareConfig, vehicle: VehicleParams) -> Built:
+    """The cascade controller (and, for ``cascade-nmhe``, its NMHE) of ``label`` for ``vehicle``."""
     learn = label == "cascade-nmhe"
     ctrl = CascadeNmpc(
         vehicle,
@@ -256,22 +256,35 @@ def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool 
         name=label,
     )
     est = CascadeNmhe(CascadeNmheConfig(backend=cfg.backend), vehicle=vehicle) if learn else None
+    return Built(
+        ctrl,
+        estimator=est,
+        command_bounds=([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu]),
+        estimate_bounds=dict(est.bounds) if est else {},
+        backend=cfg.backend.value,
+    )
+
+
+def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
+    """One seeded flight of run label ``label``."""
+    vehicle = flown_vehicle(cfg)
+    built = build_cascade(label, cfg, vehicle)
     scenario = cascade_scenario(cfg)
     ref = scenario.reference
     noise = scenario.flight.noise_std
     drift = scenario.disturbances[0]
     return simulate(
         vehicle,
-        ctrl,
+        built.controller,
         ref,
         ref.duration,
         x0=np.zeros(12),
-        estimator=est,
+        estimator=built.estimator,
         disturbances=(drift,),
         config=RunnerConfig(sensors=SensorConfig(noise_std=noise)),
         seed=seed,
-        command_bounds=([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu]),
-        estimate_bounds=est.bounds if est else None,
+        command_bounds=built.command_bounds,
+        estimate_bounds=built.estimate_bounds or None,
         meta={"label": label, "experiment": CascadeSquareExperiment.name},
         initial_command=np.zeros(4),
         progress=progress,

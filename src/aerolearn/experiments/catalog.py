@@ -13,6 +13,7 @@ MODULES = (
     "aerolearn.experiments.gp",
     "aerolearn.experiments.adhoc",
     "aerolearn.experiments.tuning",
+    "aerolearn.experiments.faults",
 )
 
 for _m in MODULES:

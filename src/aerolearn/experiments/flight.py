@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.models.params import VehicleParams
 from aerolearn.recipes import (
     KNOWN_LABELS,
     Built,
@@ -25,7 +26,50 @@ from aerolearn.references.base import Reference
 from aerolearn.scenarios import FlightConfig, Scenario, mass_range
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.sim.log import Log
-from aerolearn.sim.runner import simulate
+from aerolearn.sim.runner import RunnerConfig, simulate
+
+
+def fly_built(
+    built: Built,
+    vehicle: VehicleParams,
+    reference: Reference,
+    duration: float,
+    disturbances: Sequence[Disturbance],
+    seed: int,
+    *,
+    label: str,
+    x0: np.ndarray | None = None,
+    config: RunnerConfig | None = None,
+    meta: dict[str, Any] | None = None,
+    initial_command: Sequence[float] | None = None,
+    progress: bool = False,
+) -> Log:
+    """One seeded flight of an already built controller (and estimator) on ``vehicle``'s plant.
+
+    ``vehicle`` is the plant's (the true) vehicle; the controller may have been built for another
+    (a model mismatch). The built bounds and notes go into the log's meta.
+    """
+    return simulate(
+        vehicle,
+        built.controller,
+        reference,
+        duration,
+        x0=x0,
+        estimator=built.estimator,
+        disturbances=disturbances,
+        config=config,
+        seed=seed,
+        command_bounds=built.command_bounds,
+        estimate_bounds=built.estimate_bounds,
+        meta={
+            "label": label,
+            "recipe_notes": list(built.notes),
+            "backend": built.backend,
+            **(meta or {}),
+        },
+        initial_command=initial_command,
+        progress=progress,
+    )
 
 
 def fly(
@@ -48,24 +92,17 @@ def fly(
     vehicle = flight.load_vehicle()
     setting = FlightSetting(vehicle, mass_range(vehicle, disturbances, reference, duration))
     built = build(label, setting, settings)
-    return simulate(
+    return fly_built(
+        built,
         vehicle,
-        built.controller,
         reference,
         duration,
+        disturbances,
+        seed,
+        label=label,
         x0=x0,
-        estimator=built.estimator,
-        disturbances=disturbances,
         config=flight.runner_config(),
-        seed=seed,
-        command_bounds=built.command_bounds,
-        estimate_bounds=built.estimate_bounds,
-        meta={
-            "label": label,
-            "recipe_notes": list(built.notes),
-            "backend": built.backend,
-            **(meta or {}),
-        },
+        meta=meta,
         progress=progress,
     )
 
@@ -191,6 +228,7 @@ __all__ = [
     "FlightConfig",
     "check_labels",
     "fly",
+    "fly_built",
     "fly_labels",
     "fly_scenario",
     "improvement",

@@ -1,0 +1,122 @@
+"""faults/campaign: the quick campaign, a controller that raises, and a fault that must lose the vehicle."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerolearn.experiments.base import RunContext
+from aerolearn.experiments.faults import (
+    EXCEPTION,
+    FaultCampaign,
+    FaultCampaignConfig,
+    FaultJob,
+    aggregate,
+    fly_faulted,
+)
+from aerolearn.experiments.report import run_experiment
+from aerolearn.recipes import Built, register_label
+from aerolearn.sim.faults import Fault, FaultKind
+from aerolearn.sim.interfaces import CommandKind, ControlOutput
+
+KEYS = (
+    "survived",
+    "runs",
+    "max_excursion_m",
+    "fallbacks_per_1000",
+    "non_finite_commands",
+    "exceptions",
+)
+
+
+def test_quick_campaign_reports_every_fault_and_label(tmp_path):
+    report = run_experiment("faults/campaign", quick=True, out=tmp_path, progress=False)
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    cfg = FaultCampaign().quick_config(FaultCampaignConfig())
+    assert len(cfg.kinds) >= 3 and "gp-nmpc" not in cfg.labels
+    runs = doc["runs"]
+    assert set(runs) == {f"{k}/{lab}" for k in cfg.kinds for lab in cfg.labels}
+    for key, r in runs.items():
+        assert all(k in r for k in KEYS), key
+        assert r["non_finite_commands"] == 0 and r["exceptions"] == 0, key
+    # a solver failure is flown where there is a solver, and drives it into its fallback
+    sf = runs["solver-failure/nmpc-nmhe"]
+    assert sf["runs"] == cfg.runs and sf["fallbacks_per_1000"] > 0
+    assert runs["solver-failure/pid"]["runs"] == 0  # nothing to fail: not applicable
+    # NaN measurements reach the controllers: they hold or fall back, and nothing is non-finite
+    assert runs["nan-measurement/pid"]["fallbacks_per_1000"] > 0
+    assert runs["none/pid"]["fallbacks_per_1000"] == 0
+    assert doc["extra"]["totals"]["exceptions"] == 0
+    assert (tmp_path / "survival.png").exists() and (tmp_path / "excursion.png").exists()
+    per_run = json.loads((tmp_path / "fault_runs.json").read_text())
+    assert len(per_run) == doc["extra"]["totals"]["runs"]
+    assert "runs survived" in report.read_text() or "survived" in report.read_text()
+
+
+class Raiser:
+    """A controller that raises after 0.5 s."""
+
+    name, rate_hz = "raiser", 50.0
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, t, measurement, reference, estimate) -> ControlOutput:
+        if t > 0.5:
+            raise RuntimeError("planted failure")
+        return ControlOutput(np.array([0.0, 0.0, 0.0, 14.1]), CommandKind.ATTITUDE_THRUST, {})
+
+
+@dataclass(frozen=True)
+class RaiserRecipe:
+    description: str = "raises (tests)"
+
+    def build(self, label, setting, settings) -> Built:
+        return Built(Raiser())
+
+
+def test_a_controller_that_raises_is_an_exit_status_never_an_exception():
+    register_label("test-raiser", RaiserRecipe(), replace_existing=True)
+    cfg = FaultCampaignConfig(
+        labels=("test-raiser", "pid"), kinds=("none",), runs=1, flight_time=2.0, cascade_labels=()
+    )
+    res = FaultCampaign().run(cfg, RunContext(progress=False))
+    r = res.runs["none/test-raiser"]
+    assert r["exceptions"] == 1 and r["survived"] == 0 and r["runs"] == 1
+    assert r["statuses"] == {EXCEPTION: 1}
+    assert "RuntimeError: planted failure" in r["exception_messages"][0]
+    assert res.runs["none/pid"]["survived"] == 1  # the campaign went on
+
+
+def test_thrust_saturated_at_zero_loses_the_vehicle():
+    job = FaultJob(
+        "pid",
+        Fault(FaultKind.ACTUATOR_SATURATION, onset_s=1.0, magnitude=0.0),
+        seed=1,
+        scenario="circle",
+        flight_time=4.0,
+    )
+    r = fly_faulted(job)
+    assert r["status"] in ("crash", "fly-away", "diverged") and r["exception"] is None
+    assert r["exit_time_s"] < 4.0 or r["status"] == "diverged"
+    a = aggregate([r])
+    assert a["survived"] == 0 and a["runs"] == 1
+    assert r["non_finite_commands"] == 0 and math.isfinite(r["excursion_m"])
+
+
+def test_the_cascade_flies_an_inertia_mismatch():
+    cfg = FaultCampaignConfig(
+        labels=("pid",),
+        kinds=(),
+        cascade_labels=("cascade",),
+        cascade_kinds=("inertia-mismatch",),
+        runs=1,
+    )
+    (job,) = FaultCampaign().jobs(cfg, RunContext())
+    assert job.label == "cascade" and job.fault.kind is FaultKind.INERTIA_MISMATCH
+    r = fly_faulted(job)
+    assert r["status"] != EXCEPTION, r.get("exception")
+    assert r["non_finite_commands"] == 0 and r["steps"] > 1000
