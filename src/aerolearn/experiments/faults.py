@@ -18,7 +18,8 @@ run that raises is recorded as the status ``exception`` with its type and messag
 For a reference jump the runner's peak and fly-away thresholds are raised by the jump and its mean
 threshold by the jump times 2 s over the flight (a 5 m step is covered in about 2 s): the jump itself
 is not a loss. Per fault type and label the report gives runs survived of ``runs``, the
-maximum position excursion from the reference (m; for a reference jump it includes the jump),
+maximum position excursion from the reference after ``settle_s`` (m; for a reference jump it
+includes the jump),
 command-bound violations and the mean fraction of the flight an estimate sat at a bound,
 fallbacks per 1,000 controller steps (the controller's ``fallback``, the PID's ``held``; the
 estimator's separately), non-finite commands of the controllers themselves (before any actuator
@@ -90,6 +91,9 @@ class FaultCampaignConfig:
     cascade_labels : cascade labels flown on ``cascade_kinds`` (empty: none)
     cascade_kinds : fault types the cascade flies (the model mismatches and the baseline)
     cascade_laps : laps of the cascade's square (its flight is the square's whole duration)
+    settle_s : the maximum excursion is measured from this time on, s (before it the vehicle
+        takes off or joins the reference; every fault's onset is later, and the whole-flight
+        model mismatches are measured from then on too)
     onset_fraction : (lo, hi) onset of a fault as a fraction of the flight
     duration_fraction : (lo, hi) duration of a transient fault as a fraction of the flight
     outlier_sigma : size of an outlier, multiples of the channel's noise sigma
@@ -111,7 +115,7 @@ class FaultCampaignConfig:
     gp_runs: int | None = 5
     gp_long_s: float = 3.0
     flight_time: float = 20.0
-    cascade_labels: tuple[str, ...] = ("cascade-nmhe",)
+    cascade_labels: tuple[str, ...] = CASCADE_LABELS
     cascade_kinds: tuple[str, ...] = (
         "none",
         "mass-change",
@@ -119,6 +123,7 @@ class FaultCampaignConfig:
         "unmodelled-drag",
     )
     cascade_laps: int = 1
+    settle_s: float = 4.0
     onset_fraction: tuple[float, float] = (0.25, 0.5)
     duration_fraction: tuple[float, float] = (0.05, 0.25)
     outlier_sigma: float = 10.0
@@ -160,6 +165,7 @@ class FaultCampaignConfig:
             "must be > 1 s",
         )
         require(self.cascade_laps >= 1, "cascade_laps", "must be >= 1")
+        require(self.settle_s >= 0, "settle_s", "must be >= 0 (s)")
         for name in (
             "onset_fraction",
             "duration_fraction",
@@ -268,6 +274,7 @@ class FaultJob:
     flight_time : s (a cascade label flies its whole square)
     cascade_laps : laps of a cascade label's square
     gp_long_s : ``gp-nmpc``'s sub-GP1 duration, s
+    settle_s : the excursion is measured from then on, s
     """
 
     label: str
@@ -277,6 +284,7 @@ class FaultJob:
     flight_time: float
     cascade_laps: int = 1
     gp_long_s: float = 15.0
+    settle_s: float = 0.0
 
 
 def _count(log: Log, *keys: str) -> int:
@@ -286,8 +294,24 @@ def _count(log: Log, *keys: str) -> int:
     return 0
 
 
-def run_summary(log: Log) -> dict[str, Any]:
-    """The per-run figures of a campaign from one log (JSON-ready)."""
+def excursion_m(log: Log, settle_s: float = 0.0) -> float:
+    """Peak distance of the true position from the reference over ``t >= settle_s``, m.
+
+    NaN when no finite row is left (a run that ended before ``settle_s``: then the whole run).
+    """
+    e = np.linalg.norm(np.asarray(log.pos) - np.asarray(log.ref_pos), axis=1)
+    ok = np.isfinite(e)
+    late = ok & (np.asarray(log.t) >= settle_s)
+    use = late if np.any(late) else ok
+    return float(np.max(e[use])) if np.any(use) else math.nan
+
+
+def run_summary(log: Log, settle_s: float = 0.0) -> dict[str, Any]:
+    """The per-run figures of a campaign from one log (JSON-ready).
+
+    ``settle_s`` : the excursion is measured from then on, s (the take-off and the start of the
+    reference are not a fault's doing)
+    """
     tr = log.meta.get("tracking") or {}
     raw = np.asarray(log.ctrl.get("raw_nonfinite", np.zeros(len(log.t))), dtype=float)
     logged = ~np.all(np.isfinite(log.command), axis=1)
@@ -301,7 +325,7 @@ def run_summary(log: Log) -> dict[str, Any]:
     return {
         "status": log.meta.get("exit_status"),
         "exit_time_s": float(log.meta.get("exit_time", math.nan)),
-        "excursion_m": float(tr.get("peak_error_m", math.nan)),
+        "excursion_m": excursion_m(log, settle_s),
         "mean_error_m": float(tr.get("mean_error_m", math.nan)),
         "steps": len(log.t),
         "fallbacks": _count(log, "fallback", "held"),
@@ -379,7 +403,7 @@ def fly_faulted(job: FaultJob) -> dict[str, Any]:
                 meta={"experiment": FaultCampaign.name, "fault": job.fault.kind.value},
                 **extra,
             )
-            out = run_summary(log)
+            out = run_summary(log, job.settle_s)
         except Exception as exc:  # a crash is a result of the campaign, never its end
             out = {"status": EXCEPTION, "exception": f"{type(exc).__name__}: {exc}"[:300]}
     out["warnings"] = sorted({str(w.message)[:160] for w in caught})[:3]
@@ -507,6 +531,7 @@ class FaultCampaign(Experiment):
             or cfg.kinds[:3],
             runs=min(cfg.runs, 2),
             flight_time=min(cfg.flight_time, 6.0),
+            settle_s=min(cfg.settle_s, 1.0),
             cascade_labels=(),
         )
 
@@ -541,6 +566,7 @@ class FaultCampaign(Experiment):
                             t_fl,
                             cfg.cascade_laps,
                             cfg.gp_long_s,
+                            cfg.settle_s,
                         )
                     )
         return jobs
