@@ -279,3 +279,33 @@ def test_inertia_mismatch_scales_the_plant_and_keeps_the_low_level_torque_scale_
 def test_invalid_faults_are_rejected_naming_the_field(kwargs, field):
     with pytest.raises(ConfigError, match=field):
         Fault(**kwargs)
+
+
+def test_pid_keeps_the_vertical_force_when_its_tilt_saturates():
+    """Regression (found by faults/campaign): at a clipped tilt the PID commanded the magnitude of
+    the unclipped thrust vector, so a 5 m reference step flew it away upwards."""
+    from aerolearn.control.pid import PidConfig, PidController
+    from aerolearn.experiments.faults import FaultJob, fly_faulted
+    from aerolearn.models import GRAVITY
+
+    v = load_vehicle("tricopter-3dp")
+    pid = PidController(PidConfig(mass=v.mass))
+    ref = JumpedReference(
+        Circle(radius=1.0, speed=0.5, z=1.5),
+        Fault(FaultKind.REFERENCE_JUMP, magnitude=5.0, azimuth_rad=math.pi / 4),
+    )
+    x = np.zeros(12)
+    x[0:3] = Circle(radius=1.0, speed=0.5, z=1.5).evaluate(0.0).pos[0]
+    phi, theta, _, fz = pid.step(0.0, x, ref, None).command
+    tilt = math.radians(pid.cfg.max_tilt_deg)
+    assert max(abs(phi), abs(theta)) == pytest.approx(tilt)  # the horizontal demand saturates
+    assert fz * math.cos(phi) * math.cos(theta) == pytest.approx(v.mass * GRAVITY, rel=0.05)
+    job = FaultJob(
+        "pid",
+        Fault(FaultKind.REFERENCE_JUMP, onset_s=3.0, magnitude=5.0, azimuth_rad=2.29),
+        seed=1,
+        scenario="circle",
+        flight_time=10.0,
+    )
+    r = fly_faulted(job)
+    assert r["status"] == "ok" and r["excursion_m"] < 5.5

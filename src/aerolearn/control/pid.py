@@ -146,7 +146,14 @@ class PidController:
         self._integ = np.clip(self._integ + e_vel * dt, -c.integrator_limit, c.integrator_limit)
         a = np.asarray(c.kp_vel) * e_vel + np.asarray(c.ki_vel) * self._integ + ref.acc[0]
         f = c.mass * (a + np.array([0.0, 0.0, GRAVITY]))
-        phi, theta, thrust = attitude_from_thrust_vector(f, float(ref.yaw[0]))
+        phi, theta, _ = attitude_from_thrust_vector(f, float(ref.yaw[0]))
+        phi, theta = (
+            float(np.clip(v, self._lo[i], self._hi[i])) for i, v in enumerate((phi, theta))
+        )
+        # altitude first: the thrust gives the demanded vertical force at the (clipped) tilt. The
+        # magnitude |f| at a clipped tilt would climb whenever the horizontal demand saturates
+        # (a 5 m reference step flew the vehicle away upwards)
+        thrust = max(float(f[2]), 0.0) / (math.cos(phi) * math.cos(theta))
         cmd = np.clip(np.array([phi, theta, float(ref.yaw[0]), thrust]), self._lo, self._hi)
         if not np.all(np.isfinite(cmd)):  # a non-finite reference: hold, never command NaN
             return ControlOutput(
