@@ -104,6 +104,9 @@ def test_thrust_saturated_at_zero_loses_the_vehicle():
     assert r["exit_time_s"] < 4.0 or r["status"] == "diverged"
     a = aggregate([r])
     assert a["survived"] == 0 and a["runs"] == 1
+    # the capped thrust (0 N, below the PID's lower bound) shows as a command at its bound
+    assert r["command_at_bound_fraction"]["F_z"] > 0.5
+    assert a["lost_command_at_bound_fraction"]["F_z"] > 0.5
     assert r["non_finite_commands"] == 0 and math.isfinite(r["excursion_m"])
 
 

@@ -306,11 +306,40 @@ def excursion_m(log: Log, settle_s: float = 0.0) -> float:
     return float(np.max(e[use])) if np.any(use) else math.nan
 
 
-def run_summary(log: Log, settle_s: float = 0.0) -> dict[str, Any]:
+def command_at_bound(log: Log, from_s: float = 0.0, rel_tol: float = 1e-3) -> dict[str, float]:
+    """Per command channel with finite bounds: the fraction of the rows from ``from_s`` (s) on
+    where the command sits within ``rel_tol`` of the bound range at a bound (or beyond it).
+
+    Channels are named ``phi``, ``theta``, ``psi``, ``F_z`` for an attitude-thrust command, else
+    ``u1`` to ``u4``.
+    """
+    lo = np.array([v if v is not None else -np.inf for v in log.meta.get("command_lower") or []])
+    hi = np.array([v if v is not None else np.inf for v in log.meta.get("command_upper") or []])
+    u = np.asarray(log.command, dtype=float)
+    rows = np.asarray(log.t) >= from_s
+    if lo.shape != (u.shape[1],) or hi.shape != lo.shape or not np.any(rows):
+        return {}
+    names = (
+        ("phi", "theta", "psi", "F_z")
+        if log.meta.get("command_kind") == "attitude-thrust"
+        else tuple(f"u{i + 1}" for i in range(u.shape[1]))
+    )
+    out: dict[str, float] = {}
+    for i, name in enumerate(names):
+        if not (math.isfinite(lo[i]) and math.isfinite(hi[i])):
+            continue
+        tol = rel_tol * (hi[i] - lo[i])
+        c = u[rows, i]
+        out[name] = float(np.mean((c <= lo[i] + tol) | (c >= hi[i] - tol)))
+    return out
+
+
+def run_summary(log: Log, settle_s: float = 0.0, onset_s: float = 0.0) -> dict[str, Any]:
     """The per-run figures of a campaign from one log (JSON-ready).
 
     ``settle_s`` : the excursion is measured from then on, s (the take-off and the start of the
-    reference are not a fault's doing)
+    reference are not a fault's doing); ``onset_s`` : the fault's onset, s (the time at a command
+    bound is counted from the later of the two)
     """
     tr = log.meta.get("tracking") or {}
     raw = np.asarray(log.ctrl.get("raw_nonfinite", np.zeros(len(log.t))), dtype=float)
@@ -333,6 +362,7 @@ def run_summary(log: Log, settle_s: float = 0.0) -> dict[str, Any]:
         "non_finite_commands": int(np.sum((raw > 0) | logged)),
         "command_bound_violations": metrics.constraint_violations(log)["count"],
         "estimate_at_bound_fraction": max(at_bound) if at_bound else None,
+        "command_at_bound_fraction": command_at_bound(log, max(settle_s, onset_s)),
         "exception": None,
     }
 
@@ -403,7 +433,7 @@ def fly_faulted(job: FaultJob) -> dict[str, Any]:
                 meta={"experiment": FaultCampaign.name, "fault": job.fault.kind.value},
                 **extra,
             )
-            out = run_summary(log, job.settle_s)
+            out = run_summary(log, job.settle_s, job.fault.onset_s)
         except Exception as exc:  # a crash is a result of the campaign, never its end
             out = {"status": EXCEPTION, "exception": f"{type(exc).__name__}: {exc}"[:300]}
     out["warnings"] = sorted({str(w.message)[:160] for w in caught})[:3]
@@ -428,9 +458,16 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
         for r in flown
         if r["estimate_at_bound_fraction"] is not None
     ]
+    lost = [r for r in flown if r["status"] != "ok"]
+    at_cmd: dict[str, float] = {}
+    for name in sorted({k for r in lost for k in r.get("command_at_bound_fraction") or {}}):
+        vals = [r["command_at_bound_fraction"].get(name) for r in lost]
+        vals = [v for v in vals if v is not None]
+        at_cmd[name] = float(np.mean(vals)) if vals else math.nan
     return {
         "runs": n,
         "survived": statuses.get("ok", 0),
+        "lost_command_at_bound_fraction": at_cmd,
         "max_excursion_m": max(exc_m) if exc_m else None,
         "median_excursion_m": float(np.median(exc_m)) if exc_m else None,
         "fallbacks_per_1000": per_1000(sum(r["fallbacks"] for r in flown)),
@@ -483,9 +520,18 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
             lost = a["runs"] - a["survived"]
             if lost:
                 st = ", ".join(f"{s} {c}" for s, c in a["statuses"].items() if s != "ok")
+                at = {k: v for k, v in a["lost_command_at_bound_fraction"].items() if v >= 0.05}
+                why = (
+                    "; in the lost runs the command sat at its bound after the onset for "
+                    + ", ".join(f"{k} {100 * v:.0f} %" for k, v in at.items())
+                    + " of the time"
+                    if at
+                    else "; in the lost runs no command sat at its bound (the controller did not "
+                    "saturate: it acted on what it measured)"
+                )
                 notes.append(
                     f"{kind}: {lab} lost {lost} of {a['runs']} runs ({st}); max excursion "
-                    f"{a['max_excursion_m'] or math.nan:.2f} m."
+                    f"{a['max_excursion_m'] or math.nan:.2f} m{why}."
                 )
             if a["exceptions"]:
                 notes.append(
