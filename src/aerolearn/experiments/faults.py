@@ -505,6 +505,26 @@ def survival_figure(table: dict[str, dict[str, dict[str, Any]]], labels: list[st
     return fig
 
 
+def excursion_figure(per_run: list[dict[str, Any]]) -> Figure:
+    """Box plots of the per-run maximum excursion (m, log scale): one group per fault type, one
+    box per label (``per_run``: records with ``fault``, ``label`` and ``excursion_m``)."""
+    box: dict[str, dict[str, list[float]]] = {}
+    for r in per_run:
+        v = r.get("excursion_m")
+        if isinstance(v, int | float) and math.isfinite(v):
+            box.setdefault(r["fault"], {}).setdefault(r["label"], []).append(float(v))
+    fig = plots.boxplot(
+        box, ylabel="max position excursion [m]", title="excursion from the reference per run"
+    )
+    fig.set_size_inches(min(18.0, 2.0 + 1.1 * len(box)), 5.0)
+    ax = fig.axes[0]
+    ax.set_yscale("log")
+    for t in ax.get_xticklabels():
+        t.set_rotation(30)
+        t.set_ha("right")
+    return fig
+
+
 def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig) -> list[str]:
     notes = [
         f"{cfg.runs} randomized runs per fault type and label on '{cfg.scenario}' "
@@ -673,20 +693,8 @@ class FaultCampaign(Experiment):
 
         (out_dir / "fault_runs.json").write_text(json.dumps(_jsonable(per_run), indent=1) + "\n")
         figures = {"survival": survival_figure(table, labels)}
-        box = {
-            k: {lab: a["excursions_m"] for lab, a in row.items() if a["runs"]}
-            for k, row in table.items()
-        }
-        box = {k: v for k, v in box.items() if v}
-        if box:
-            figures["excursion"] = plots.boxplot(
-                box,
-                ylabel="max position excursion [m]",
-                title="excursion from the reference per run",
-            )
-            figures["excursion"].axes[0].set_yscale("log")
-            for lab in figures["excursion"].axes[0].get_xticklabels():
-                lab.set_rotation(30)
+        if per_run:
+            figures["excursion"] = excursion_figure(per_run)
         total = {
             "runs": len(todo),
             "exceptions": sum(a["exceptions"] for row in table.values() for a in row.values()),
