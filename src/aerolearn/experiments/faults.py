@@ -532,6 +532,12 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
         f"({cfg.cascade_laps} lap(s), K_F / K_tau drift and noise of §3.4.2). Survived: exit "
         "status 'ok' (the runner's thresholds; for a reference jump raised by the jump).",
         "No thesis counterpart: the thesis reports no fault campaign.",
+        f"gp-nmpc flies {cfg.gp_runs or cfg.runs} runs per fault type with a {cfg.gp_long_s:g} s "
+        "sub-GP1 (the thesis: 15 s), so that the faults meet an active GP; its one-time "
+        "hyperparameter fit costs about ten NMPC-NMHE flights.",
+        f"The wind is {cfg.wind_factor[0]:g}-{cfg.wind_factor[1]:g} times the NMHE's force bound; "
+        "a mass change lasts to the end of the flight, a reference jump too; the inertia "
+        "mismatch and the drag act over the whole flight. A recipe is not told of any fault.",
     ]
     for kind, row in table.items():
         for lab, a in row.items():
