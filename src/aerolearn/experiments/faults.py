@@ -552,8 +552,7 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
                     + ", ".join(f"{k} {100 * v:.0f} %" for k, v in at.items())
                     + " of the time"
                     if at
-                    else "; in the lost runs no command sat at its bound (the controller did not "
-                    "saturate: it acted on what it measured)"
+                    else "; in the lost runs no command sat at its logged bound"
                 )
                 notes.append(
                     f"{kind}: {lab} lost {lost} of {a['runs']} runs ({st}); max excursion "
