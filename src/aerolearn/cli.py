@@ -145,6 +145,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from aerolearn.bench.build import format_table, run_build_benchmark
 
         result = run_build_benchmark(quick=args.quick)
+    elif args.what == "long":
+        from aerolearn.bench.long import format_table, run_long_benchmark
+
+        result = run_long_benchmark(steps=args.steps, quick=args.quick)
     else:
         from aerolearn.bench.flc import format_table, run_flc_benchmark
 
@@ -251,8 +255,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quick", action="store_true")
     d.set_defaults(fn=_cmd_demo)
     b = sub.add_parser("bench", help="benchmarks that report numbers")
-    b.add_argument("what", choices=("sim", "ocp", "flc", "gp", "build"))
+    b.add_argument("what", choices=("sim", "ocp", "flc", "gp", "build", "long"))
     b.add_argument("--quick", action="store_true")
+    b.add_argument(
+        "--steps", type=int, default=100_000, help="long: controller steps (default 100000)"
+    )
     b.add_argument("--out", help="write the result as JSON")
     b.set_defaults(fn=_cmd_bench)
     rp = sub.add_parser("replay", help="run an estimator over a recorded flight log")

@@ -63,6 +63,7 @@ from aerolearn.ocp import (
     build_solver,
     tracking_ocp,
 )
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 
@@ -184,8 +185,10 @@ class CascadeNmpcConfig:
         return from_mapping(cls, load_toml(path), where=str(path))
 
 
-class CascadeNmpc:
+class CascadeNmpc(ClosesSolvers):
     """Cascade H-NMPC/L-NMPC (thesis §3.4.2.2), a :class:`aerolearn.sim.interfaces.Controller`."""
+
+    _solver_attrs = ("high", "low")
 
     def __init__(
         self, vehicle: VehicleParams, config: CascadeNmpcConfig | None = None, name: str = "cascade"

@@ -43,6 +43,7 @@ from aerolearn.control.nmpc import InputReference, PositionNmpc, PositionNmpcCon
 from aerolearn.errors import ShapeError
 from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
 from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import ControlOutput, EstimateOutput
 
@@ -122,7 +123,7 @@ class GpNmpcConfig:
         return from_mapping(cls, load_toml(path), where=str(path))
 
 
-class GpNmpc:
+class GpNmpc(ClosesSolvers):
     """GP-NMPC (thesis §5.4) implementing :class:`aerolearn.sim.interfaces.Controller`.
 
     Parameters
@@ -131,6 +132,8 @@ class GpNmpc:
     name : run label
     mixture : an existing mixture to use (e.g. a zero GP in tests); default a fresh one
     """
+
+    _solver_attrs = ("nmpc",)
 
     #: info keys added to the NMPC's
     GP_KEYS = (

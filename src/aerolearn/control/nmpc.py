@@ -7,6 +7,16 @@ and the thrust reference becomes ``m g``. Faults: a non-finite state, reference 
 failed solve is reported in the info record (``status``, ``fallback``) and the controller applies
 the shifted previous plan for at most ``max_fallback_steps`` samples, then a hover command, and
 resets the solver memory; every command is finite and inside the input bounds.
+
+Deadlines: with ``solve_budget_ms`` set, a solve (preparation plus feedback) that takes longer is
+an *overrun*: its late plan is not applied, and the command delivered for that period is the
+fallback (the previous plan shifted by the elapsed samples, or hover after ``max_fallback_steps``),
+which is known before the solve starts, so it is ready when the budget expires. The info record
+says ``overrun = 1`` and ``fallback = 1``; the late iterate is kept as the next warm start. The
+budget is also handed to the backend as its time limit where it has one (IPOPT's
+``max_wall_time``); acados v0.2.2 and the casadi-rti QP solvers cannot be stopped mid-solve, so
+there the overrun is measured. In the simulator the plant waits for the controller: the fallback
+is what a real-time loop would have sent at the deadline, not a command that arrived later.
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ from aerolearn.errors import ShapeError
 from aerolearn.models import GRAVITY, to_translational, translational_ode
 from aerolearn.models.dynamics import attitude_from_thrust_vector
 from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 
@@ -64,6 +75,8 @@ class PositionNmpcConfig:
         ``round(1 / (rate_hz Ts))`` (2 at the thesis's 50 Hz with ``Ts = 0.01`` s)
     thrust_ref_factor : thrust reference of the constant ``u^r`` as a multiple of ``m g``
         (thesis ch. 6: 1.2; default 1.0)
+    solve_budget_ms : time budget of one solve, ms (None: none; the reports still compare each
+        solve time with the control period); see the module docstring for an overrun
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -85,6 +98,7 @@ class PositionNmpcConfig:
     input_reference: InputReference = InputReference.CONSTANT
     rate_hz: float | None = None
     thrust_ref_factor: float = 1.0
+    solve_budget_ms: float | None = None
 
     def __post_init__(self) -> None:
         from aerolearn.config import (
@@ -120,6 +134,8 @@ class PositionNmpcConfig:
         if self.rate_hz is not None:
             require_positive(self.rate_hz, "rate_hz", "Hz")
         require(0 < self.thrust_ref_factor <= 3, "thrust_ref_factor", "must be in (0, 3]")
+        if self.solve_budget_ms is not None:
+            require_positive(self.solve_budget_ms, "solve_budget_ms", "ms")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PositionNmpcConfig:
@@ -127,11 +143,11 @@ class PositionNmpcConfig:
         return from_mapping(cls, load_toml(path), where=str(path))
 
 
-class PositionNmpc:
+class PositionNmpc(ClosesSolvers):
     """Position NMPC (thesis §3.4.1.2) implementing :class:`aerolearn.sim.interfaces.Controller`."""
 
     #: extra info keys beyond :data:`aerolearn.ocp.INFO_KEYS`
-    EXTRA_KEYS = ("param_rejected", "fallback_count")
+    EXTRA_KEYS = ("param_rejected", "fallback_count", "overrun", "overruns")
 
     def __init__(self, config: PositionNmpcConfig | None = None, name: str = "nmpc") -> None:
         self.config = c = config or PositionNmpcConfig()
@@ -159,6 +175,8 @@ class PositionNmpc:
         )
         self.desc = desc
         self.solver: OcpSolver = build_solver(desc, c.backend)
+        #: whether the backend enforces ``solve_budget_ms`` itself (else it is only measured)
+        self.native_time_limit = self.solver.set_time_limit(c.solve_budget_ms)
         self.reset()
 
     def reset(self) -> None:
@@ -172,6 +190,7 @@ class PositionNmpc:
         self._last_psi = 0.0
         self._estimated = False
         self._cold = True
+        self._overruns = 0
         self.stage_forces: np.ndarray | None = None
 
     def set_stage_forces(self, forces: np.ndarray | None) -> None:
@@ -310,14 +329,21 @@ class PositionNmpc:
                 self._cold = False
             info = self.solver.solve(x6)
         steps = self.intervals_per_sample()
-        if info.ok:
+        budget = self.config.solve_budget_ms
+        overrun = info.ok and budget is not None and info.solve_time_ms > budget
+        if overrun:
+            # the late plan is not applied; its iterate stays the warm start of the next sample
+            self._overruns += 1
+            for _ in range(steps):
+                self.solver.shift()
+        elif info.ok:
             plan = self.solver.inputs()
             if np.all(np.isfinite(plan)):
                 self._plan = np.clip(plan, self.lbu, self.ubu)
                 self._fallback = 0
                 for _ in range(steps):
                     self.solver.shift()
-                return self._output(self._plan[0], info, rejected)
+                return self._output(self._plan[0], info, rejected, False)
             info = SolveInfo(
                 SolveStatus.NAN_DETECTED,
                 time_prep_ms=info.time_prep_ms,
@@ -325,8 +351,9 @@ class PositionNmpc:
             )
         # fallback: shifted previous plan for a bounded number of steps, then hover
         self._fallback += 1
-        self.solver.reset()
-        self._cold = True
+        if not overrun:
+            self.solver.reset()
+            self._cold = True
         if self._plan is not None and self._fallback <= min(
             self.config.max_fallback_steps, (self.config.N - 1) // steps
         ):
@@ -342,12 +369,16 @@ class PositionNmpc:
             info.iterations,
             fallback=True,
         )
-        return self._output(u, info, rejected)
+        return self._output(u, info, rejected, overrun)
 
-    def _output(self, u: np.ndarray, info: SolveInfo, rejected: bool) -> ControlOutput:
+    def _output(
+        self, u: np.ndarray, info: SolveInfo, rejected: bool, overrun: bool
+    ) -> ControlOutput:
         record = info.as_dict()
         record["param_rejected"] = 1.0 if rejected else 0.0
         record["fallback_count"] = float(self._fallback)
+        record["overrun"] = 1.0 if overrun else 0.0
+        record["overruns"] = float(self._overruns)
         return ControlOutput(
             command=np.array(u, dtype=float), kind=CommandKind.ATTITUDE_THRUST, info=record
         )

@@ -59,6 +59,7 @@ from aerolearn.estimation.window import solve_window
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode
 from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.sim.interfaces import EstimateOutput
 
 #: names of the estimated parameters
@@ -156,7 +157,7 @@ def scaled_rigid_body(vehicle: VehicleParams) -> ca.Function:
     return ca.Function("rigid_body_scaled", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
 
 
-class CascadeNmhe:
+class CascadeNmhe(ClosesSolvers):
     """12-state NMHE of ``K_F, K_tau`` (§3.4.2.2), a :class:`aerolearn.sim.interfaces.Estimator`."""
 
     def __init__(

@@ -51,6 +51,7 @@ from aerolearn.errors import ShapeError
 from aerolearn.estimation.window import solve_window
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
 from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.sim.interfaces import EstimateOutput
 
 _PRIOR = {"m": 1.85, "Fx": 0.1, "Fy": 0.1}
@@ -133,7 +134,7 @@ def velocity_ode() -> ca.Function:
     return ca.Function("velocity", [v, u, p], [xdot[3:6]], ["x", "u", "p"], ["xdot"])
 
 
-class Nmhe:
+class Nmhe(ClosesSolvers):
     """NMHE (thesis §3.4.1.2) implementing :class:`aerolearn.sim.interfaces.Estimator`."""
 
     def __init__(self, config: NmheConfig | None = None, name: str = "nmhe") -> None:

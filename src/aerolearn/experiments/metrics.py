@@ -397,7 +397,10 @@ def solver_reliability(log: Log, window: Window = None) -> dict[str, dict[str, A
         ``failures``, ``failures_per_1000``, ``fallbacks``, ``fallbacks_per_1000`` (None where
         not logged), ``solve_time_p99_ms``, ``period_ms`` (one control or estimator period),
         ``resets`` and ``rejected_fraction`` where the estimator gates its samples,
-        ``solve_time_p99_over_period`` and ``solve_time_overruns`` (steps slower than the period) where timed.
+        ``solve_time_p99_over_period`` and ``solve_time_overruns`` (steps slower than the period) where timed;
+        ``budget_overruns`` and ``budget_overruns_per_1000`` where the solver has a time budget
+        (``overrun`` column: a solve over its budget, whose fallback command was delivered; each
+        is also a fallback).
     """
     sub = _select(log, window)
     out: dict[str, dict[str, Any]] = {}
@@ -423,6 +426,10 @@ def solver_reliability(log: Log, window: Window = None) -> dict[str, dict[str, A
             rec |= {"fallbacks": n_fb, "fallbacks_per_1000": _per_1000(n_fb, steps)}
         else:
             rec |= {"fallbacks": None, "fallbacks_per_1000": None}
+        if pre + "overrun" in cols:  # a solve over its time budget: the fallback was delivered
+            ov = np.asarray(cols[pre + "overrun"], dtype=float)[rows]
+            n_ov = int(np.sum(ov > 0.5))
+            rec |= {"budget_overruns": n_ov, "budget_overruns_per_1000": _per_1000(n_ov, steps)}
         if pre + "resets" in cols:  # estimator gating (a cumulative count)
             r = np.asarray(cols[pre + "resets"], dtype=float)[rows]
             rec["resets"] = int(np.nanmax(r)) if np.any(np.isfinite(r)) else 0
@@ -507,6 +514,13 @@ def reliability_notes(
             notes.append(
                 f"{label}: the {s}'s solver failed on {int(fails)} steps "
                 f"({g('failures_per_1000'):.1f} per 1,000 steps)."
+            )
+        ov = g("budget_overruns")
+        if _is_num(ov) and ov > 0:
+            notes.append(
+                f"{label}: the {s} overran its solve-time budget on {int(ov)} steps "
+                f"({g('budget_overruns_per_1000'):.1f} per 1,000 steps); each time the fallback "
+                "command was delivered instead of the late solution."
             )
         resets, rej = g("resets"), g("rejected_fraction")
         if _is_num(resets) and resets > 0:

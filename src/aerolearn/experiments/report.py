@@ -258,8 +258,9 @@ def _worst_at_bound(rel: Any) -> tuple[str, float] | None:
 def _reliability_table(rel: dict[str, Any]) -> list[str]:
     """Run-by-run: the longest time an estimate sat at a bound, and each solver's health."""
     lines = [
-        "| run | solver | fallbacks /1000 | failures /1000 | p99 solve / period |",
-        "|---|---|---|---|---|",
+        "| run | solver | fallbacks /1000 | failures /1000 | budget overruns /1000 | "
+        "p99 solve / period |",
+        "|---|---|---|---|---|---|",
     ]
     rows = 0
     for label, r in rel.items():
@@ -273,7 +274,8 @@ def _reliability_table(rel: dict[str, Any]) -> list[str]:
             p99, per = g("solve_time_p99_ms"), g("period_ms")
             ratio = "–" if "–" in (p99, per) else f"{p99} / {per} ms"
             lines.append(
-                f"| {label} | {s} | {g('fallbacks_per_1000')} | {g('failures_per_1000')} | {ratio} |"
+                f"| {label} | {s} | {g('fallbacks_per_1000')} | {g('failures_per_1000')} | "
+                f"{g('budget_overruns_per_1000')} | {ratio} |"
             )
             rows += 1
     out = [*lines, ""] if rows else []

@@ -501,7 +501,7 @@ class _Fast:
     per-stage ``set`` costs ~10 us a call)."""
 
     def __init__(self, solver, model_name: str) -> None:
-        lib = ctypes.CDLL(solver.shared_lib_name)
+        self.lib = lib = ctypes.CDLL(solver.shared_lib_name)
         self.shim = _shim()
         self.cfg, self.dims = solver.nlp_config, solver.nlp_dims
         self.out_set = _ptr(lib.ocp_nlp_out_set)
@@ -702,6 +702,23 @@ class AcadosSolver(OcpSolver):
     def _reset_backend(self) -> None:
         self._s.reset()
         self._dirty.add("guess")
+
+    def _close_backend(self) -> None:
+        """Free the acados solver and capsule, and drop both handles of the generated library.
+
+        The template frees them only in ``AcadosOcpSolver.__del__``, i.e. whenever the garbage
+        collector gets to it; here it happens now, and the template's ``__del__`` then finds
+        nothing left to free. The library handle that :class:`_Fast` opened is closed too (the
+        dynamic loader unmaps the library when its last handle goes).
+        """
+        s, fast = self.__dict__.pop("_s", None), self.__dict__.pop("_f", None)
+        if s is not None and getattr(s, "solver_created", False):
+            sink = io.StringIO()
+            with contextlib.redirect_stdout(sink):
+                s.__del__()  # acados_free, acados_free_capsule, dlclose of the template's handle
+            s.solver_created = False
+        if fast is not None:
+            load_acados().AcadosOcpSolver.dlclose(fast.lib._handle)
 
     # -------------------------------------------------------------- phases
     @property

@@ -452,6 +452,10 @@ class CasadiRtiSolver(OcpSolver):
         self._qp.inputs["lam_a0"][:] = 0.0
         self._prepared = False
 
+    def _close_backend(self) -> None:
+        """Drop the QP and linearization functions and their buffers (CasADi frees them)."""
+        self._qp = self._lin = self._w = self._Hs = None
+
     def _prepare(self) -> None:
         d = self.desc
         nx, N, nz = d.nx, d.N, d.N * (d.nx + d.nu)

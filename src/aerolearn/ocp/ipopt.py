@@ -80,12 +80,31 @@ class IpoptSolver(OcpSolver):
                 "sb": "yes",
             },
         }
+        self._nlp_def, self._opts = nlp, opts
         self._nlp = ca.nlpsol(f"{d.name}_ipopt", "ipopt", nlp, opts)
         self._ng = int(self._nlp.size1_out("g"))
         self._lam_g = np.zeros(self._ng)
 
     def _reset_backend(self) -> None:
         self._lam_g[:] = 0.0
+
+    def _close_backend(self) -> None:
+        """Drop the IPOPT ``nlpsol`` function (CasADi frees it and IPOPT's memory)."""
+        self._nlp = self._nlp_def = None
+
+    def set_time_limit(self, ms: float | None) -> bool:
+        """IPOPT's ``max_wall_time`` (s) becomes ``ms / 1000`` (the ``nlpsol`` is rebuilt once);
+        a solve stopped by it returns its last iterate with ``MAX_ITER``."""
+        super().set_time_limit(ms)
+        self._check_open()
+        opts = {**self._opts, "ipopt": dict(self._opts["ipopt"])}
+        if ms is None:
+            opts["ipopt"].pop("max_wall_time", None)
+        else:
+            opts["ipopt"]["max_wall_time"] = ms / 1e3
+        self._opts = opts
+        self._nlp = ca.nlpsol(f"{self.desc.name}_ipopt", "ipopt", self._nlp_def, opts)
+        return True
 
     def _prepare(self) -> None:
         return None
@@ -120,7 +139,12 @@ class IpoptSolver(OcpSolver):
         if not stats.get("success", False):
             status = (
                 SolveStatus.MAX_ITER
-                if rs == "Maximum_Iterations_Exceeded"
+                if rs
+                in (
+                    "Maximum_Iterations_Exceeded",
+                    "Maximum_WallTime_Exceeded",
+                    "Maximum_CpuTime_Exceeded",
+                )
                 else SolveStatus.QP_FAILURE
             )
             if status is SolveStatus.QP_FAILURE:

@@ -7,6 +7,11 @@ and finiteness and raise :class:`~aerolearn.errors.ShapeError` before anything r
 ``feedback(x0)`` everything that does; :meth:`OcpSolver.solve` runs both. A failed step
 (non-finite result, QP failure, exception) is reported through :class:`SolveInfo.status` and
 leaves the previous iterate in place.
+
+:meth:`OcpSolver.close` (or a ``with`` block) releases the backend's native objects at once (the
+acados capsule and library handles, the CasADi functions) instead of whenever the garbage
+collector runs; a closed solver raises :class:`~aerolearn.errors.SolverError` when used.
+:class:`ClosesSolvers` gives controllers and estimators the same ``close()`` and ``with``.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import time
 
 import numpy as np
 
-from aerolearn.errors import ShapeError
+from aerolearn.errors import ShapeError, SolverError
 from aerolearn.ocp.info import SolveInfo, SolveStatus
 from aerolearn.ocp.problem import Backend, InitialState, OcpDescription
 
@@ -55,7 +60,35 @@ class OcpSolver(abc.ABC):
     def __init__(self, desc: OcpDescription) -> None:
         self.desc = desc
         self._fail_next = 0
+        self._closed = False
         self._init_data()
+
+    # ------------------------------------------------------------- lifetime
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has released the backend."""
+        return getattr(self, "_closed", False)
+
+    def close(self) -> None:
+        """Release the backend's native objects now (idempotent).
+
+        After it, :meth:`prepare`, :meth:`feedback` and :meth:`solve` raise
+        :class:`~aerolearn.errors.SolverError`.
+        """
+        if self.closed:
+            return
+        self._closed = True
+        self._close_backend()
+
+    def __enter__(self) -> OcpSolver:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise SolverError(f"{self.desc.name}: the solver was closed")
 
     # ------------------------------------------------------------------ data
     def _init_data(self) -> None:
@@ -179,12 +212,26 @@ class OcpSolver(abc.ABC):
         self.U = np.vstack([self.U[1:], self.U[-1:]])
         self._dirty.add("guess")
 
+    def set_time_limit(self, ms: float | None) -> bool:
+        """Ask the backend to stop one solve after ``ms`` milliseconds (None: no limit).
+
+        Returns whether the backend has such a limit: IPOPT has (``max_wall_time``); acados
+        v0.2.2 (the installed wheel; its SQP_RTI does one iteration whose QP is bounded only by
+        ``qp_max_iter``) and the casadi-rti QP solvers have none, so a caller measures their solve
+        time and counts the overruns (:class:`~aerolearn.control.nmpc.PositionNmpc`'s
+        ``solve_budget_ms``).
+        """
+        if ms is not None and not (ms > 0 and math.isfinite(ms)):
+            raise ShapeError(f"time limit: must be a positive number of ms, got {ms!r}")
+        return False
+
     def inject_failure(self, n: int = 1) -> None:
         """Make the next ``n`` feedback calls fail with ``SOLVER_ERROR`` (fault-injection tests)."""
         self._fail_next = int(n)
 
     def reset(self) -> None:
         """Forget the iterate and the solver memory; run-time data (refs, weights...) is kept."""
+        self._check_open()
         d = self.desc
         self.X = np.tile(d.x_guess, (d.N + 1, 1))
         self.U = np.tile(d.u_guess, (d.N, 1))
@@ -194,6 +241,7 @@ class OcpSolver(abc.ABC):
     # --------------------------------------------------------------- solving
     def prepare(self) -> float:
         """RTI preparation phase (linearization, condensing); returns its wall time in ms."""
+        self._check_open()
         t0 = time.perf_counter()
         self._prepare()
         self._t_prep = (time.perf_counter() - t0) * 1e3
@@ -205,6 +253,7 @@ class OcpSolver(abc.ABC):
         Never raises on a bad state or solver failure: the status says what happened and the
         previous iterate is kept.
         """
+        self._check_open()
         d = self.desc
         t_prep = getattr(self, "_t_prep", 0.0)
         self._t_prep = 0.0
@@ -229,6 +278,7 @@ class OcpSolver(abc.ABC):
 
     def solve(self, x0: np.ndarray | None = None) -> SolveInfo:
         """``prepare()`` followed by ``feedback(x0)``."""
+        self._check_open()
         try:
             self.prepare()
         except Exception:
@@ -269,6 +319,10 @@ class OcpSolver(abc.ABC):
         """Reset backend memory (multipliers, QP memory)."""
         return None
 
+    def _close_backend(self) -> None:
+        """Free the backend's native objects (called once by :meth:`close`)."""
+        return None
+
     def _late_stats(self) -> tuple[float, float]:
         """``(kkt, cost)`` evaluated after the timed phases (backends that need it)."""
         return math.nan, math.nan
@@ -279,3 +333,25 @@ class OcpSolver(abc.ABC):
     @abc.abstractmethod
     def _feedback(self) -> tuple[SolveStatus, float, float, int]:
         """Solve with ``self.x0``; update the iterate only on success; return status data."""
+
+
+class ClosesSolvers:
+    """Mixin: ``close()`` and ``with`` for an object that owns solvers.
+
+    ``_solver_attrs`` names the attributes holding :class:`OcpSolver` objects (or None).
+    """
+
+    _solver_attrs: tuple[str, ...] = ("solver",)
+
+    def close(self) -> None:
+        """Release every owned solver now (see :meth:`OcpSolver.close`); idempotent."""
+        for name in self._solver_attrs:
+            solver = getattr(self, name, None)
+            if solver is not None:
+                solver.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

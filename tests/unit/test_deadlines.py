@@ -1,0 +1,92 @@
+"""Deadlines (#13.6): a solve over its time budget delivers the fallback command, and is counted."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
+from aerolearn.errors import ConfigError
+from aerolearn.experiments import metrics
+from aerolearn.models import load_vehicle
+from aerolearn.ocp import Backend, SolveStatus
+from aerolearn.references import Circle, Hover
+from aerolearn.sim.runner import simulate
+
+
+def _hover_state() -> np.ndarray:
+    x = np.zeros(12)
+    x[2] = 1.0
+    return x
+
+
+def test_a_planted_tiny_budget_delivers_the_fallback_every_step():
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=5.0)
+    free = PositionNmpc(PositionNmpcConfig())
+    tight = PositionNmpc(PositionNmpcConfig(solve_budget_ms=1e-6))  # 1 ns: every solve overruns
+    assert not tight.native_time_limit  # casadi-rti cannot be stopped: the overrun is measured
+    x = _hover_state()
+    x[0] = 0.3  # off the reference: the solution is not the hover command
+    plan = free.step(0.0, x, ref, None)
+    assert plan.info["overrun"] == 0.0 and plan.info["fallback"] == 0.0
+    outs = [tight.step(0.02 * k, x, ref, None) for k in range(15)]
+    for k, o in enumerate(outs):
+        assert o.info["overrun"] == 1.0 and o.info["fallback"] == 1.0
+        assert o.info["status"] == float(SolveStatus.SUCCESS)  # the solve itself was fine
+        assert o.info["overruns"] == k + 1
+        assert np.all(np.isfinite(o.command))
+        assert np.all(o.command >= tight.lbu) and np.all(o.command <= tight.ubu)
+        # no plan ever arrived in time: the fallback is the hover command
+        assert o.command == pytest.approx(tight.hover_command(0.0))
+    assert not np.allclose(plan.command, outs[0].command)
+
+
+def test_an_overrun_after_a_good_plan_flies_the_shifted_plan():
+    ref = Circle(radius=1.0, speed=0.5)
+    c = PositionNmpc(PositionNmpcConfig(rate_hz=50.0))
+    x = _hover_state()
+    x[0] = 1.0
+    good = c.step(0.0, x, ref, None)
+    assert good.info["overrun"] == 0.0
+    plan = c._plan.copy()
+    # the next solve overruns: the plan's next sample (2 intervals later at 50 Hz, Ts = 10 ms)
+    c.config = replace(c.config, solve_budget_ms=1e-6)
+    late = c.step(0.02, x, ref, None)
+    assert late.info["overrun"] == 1.0 and late.info["fallback"] == 1.0
+    assert late.command == pytest.approx(plan[c.intervals_per_sample()])
+    c.config = replace(c.config, solve_budget_ms=None)
+    back = c.step(0.04, x, ref, None)
+    assert back.info["overrun"] == 0.0 and back.info["fallback"] == 0.0
+
+
+def test_overruns_are_counted_in_the_reliability_metrics_and_notes():
+    v = load_vehicle("tricopter-3dp")
+    ctrl = PositionNmpc(PositionNmpcConfig(mass=v.mass, solve_budget_ms=1e-6))
+    log = simulate(v, ctrl, Hover(point=(0.0, 0.0, 1.0), duration=1.0), 1.0)
+    rel = metrics.reliability(log)["solvers"]["controller"]
+    assert rel["budget_overruns"] == len(log) == rel["fallbacks"]
+    assert rel["budget_overruns_per_1000"] == pytest.approx(1000.0)
+    assert np.all(np.isfinite(log.command))
+    notes = metrics.reliability_notes("nmpc", metrics.reliability(log))
+    assert any("overran its solve-time budget on" in n for n in notes)
+    free = simulate(v, PositionNmpc(PositionNmpcConfig(mass=v.mass)), Hover((0, 0, 1), 1.0), 1.0)
+    assert metrics.reliability(free)["solvers"]["controller"]["budget_overruns"] == 0
+
+
+def test_ipopt_has_a_native_time_limit():
+    c = PositionNmpc(PositionNmpcConfig(backend=Backend.IPOPT, N=10, solve_budget_ms=1e-3))
+    assert c.native_time_limit
+    x = _hover_state()
+    x[0] = 0.5
+    out = c.step(0.0, x, Hover(point=(0.0, 0.0, 1.0), duration=5.0), None)
+    # stopped by max_wall_time at its first check: an unconverged iterate, not applied
+    assert out.info["status"] == float(SolveStatus.MAX_ITER)
+    assert out.info["overrun"] == 1.0 and np.all(np.isfinite(out.command))
+
+
+def test_the_budget_is_validated():
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="solve_budget_ms"):
+            PositionNmpcConfig(solve_budget_ms=bad)
