@@ -250,6 +250,7 @@ class CascadeNmpc(ClosesSolvers):
         self.high.reset()
         self.low.reset()
         self.coeffs = np.array([v.KF, v.Ktau])
+        self._nominal = True
         self._plan: np.ndarray | None = None
         self._low_plan = np.tile(np.asarray(self.config.u_ref_low, float), (self.config.N_low, 1))
         self._last_cmd = self.hover_command()
@@ -270,8 +271,14 @@ class CascadeNmpc(ClosesSolvers):
         vals = np.asarray(estimate.params, dtype=float).reshape(-1)
         if not ("KF" in names and "Ktau" in names) or len(vals) != len(names):
             return True
-        if estimate.info.get("ready", 1.0) == 0.0:
-            return False  # the estimator's window is not full yet: keep the nominal values
+        info = estimate.info
+        if info.get("trusted", info.get("ready", 1.0)) < 0.5:
+            # the window is not full (yet, or again after the estimator reset): fly the nominal
+            # coefficients until the estimator trusts its estimate
+            self.coeffs = np.array([self.vehicle.KF, self.vehicle.Ktau])
+            self._nominal = True
+            return False
+        self._nominal = False
         kf, kt = vals[names.index("KF")], vals[names.index("Ktau")]
         if not (math.isfinite(kf) and math.isfinite(kt)):
             return True
@@ -430,6 +437,7 @@ class CascadeNmpc(ClosesSolvers):
             "KF_used": float(self.coeffs[0]),
             "Ktau_used": float(self.coeffs[1]),
             "param_rejected": 1.0 if rejected else 0.0,
+            "coeffs_nominal": 1.0 if self._nominal else 0.0,
             "fallback_count": float(self._fallback),
         }
         return ControlOutput(command=u, kind=CommandKind.ACTUATORS, info=record)

@@ -38,7 +38,18 @@ Documented choices:
   the input of the interval that ends at the new measurement.
 
 A non-finite sample is skipped (``skipped = 1``) and restarts the window (the arrival cost and the
-estimate are kept). Until ``M`` samples have arrived the prior is returned. The estimate is always
+estimate are kept).
+
+Gating is the point-mass NMHE's (:class:`~aerolearn.estimation.gating.InnovationGate`, the same
+code): the innovation of a sample is its largest departure, over the 12 states, from the model's
+one-step prediction (one RK4 step over the time since the previous sample) from the previous sample with
+the applied actuator command and the current coefficient estimate, in the measurement standard
+deviations ``meas_std`` (angles wrapped). Once the estimator has settled (``M`` successful window
+solves after a start or reset) a sample above ``innovation_gate`` is rejected and its prediction
+goes into the window (``info["rejected"] = 1``); more than ``max_rejections`` in a row, or a gap
+of more than ``max_age_s``, reset the estimator to its prior (``info["reset"]``, ``resets``), and
+until the window is full again ``info["trusted"] = 0``: :class:`~aerolearn.control.cascade.CascadeNmpc`
+then flies the nominal coefficients (its ``coeffs_nominal`` info key says so). Until ``M`` samples have arrived the prior is returned. The estimate is always
 finite and inside (3.12). The info record carries the filtered current state ``xhat_0..xhat_11``
 (the measurement until the window is full), which :class:`aerolearn.control.cascade.CascadeNmpc`
 can feed back.
@@ -55,8 +66,9 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
+from aerolearn.estimation.gating import InnovationGate, Verdict, check_gating
 from aerolearn.estimation.window import solve_window
-from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode
+from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode, rk4
 from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.ocp.solver import ClosesSolvers
@@ -94,6 +106,10 @@ class CascadeNmheConfig:
     KF_bounds, Ktau_bounds : (3.12), N s^2 and N m s^2
     noise_states : which of ``[x (12); K_F, K_tau]`` carry process noise (default: all 14, as the
         thesis's 14-entry W_omega)
+    innovation_gate : outlier threshold, in measurement standard deviations ``meas_std``
+        (``inf``: no gating)
+    max_rejections : consecutive rejections after which the estimator resets
+    max_age_s : gap since the last accepted sample after which it resets, s
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -112,8 +128,12 @@ class CascadeNmheConfig:
     KF_bounds: tuple[float, float] = (4.11e-6, 9.59e-6)
     Ktau_bounds: tuple[float, float] = (2.47e-7, 5.75e-7)
     noise_states: tuple[int, ...] = tuple(range(14))
+    innovation_gate: float = 12.0
+    max_rejections: int = 5
+    max_age_s: float = 0.5
 
     def __post_init__(self) -> None:
+        check_gating(self.innovation_gate, self.max_rejections, self.max_age_s)
         require(self.M >= 2, "M", "must be >= 2")
         require(
             len(set(self.noise_states)) == len(self.noise_states)
@@ -155,6 +175,15 @@ def scaled_rigid_body(vehicle: VehicleParams) -> ca.Function:
     scale = ca.vertcat(1.0, vehicle.KF, vehicle.Ktau, *([1.0] * 6))
     xdot = rigid_body_ode(vehicle)(x, u, p * scale)
     return ca.Function("rigid_body_scaled", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
+
+
+def _rk4_step(ode: ca.Function) -> ca.Function:
+    """``F(x, u, [p; h])``: one RK4 step of ``ode`` over ``h`` seconds (:func:`rk4` of the
+    time-scaled ``h f`` over a unit interval)."""
+    x, u = ca.SX.sym("x", ode.size1_in(0)), ca.SX.sym("u", ode.size1_in(1))
+    p, h = ca.SX.sym("p", ode.size1_in(2)), ca.SX.sym("h")
+    scaled = ca.Function("scaled", [x, u, ca.vertcat(p, h)], [h * ode(x, u, p)])
+    return rk4(scaled, 1.0, name="rk4_step")
 
 
 class CascadeNmhe(ClosesSolvers):
@@ -199,10 +228,19 @@ class CascadeNmhe(ClosesSolvers):
             self.solver = CasadiRtiSolver(self.desc, qp)
         else:
             self.solver = build_solver(self.desc, c.backend, c.hpipm_mode)
+        self._predict = _rk4_step(scaled_rigid_body(v))
+        self._p_model = np.array([v.mass, 1.0, 1.0, 0, 0, 0, 0, 0, 0])
+        self._sigma = np.asarray(c.meas_std[:12], dtype=float)
+        self._gate = InnovationGate(c.innovation_gate, c.max_rejections, c.max_age_s, c.M)
         self.reset()
 
     def reset(self) -> None:
-        """Empty the window and restart from the prior (``xbar_L = 0``)."""
+        """Empty the window and restart from the prior (and forget the gating's history)."""
+        self._restart()
+        self._gate.clear()
+
+    def _restart(self) -> None:
+        """The reset path: empty window, prior arrival cost and estimate (``xbar_L = 0``)."""
         self.solver.reset()
         self._z: deque[np.ndarray] = deque(maxlen=self.config.M)
         self._u: deque[np.ndarray] = deque(maxlen=self.config.M - 1)
@@ -211,6 +249,29 @@ class CascadeNmhe(ClosesSolvers):
         self.estimate = self.prior_p.copy()
         self.xhat = np.zeros(12)
         self._primed = False
+        self._gate.restarted()
+
+    def innovation(
+        self, t: float, z: np.ndarray, command: np.ndarray, predicted: bool = False
+    ) -> float | tuple[float, np.ndarray]:
+        """The largest normalised innovation of the 12-state sample ``z`` at ``t`` (s).
+
+        Against the one-step RK4 prediction from the previous sample with ``command`` (the
+        actuators applied since then) and the current estimate, in standard deviations
+        ``meas_std`` (angles wrapped); 0 without a previous sample. With ``predicted``, also the
+        prediction.
+        """
+        if not self._z or self._gate.t_last is None:
+            return (0.0, z) if predicted else 0.0
+        prev = self._z[-1]
+        p = self._p_model.copy()
+        p[1:3] = self.estimate / self.nominal
+        h = t - self._gate.t_last
+        pred = np.asarray(self._predict(prev, command, np.r_[p, h])).reshape(-1)
+        d = z - pred
+        d[6:9] = (d[6:9] + np.pi) % (2 * np.pi) - np.pi
+        nu = float(np.max(np.abs(d) / self._sigma))
+        return (nu, pred) if predicted else nu
 
     def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
         """Fold in the 12-state ``measurement`` at ``t`` (s) and the ``command`` applied since
@@ -226,6 +287,15 @@ class CascadeNmhe(ClosesSolvers):
             self._u.clear()
             self._primed = False
             return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
+        if self._gate.begin(t):
+            self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
+        nu, pred = self.innovation(t, meas, cmd, predicted=True)
+        verdict = self._gate.judge(nu)
+        if verdict is Verdict.REJECT:
+            meas = pred  # keep the window on its time grid: the model's prediction stands in
+        elif verdict is Verdict.RESET:
+            self._reset_event()  # the data really changed: start again from it
+        self._gate.sampled(t)
         if self._z:
             self._u.append(cmd)
         self._z.append(meas)
@@ -244,6 +314,7 @@ class CascadeNmhe(ClosesSolvers):
         if X is None:
             self._primed = False
             return self._output(info, skipped=False)
+        self._gate.solved()
         lo, hi = self.lbp / self.nominal, self.ubp / self.nominal
         self.estimate = np.clip(X[-1, 12:], lo, hi) * self.nominal
         self.xhat = X[-1, :12].copy()
@@ -251,10 +322,16 @@ class CascadeNmhe(ClosesSolvers):
         self.solver.shift()
         return self._output(info, skipped=False)
 
+    def _reset_event(self) -> None:
+        self._restart()
+        self._gate.reset_event()
+
     def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
         record = info.as_dict()
         record["skipped"] = 1.0 if skipped else 0.0
         record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
+        record |= self._gate.record()
+        record["trusted"] = record["ready"]
         est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
         est = np.clip(est, self.lbp, self.ubp)
         for i, n in enumerate(self.names):

@@ -16,7 +16,8 @@ The arrival cost ``(xbar_L, pbar_L)`` starts at ``(0, [1.85, 0.1, 0.1])`` and is
 the estimate of the second window node after each solve. Until ``M`` samples have arrived the
 prior is returned. Non-finite samples are skipped; the estimate stays finite and inside (3.7).
 
-Gating (:class:`NmheConfig` ``innovation_gate``, ``max_rejections``, ``max_age_s``), once the
+Gating (:class:`NmheConfig` ``innovation_gate``, ``max_rejections``, ``max_age_s``; the
+:class:`~aerolearn.estimation.gating.InnovationGate` that the cascade NMHE shares), once the
 estimator has settled (``M`` successful window solves after a start or reset): a sample
 whose velocity departs from the model's one-step prediction (from the previous sample, the
 previous inputs and the current estimate), or whose attitude jumps from the previous sample, by
@@ -43,11 +44,10 @@ from aerolearn.config import (
     from_mapping,
     load_toml,
     require,
-    require_int,
-    require_positive,
     require_vector,
 )
 from aerolearn.errors import ShapeError
+from aerolearn.estimation.gating import InnovationGate, Verdict, check_gating
 from aerolearn.estimation.window import solve_window
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
 from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
@@ -104,9 +104,7 @@ class NmheConfig:
         )
         require(self.force_bound > 0, "force_bound", "must be positive (N)")
         require(self.mass_prior > 0, "mass_prior", "must be positive (kg)")
-        require(self.innovation_gate > 0, "innovation_gate", "must be positive (std devs)")
-        require_int(self.max_rejections, "max_rejections", 0)
-        require_positive(self.max_age_s, "max_age_s", "s")
+        check_gating(self.innovation_gate, self.max_rejections, self.max_age_s)
         for f, n in (("W_meas", 7), ("W_process", None), ("P_arrival_x", 3)):
             require_vector(getattr(self, f), n, f)
         require(self.M >= 2, "M", "must be >= 2")
@@ -174,14 +172,13 @@ class Nmhe(ClosesSolvers):
         self._vel = velocity_ode()
         self._nominal, self._est_idx = nominal, list(est_idx)
         self._sigma = 1.0 / np.asarray(c.W_meas[:6], dtype=float)
+        self._gate = InnovationGate(c.innovation_gate, c.max_rejections, c.max_age_s, c.M)
         self.reset()
 
     def reset(self) -> None:
         """Empty the window and restart from the prior (and forget the gating's history)."""
         self._restart()
-        self._resets = 0
-        self._rejected_in_row = 0
-        self._t_last: float | None = None
+        self._gate.clear()
 
     def _restart(self) -> None:
         """The reset path: empty window, prior arrival cost and estimate, solver warm start gone."""
@@ -191,7 +188,7 @@ class Nmhe(ClosesSolvers):
         self._pbar = self.prior_p.copy()
         self.estimate = self.prior_p.copy()
         self._primed = False
-        self._solves = 0  # successful window solves since this (re)start
+        self._gate.restarted()  # it must settle again before the gate rejects anything
 
     def innovation(
         self, t: float, z: np.ndarray, predicted: bool = False
@@ -203,10 +200,10 @@ class Nmhe(ClosesSolvers):
         deviations ``1 / W_meas``; 0 without a previous sample. With ``predicted``, also the
         predicted sample (velocity predicted, attitude held, ``F_z`` of ``z``).
         """
-        if not self._z or self._t_last is None:
+        if not self._z or self._gate.t_last is None:
             return (0.0, z) if predicted else 0.0
         prev = self._z[-1]
-        dt = t - self._t_last
+        dt = t - self._gate.t_last
         p = self._nominal.copy()
         p[self._est_idx] = self.estimate
         u = np.concatenate([prev[3:6], prev[6:7]])
@@ -229,28 +226,17 @@ class Nmhe(ClosesSolvers):
             )
         if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
             return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
-        c = self.config
         v = to_translational(meas)[3:6]
         z = np.concatenate([v, meas[6:9], cmd[3:4]])
-        self._event = {"rejected": 0.0, "reset": 0.0, "innovation": 0.0}
-        if self._t_last is not None and t - self._t_last > c.max_age_s:
+        if self._gate.begin(t):
             self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
         nu, z_pred = self.innovation(t, z, predicted=True)
-        self._event["innovation"] = nu
-        # the gate predicts with the current estimate: it waits until the estimator has settled,
-        # M successful window solves after a (re)start (one solve from a poor prior can land far
-        # off, and gating against it would replace good data by a bad prediction)
-        if self._solves >= c.M and nu > c.innovation_gate:
-            self._rejected_in_row += 1
-            if self._rejected_in_row <= c.max_rejections:
-                # keep the window on its time grid: the sample becomes the model's prediction
-                self._event["rejected"] = 1.0
-                z = z_pred
-            else:
-                self._reset_event()  # the data really changed: start again from it
-        if not self._event["rejected"]:
-            self._rejected_in_row = 0
-        self._t_last = t
+        verdict = self._gate.judge(nu)
+        if verdict is Verdict.REJECT:
+            z = z_pred  # keep the window on its time grid: the model's prediction stands in
+        elif verdict is Verdict.RESET:
+            self._reset_event()  # the data really changed: start again from it
+        self._gate.sampled(t)
         self._z.append(z)
         if len(self._z) < self.config.M:
             return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
@@ -269,7 +255,7 @@ class Nmhe(ClosesSolvers):
         if X is None:
             self._primed = False
             return self._output(info, skipped=False)
-        self._solves += 1
+        self._gate.solved()
         self.estimate = np.clip(X[-1, nx:], self.lbp, self.ubp)
         self._xbar, self._pbar = X[1, :nx].copy(), np.clip(X[1, nx:], self.lbp, self.ubp)
         self.solver.shift()
@@ -277,19 +263,14 @@ class Nmhe(ClosesSolvers):
 
     def _reset_event(self) -> None:
         self._restart()
-        self._resets += 1
-        self._rejected_in_row = 0
-        self._event["reset"] = 1.0
+        self._gate.reset_event()
 
     def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
         record = info.as_dict()
         record["skipped"] = 1.0 if skipped else 0.0
         record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
-        ev = getattr(self, "_event", None) or {"rejected": 0.0, "reset": 0.0, "innovation": 0.0}
-        record |= ev
-        record["resets"] = float(self._resets)
+        record |= self._gate.record()
         record["trusted"] = record["ready"]
-        self._event = None
         est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
         for i, n in enumerate(self.names):
             record[f"est_{n}"] = float(est[i])
