@@ -167,10 +167,43 @@ def test_acados_unavailable_is_clear(monkeypatch):
 
 
 def test_cascade_pieces_are_expressible():
-    """§3.4.2: 12-state NMHE estimating K_F, K_tau; attitude L-NMPC on Omega_1..3, mu."""
+    """§3.4.2: 12-state NMHE estimating K_F, K_tau; attitude L-NMPC on Omega_1..3, mu.
+
+    The pieces are checked by value: the model at the hover trim is at rest, a known rotation
+    maps body to world, the allocation inverts the model's wrench, the NMHE's augmented dynamics
+    are the model with the estimated coefficients plus the noise rate, its residuals stack what
+    (3.2) says, and one L-NMPC step turns a roll back toward level.
+    """
+    from aerolearn.models.allocation import Allocator
+    from aerolearn.models.trim import hover_trim
+
     talon = load_vehicle("tricopter-talon")
     f = rigid_body_ode(talon)
     p = nominal_params(talon)
+
+    def xdot(x, u, par=p):
+        return np.asarray(f(x, u, par)).ravel()
+
+    # hover trim: every derivative is zero (the tilted tail's side force balanced by the roll)
+    trim = hover_trim(talon)
+    assert abs(trim.phi) > 1e-3  # a tricopter hovers rolled
+    assert np.max(np.abs(xdot(trim.state(), trim.actuators))) < 1e-9
+    # a known rotation: rolled 90 deg, the body y axis is world up; yawed 90 deg, body x is world y
+    x = np.zeros(12)
+    x[6], x[4] = np.pi / 2, 1.0
+    assert xdot(x, trim.actuators)[0:3] == pytest.approx([0.0, 0.0, 1.0], abs=1e-12)
+    x = np.zeros(12)
+    x[8], x[3] = np.pi / 2, 1.0
+    assert xdot(x, trim.actuators)[0:3] == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)
+    # the allocation inverts the model's wrench (level, at rest: body accelerations are F/m - g
+    # and I^-1 tau; the tilted tail's side force -K_F O3^2 sin(mu) is outside the allocation)
+    wrench = np.array([1.1 * talon.mass * GRAVITY, 0.02, -0.03, 0.01])
+    u = Allocator(talon)(wrench, clip=False)
+    d = xdot(np.zeros(12), u)
+    assert d[5] == pytest.approx(wrench[0] / talon.mass - GRAVITY, rel=1e-9)
+    assert d[9:12] == pytest.approx(np.linalg.solve(talon.inertia, wrench[1:]), rel=1e-9)
+    assert d[4] == pytest.approx(-talon.KF * u[2] ** 2 * np.sin(u[3]) / talon.mass, rel=1e-9)
+
     mhe = mhe_ocp(
         "cascade_nmhe",
         f,
@@ -184,6 +217,26 @@ def test_cascade_pieces_are_expressible():
         p_nominal=p,
     )
     assert (mhe.nx, mhe.nu, mhe.np) == (14, 18, 7)
+    # augmented dynamics: the model with the estimated K_F, K_tau (states 12, 13) and the known
+    # parameters as online data, constant coefficients, plus the process noise as a rate
+    q = p[[0, 3, 4, 5, 6, 7, 8]]
+    kf, kt = 1.1 * talon.KF, 0.9 * talon.Ktau
+    X = np.r_[trim.state(), kf, kt]
+    om = np.linspace(-1.0, 1.0, 14) * 1e-3
+    U = np.r_[trim.actuators, om]
+    p_est = p.copy()
+    p_est[1:3] = kf, kt
+    expect = np.r_[xdot(trim.state(), trim.actuators, p_est), 0.0, 0.0] + om / 0.01
+    assert np.asarray(mhe.f(X, U, q)).ravel() == pytest.approx(expect, rel=1e-9, abs=1e-12)
+    # at the nominal coefficients and without noise the trim is at rest in the NMHE's model too
+    X0 = np.r_[trim.state(), p[1], p[2]]
+    U0 = np.r_[trim.actuators, np.zeros(14)]
+    assert np.max(np.abs(np.asarray(mhe.f(X0, U0, q)))) < 1e-9
+    # residuals: [x; u; omega] per stage, the arrival term [x; p] added at stage 0, x at the end
+    assert np.asarray(mhe.residual(X, U, q)).ravel() == pytest.approx(np.r_[X[:12], U])
+    assert np.asarray(mhe.stage_residual_0()(X, U, q)).ravel() == pytest.approx(np.r_[X[:12], U, X])
+    assert np.asarray(mhe.residual_e(X, q)).ravel() == pytest.approx(X[:12])
+
     hover = np.sqrt(talon.mass * GRAVITY / 3 / talon.KF)
     wx = np.r_[0, 0, 0, 0, 0, 0, 10, 10, 10, 1, 1, 1]
     lnmpc = tracking_ocp(
@@ -209,3 +262,8 @@ def test_cascade_pieces_are_expressible():
     solver.set_reference(np.r_[np.zeros(12), hover, hover, hover, 0.0], np.zeros(12))
     info = solver.solve(x0)
     assert info.ok and np.all(np.isfinite(solver.solution[1]))
+    Xs, Us = solver.solution
+    # rolled right (phi > 0): tau_x = (F2 - F1) l2 must be negative, so rotor 1 spins faster,
+    # and the predicted roll comes back toward level
+    assert Us[0, 0] > Us[0, 1]
+    assert Xs[-1, 6] < 0.8 * x0[6]
