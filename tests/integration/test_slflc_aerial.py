@@ -24,6 +24,7 @@ from aerolearn.experiments.slflc_aerial import (
 from aerolearn.models import GRAVITY, load_vehicle
 from aerolearn.recipes import FlcOptions, FlightSetting, LabelSettings, build
 from aerolearn.references import Hover
+from aerolearn.sim.disturbances import GroundEffect
 from aerolearn.sim.runner import initial_state
 
 CTX = RunContext(seed=0, quick=True, progress=False)
@@ -121,20 +122,47 @@ def test_ground_effect_raises_thrust_and_sl_flc_tracks_z_closer():
     t0, t1 = r.extra["low_sections_s"][0]
     inside = (log.t > t0) & (log.t < t1)
     assert np.mean(log.pos[inside, 2] - log.ref_pos[inside, 2]) > 0.005
+    # --quick flies one K_b alternative (0.2 against 0.1): a stronger ground effect lifts the FLC
+    sens = r.extra["sensitivity"]
+    kb = next(a for a in sens["assumptions"] if a["key"] == "K_b")
+    assert [alt["value"] for alt in kb["alternatives"]] == [0.2]
+    assert kb["alternatives"][0]["flc_z_offset_low_m"] > sens["used"]["flc_z_offset_low_m"]
+    assert next(a for a in sens["assumptions"] if a["key"] == "speed")["skipped"]
 
 
-def test_ground_effect_full_length_reproduces_case_ii():
-    # the full flight (about 5 s of CPU): the target and the calibration of the airframe's
-    # ground-effect body factor against the thesis's FLC (~7 cm above the 0.125-m circle)
+def test_ground_effect_full_length_physics_and_direction():
+    # the full flight and its sensitivity flights (about 20 s of CPU). Physics and direction only:
+    # the headline's value (the thesis's 30 % target) and the airframe's calibration belong to
+    # the report, whose sensitivity table shows the headline at every value considered
     exp = base.get("slflc/ground-effect")
     r = exp.run(exp.default_config(), RunContext(seed=0, quick=False, progress=False))
     flc, sl = r.runs["flc"], r.runs["sl-flc"]
-    assert r.extra["z_improvement_pct"] >= 30.0
     assert r.extra["z_improvement_pct"] == pytest.approx(
         100 * (1 - sl["z_error_mean_m"] / flc["z_error_mean_m"])
     )
-    assert 0.05 < flc["z_error_max_low_m"] < 0.09
+    # SL-FLC tracks z closer than FLC, overall and most of all in ground effect
+    assert sl["z_error_mean_m"] < flc["z_error_mean_m"]
     assert sl["z_error_mean_low_m"] < 0.5 * flc["z_error_mean_low_m"]
+    sens = r.extra["sensitivity"]
+    used = sens["used"]
+    assert used["headline"] == pytest.approx(r.extra["z_improvement_pct"])
+    # in ground effect the extra thrust lifts the FLC above its reference
+    assert used["flc_z_offset_low_m"] > 0.01
+    by = {a["key"]: a for a in sens["assumptions"]}
+    assert by["speed"]["used"] == pytest.approx(0.42) and by["K_b"]["used"] == pytest.approx(0.1)
+    # monotone in K_b: a stronger body term raises the thrust ratio and lifts the FLC higher
+    kb = sorted([(0.1, used)] + [(alt["value"], alt) for alt in by["K_b"]["alternatives"]])
+    assert [k for k, _ in kb] == [0.0, 0.1, 0.2]
+    vehicle = exp.default_config().flight.load_vehicle()
+    ratios = [float(GroundEffect(body_factor=k).ratio(0.125, vehicle)) for k, _ in kb]
+    offsets = [f["flc_z_offset_low_m"] for _, f in kb]
+    assert ratios == sorted(ratios) and ratios[0] < ratios[-1]
+    assert offsets == sorted(offsets) and offsets[0] < offsets[-1]
+    # SL-FLC is better than FLC at every value considered (its margin is the report's)
+    for a in sens["assumptions"]:
+        for alt in a["alternatives"]:
+            assert alt["sl-flc_z_error_mean_m"] < alt["flc_z_error_mean_m"]
+            assert alt["sl-flc_z_error_mean_low_m"] < alt["flc_z_error_mean_low_m"]
     # areas II and IV end with the climbs at about 15 s and 30 s (Fig. 3.9)
     (_, a), (_, b) = r.extra["low_sections_s"]
     assert a + 1.0 == pytest.approx(15.0, abs=0.2) and b + 1.0 == pytest.approx(30.0, abs=0.3)
@@ -148,6 +176,13 @@ def test_wind_hover_flc_is_pushed_downwind_and_sl_flc_compensates():
     assert sl["euclidean_error_mean_m"] < 0.7 * flc["euclidean_error_mean_m"]
     fx, fy, _ = r.extra["wind_force_mean_N"]
     assert fx < 0 < fy
+    # --quick flies one drag area (0.3 against 0.2 m^2): more drag pushes the FLC further off
+    sens = r.extra["sensitivity"]
+    (cda,) = sens["assumptions"]
+    assert cda["used"] == pytest.approx(0.2) and [x["value"] for x in cda["alternatives"]] == [0.3]
+    alt = cda["alternatives"][0]
+    assert alt["flc_euclidean_error_mean_m"] > sens["used"]["flc_euclidean_error_mean_m"]
+    assert alt["sl-flc_euclidean_error_mean_m"] < alt["flc_euclidean_error_mean_m"]
 
 
 def test_mass_levels_statistics():

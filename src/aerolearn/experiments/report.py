@@ -26,7 +26,7 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, merge, to_mapping
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import metrics, plots
+from aerolearn.experiments import metrics, plots, sensitivity
 from aerolearn.experiments.base import ExperimentResult, RunContext, get
 from aerolearn.parallel import derive_seed, pmap
 
@@ -423,6 +423,12 @@ def write_report(
             f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |" for r in result.thesis
         ]
         lines.append("")
+    if isinstance(result.extra.get("sensitivity"), dict):
+        lines += [
+            "## What the headline rests on",
+            "",
+            *sensitivity.table_lines(result.extra["sensitivity"]),
+        ]
     if result.extra:
         lines += [
             "## Experiment-specific metrics",

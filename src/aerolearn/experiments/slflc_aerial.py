@@ -48,6 +48,8 @@ from aerolearn.experiments.flight import (
     improvement,
     section_errors,
 )
+from aerolearn.experiments.sensitivity import Assumption, sensitivity
+from aerolearn.experiments.sensitivity import notes as sensitivity_notes
 from aerolearn.experiments.studies import StudyGroup, level_study
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
@@ -357,6 +359,8 @@ class GroundEffectConfig(AerialBaseConfig):
     z_high, z_low : heights, m
     n_low : low sections (areas II and IV)
     transition : duration of each height change, s
+    sensitivity : fly FLC and SL-FLC again at the alternatives of the values the headline rests
+        on (the speed; the body factor K_b), see :mod:`aerolearn.experiments.sensitivity`
 
     The thesis flew this case at 1.410 kg (foam removed): ``flight.mass`` defaults to it.
     """
@@ -368,6 +372,7 @@ class GroundEffectConfig(AerialBaseConfig):
     z_low: float = 0.125
     n_low: int = 2
     transition: float = 2.0
+    sensitivity: bool = True
 
 
 @register
@@ -451,7 +456,82 @@ class GroundEffectExperiment(Experiment):
             f"(Cheeseman-Bennett alone: {extra['thrust_ratio_z_0.15_cheeseman_bennett']:.4f}). "
             f"Take-off mass {vehicle.mass} kg.",
         ]
+        if cfg.sensitivity and {"flc", "sl-flc"} <= set(runs):
+            extra["sensitivity"] = self._sensitivity(cfg, ctx, _ground_figures(logs, runs, low))
+            notes += sensitivity_notes(extra["sensitivity"])
         return ExperimentResult(runs, logs, figures, extra, thesis, notes)
+
+    def _sensitivity(
+        self, cfg: GroundEffectConfig, ctx: RunContext, used: dict[str, float]
+    ) -> dict[str, Any]:
+        """The z improvement again at the other speed and body factors considered."""
+        vehicle = cfg.flight.load_vehicle()
+        speed = Assumption(
+            "speed",
+            "circle speed",
+            "m/s",
+            cfg.speed,
+            (
+                f"--quick's (the full flight's {GroundEffectConfig.speed} m/s is "
+                if ctx.quick
+                else ""
+            )
+            + "the 15-s lap of the thesis's Fig. 3.9, climbs at ~15 s and 30 s; ch. 4 states none; "
+            + "0.5 m/s was flown before"
+            + (")" if ctx.quick else ""),
+            (0.5,),
+        )
+        kb = Assumption(
+            "K_b",
+            "ground-effect body factor K_b",
+            "",
+            vehicle.ground_effect_body_factor,
+            f"{vehicle.name}'s ground_effect_body_factor, calibrated on the thesis's FLC (~7 cm "
+            "above the 0.125 m circle); the published quadrotor fit is 2",
+            (0.0, 0.2),
+        )
+        skipped = {}
+        if ctx.quick:
+            skipped["speed"] = "--quick flies 1 m/s; the speeds belong to the full flight"
+            kb = replace(kb, alternatives=(0.2,))  # reduced: one alternative
+
+        def fly(a: Assumption, value: float) -> dict[str, float]:
+            c = replace(cfg, controllers=("flc", "sl-flc"))
+            if a.key == "speed":
+                c = replace(c, speed=value)
+            scenario = self.scenario(c)
+            if a.key == "K_b":
+                scenario = replace(scenario, disturbances=(GroundEffect(body_factor=value),))
+            logs, runs, _ = _fly_all(self.name, c, ctx, ThesisCase.GROUND_EFFECT, scenario)
+            return _ground_figures(logs, runs, scenario.reference.low_sections())
+
+        note = (
+            "--quick: a shortened flight at 1 m/s; K_b flown at 0.2 only, the speeds not at all."
+            if ctx.quick
+            else None
+        )
+        return sensitivity(
+            "SL-FLC's z tracking improvement over FLC, %", used, (speed, kb), fly, skipped, note
+        )
+
+
+def _ground_figures(
+    logs: dict[str, Log], runs: dict[str, dict[str, Any]], low: Sequence[tuple[float, float]]
+) -> dict[str, float]:
+    """The headline (z improvement, %) and what it is made of (m): each label's mean |z error|,
+    and inside the low sections its mean |z error| and mean signed z offset (+: above)."""
+    imp = _improvement(runs, "z_error_mean_m")
+    out = {"headline": imp[1] if imp is not None else math.nan}
+    for lab in ("flc", "sl-flc"):
+        log = logs[lab]
+        sec = section_errors(log, low)
+        inside = np.zeros(len(log.t), dtype=bool)
+        for t0, t1 in low:
+            inside |= (log.t >= t0) & (log.t < t1)  # as section_errors
+        out[f"{lab}_z_error_mean_m"] = float(runs[lab]["z_error_mean_m"])
+        out[f"{lab}_z_error_mean_low_m"] = float(sec["z_error_mean_low_m"])
+        out[f"{lab}_z_offset_low_m"] = float(np.mean(log.pos[inside, 2] - log.ref_pos[inside, 2]))
+    return out
 
 
 @dataclass(frozen=True)
@@ -465,6 +545,8 @@ class WindHoverConfig(AerialBaseConfig):
     duration : s
     fan_distance : fans' distance from the origin, m (ch. 4: 2.2; blowing along -x and +y)
     speed_range : fan wind speed range at the hover point, m/s (ch. 4: 4.2-4.8)
+    sensitivity : ``slflc/wind-hover`` only: fly FLC and SL-FLC again at the other fan drag
+        areas considered (:mod:`aerolearn.experiments.sensitivity`)
     """
 
     point: tuple[float, float, float] = (0.0, 0.0, 1.3)
@@ -473,6 +555,7 @@ class WindHoverConfig(AerialBaseConfig):
     duration: float = 30.0
     fan_distance: float = 2.2
     speed_range: tuple[float, float] = (4.2, 4.8)
+    sensitivity: bool = True
 
 
 def _fan_gust(cfg: WindHoverConfig, level: WindLevel | None = None) -> FanGust:
@@ -538,7 +621,45 @@ class WindHoverExperiment(Experiment):
             "calibrated by the simulator (aerolearn.sim.disturbances.FanGust). The FLC keeps an "
             "offset along -x/+y (the thesis's observation).",
         ]
+        if cfg.sensitivity and {"flc", "sl-flc"} <= set(runs):
+            extra["sensitivity"] = self._sensitivity(cfg, ctx, _wind_figures(runs))
+            notes += sensitivity_notes(extra["sensitivity"])
         return ExperimentResult(runs, logs, figures, extra, thesis, notes)
+
+    def _sensitivity(
+        self, cfg: WindHoverConfig, ctx: RunContext, used: dict[str, float]
+    ) -> dict[str, Any]:
+        """The Euclidean improvement again at the other fan drag areas considered."""
+        gust = _fan_gust(cfg)
+        cda = Assumption(
+            "cda",
+            "fans' drag area C_d A",
+            "m^2",
+            gust.cda,
+            "aerolearn's calibration (~1.5 N per fan at 3.5 m/s at the hover point, inside the "
+            "NMHE's 4 N bounds); the thesis gives no drag",
+            (0.3,) if ctx.quick else (0.1, 0.3),  # --quick: reduced to one alternative
+        )
+
+        def fly(a: Assumption, value: float) -> dict[str, float]:
+            c = replace(cfg, controllers=("flc", "sl-flc"))
+            scenario = replace(self.scenario(c), disturbances=(replace(gust, cda=value),))
+            _, runs, _ = _fly_all(self.name, c, ctx, ThesisCase.WIND_GUST, scenario)
+            return _wind_figures(runs)
+
+        note = "--quick: a 10-s flight; C_d A flown at 0.3 m^2 only." if ctx.quick else None
+        return sensitivity(
+            "SL-FLC's Euclidean tracking improvement over FLC, %", used, (cda,), fly, note=note
+        )
+
+
+def _wind_figures(runs: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """The headline (Euclidean improvement, %) and each label's mean Euclidean error (m)."""
+    imp = _improvement(runs, "euclidean_error_mean_m")
+    out = {"headline": imp[1] if imp is not None else math.nan}
+    for lab in ("flc", "sl-flc"):
+        out[f"{lab}_euclidean_error_mean_m"] = float(runs[lab]["euclidean_error_mean_m"])
+    return out
 
 
 def _level_study(
