@@ -36,7 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from aerolearn.config import require
+from aerolearn.config import require, require_positive
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
 from aerolearn.control.nmpc import InputReference
 from aerolearn.errors import ConfigError
@@ -172,6 +172,8 @@ class LearningOptions:
         ``thesis-nmhe`` (§5.5.1's NMHE-NMPC: ``u_r(4) = 1.2 m g - 2 F_z``)
     nmpc_weights : the NMPC's weights (unset: each label's own, (3.6) for ``nmpc`` and
         ``nmpc-nmhe``, chapter 5's for ``gp-nmpc``)
+    solve_budget_ms : the NMPC's solve-time budget, ms (unset: none); a solve over it delivers the
+        fallback command (:class:`~aerolearn.control.nmpc.PositionNmpcConfig`)
     """
 
     backend: Backend | None = None
@@ -182,6 +184,7 @@ class LearningOptions:
     force_bound: float | None = None
     input_reference: InputReference = InputReference.FEEDFORWARD
     nmpc_weights: NmpcWeights | None = None
+    solve_budget_ms: float | None = None
 
     def __post_init__(self) -> None:
         require(
@@ -189,6 +192,8 @@ class LearningOptions:
             "learning.input_reference",
             "an InputReference ('feedforward' or 'constant')",
         )
+        if self.solve_budget_ms is not None:
+            require_positive(self.solve_budget_ms, "learning.solve_budget_ms", "ms")
         require(
             self.backend is None or isinstance(self.backend, Backend),
             "learning.backend",
@@ -430,6 +435,7 @@ class NmpcRecipe:
             phi_ref=float(hover_trim(vehicle).phi),
             input_reference=opt.input_reference,
             rate_hz=float(opt.nmpc_rate_hz),
+            solve_budget_ms=opt.solve_budget_ms,
         )
         ctrl = PositionNmpc(cfg, name=label)
         bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])

@@ -90,3 +90,14 @@ def test_the_budget_is_validated():
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ConfigError, match="solve_budget_ms"):
             PositionNmpcConfig(solve_budget_ms=bad)
+
+
+def test_the_recipes_pass_the_budget_on():
+    from aerolearn.recipes import FlightSetting, LabelSettings, LearningOptions, build
+
+    v = load_vehicle("tricopter-3dp")
+    opts = LearningOptions(backend=Backend.CASADI_RTI, solve_budget_ms=7.5)
+    built = build("nmpc", FlightSetting(v), LabelSettings(learning=opts))
+    assert built.controller.config.solve_budget_ms == 7.5
+    with pytest.raises(ConfigError, match="learning.solve_budget_ms"):
+        LearningOptions(solve_budget_ms=-1.0)
