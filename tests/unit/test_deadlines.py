@@ -99,5 +99,29 @@ def test_the_recipes_pass_the_budget_on():
     opts = LearningOptions(backend=Backend.CASADI_RTI, solve_budget_ms=7.5)
     built = build("nmpc", FlightSetting(v), LabelSettings(learning=opts))
     assert built.controller.config.solve_budget_ms == 7.5
-    with pytest.raises(ConfigError, match="learning.solve_budget_ms"):
+    with pytest.raises(ConfigError, match=r"learning\.solve_budget_ms"):
         LearningOptions(solve_budget_ms=-1.0)
+
+
+def test_the_cascade_delivers_its_fallback_on_an_overrun():
+    import warnings
+
+    from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        talon = load_vehicle("tricopter-talon")
+    ctrl = CascadeNmpc(talon)
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=5.0)
+    x = np.zeros(12)
+    x[2], x[0] = 1.0, 0.2
+    good = ctrl.step(0.0, x, ref, None)
+    assert good.info["overrun"] == 0.0 and good.info["fallback"] == 0.0
+    plan = ctrl._plan.copy()
+    ctrl.config = replace(ctrl.config, solve_budget_ms=1e-6)
+    late = ctrl.step(0.01, x, ref, None)
+    assert late.info["overrun"] == 1.0 and late.info["fallback"] == 1.0
+    assert late.info["overruns"] == 1.0 and late.info["status"] == float(SolveStatus.SUCCESS)
+    assert late.command == pytest.approx(np.clip(plan[1], ctrl.lbu, ctrl.ubu))
+    with pytest.raises(ConfigError, match="solve_budget_ms"):
+        CascadeNmpcConfig(solve_budget_ms=0.0)

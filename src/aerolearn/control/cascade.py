@@ -31,6 +31,9 @@ NMHE's filtered state replaces the measurement. Faults: a non-finite state, refe
 failed solve of either loop is reported (``status``, ``fallback``); the shifted previous command
 plan is applied for at most ``max_fallback_steps`` samples, then the hover trim, and the solvers'
 memory is reset. Every command is finite and inside ``[0, omega_max] x [-mu_max, mu_max]``.
+Deadlines as :class:`~aerolearn.control.nmpc.PositionNmpc`'s: with ``solve_budget_ms`` a step
+whose two solves together take longer delivers the fallback command (``overrun = 1``), and the
+late iterates stay the warm starts.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from aerolearn.config import from_mapping, load_toml, require
+from aerolearn.config import from_mapping, load_toml, require, require_positive
 from aerolearn.errors import ShapeError
 from aerolearn.models import (
     GRAVITY,
@@ -130,6 +133,7 @@ class CascadeNmpcConfig:
     max_fallback_steps : samples of the previous plan before the hover command
     yaw_from_reference : track the reference yaw with ``psi*`` (else 0)
     use_state_estimate : feed back the estimator's state (``xhat_*`` info keys) when present
+    solve_budget_ms : time budget of one step's two solves, ms (None: none)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -157,9 +161,12 @@ class CascadeNmpcConfig:
     max_fallback_steps: int = 10
     yaw_from_reference: bool = True
     use_state_estimate: bool = False
+    solve_budget_ms: float | None = None
 
     def __post_init__(self) -> None:
         require(self.Ts > 0, "Ts", "must be positive (s)")
+        if self.solve_budget_ms is not None:
+            require_positive(self.solve_budget_ms, "solve_budget_ms", "ms")
         require(self.rk4_steps >= 1, "rk4_steps", "must be >= 1")
         require(self.N_high >= 2 and self.N_low >= 2, "N_high", "horizons must be >= 2")
         for name, n in (("W_x_high", 6), ("W_u_high", 4), ("W_N_high", 6)):
@@ -255,6 +262,7 @@ class CascadeNmpc(ClosesSolvers):
         self._low_plan = np.tile(np.asarray(self.config.u_ref_low, float), (self.config.N_low, 1))
         self._last_cmd = self.hover_command()
         self._fallback = 0
+        self._overruns = 0
         self._cold = True
 
     def hover_command(self) -> np.ndarray:
@@ -372,7 +380,16 @@ class CascadeNmpc(ClosesSolvers):
                     lo, star = self._solve_low(x, plan_high)
                 else:
                     hi = SolveInfo(SolveStatus.NAN_DETECTED, time_prep_ms=hi.time_prep_ms)
-        if hi.ok and lo.ok and star is not None and plan_high is not None:
+        budget = self.config.solve_budget_ms
+        overrun = (
+            hi.ok and lo.ok and budget is not None and hi.solve_time_ms + lo.solve_time_ms > budget
+        )
+        if overrun:
+            # the late plans are not applied; their iterates stay the next warm starts
+            self._overruns += 1
+            self.high.shift()
+            self.low.shift()
+        elif hi.ok and lo.ok and star is not None and plan_high is not None:
             low_plan = np.clip(self.low.inputs() * self.su_low, self.lbu_low, self.ubu_low)
             if np.all(np.isfinite(low_plan)):
                 n = len(low_plan)
@@ -385,20 +402,23 @@ class CascadeNmpc(ClosesSolvers):
                 self._cold = False
                 self.high.shift()
                 self.low.shift()
-                return self._output(self._plan[0], hi, lo, plan_high[0], star[0], rejected, False)
+                return self._output(
+                    self._plan[0], hi, lo, plan_high[0], star[0], rejected, False, False
+                )
             lo = SolveInfo(SolveStatus.NAN_DETECTED, time_prep_ms=lo.time_prep_ms)
         # fallback: shifted previous plan for a bounded number of steps, then hover
         self._fallback += 1
-        self.high.reset()
-        self.low.reset()
-        self._cold = True
+        if not overrun:
+            self.high.reset()
+            self.low.reset()
+            self._cold = True
         limit = min(self.config.max_fallback_steps, self.config.N_low - 1)
         if self._plan is not None and self._fallback <= limit:
             u = self._plan[self._fallback]
         else:
             u = self.hover_command()
         nan4 = np.full(4, np.nan)
-        return self._output(u, hi, lo, nan4, nan4[:3], rejected, True)
+        return self._output(u, hi, lo, nan4, nan4[:3], rejected, True, overrun)
 
     def _output(
         self,
@@ -409,6 +429,7 @@ class CascadeNmpc(ClosesSolvers):
         star: np.ndarray,
         rejected: bool,
         fallback: bool,
+        overrun: bool,
     ) -> ControlOutput:
         u = np.clip(np.asarray(u, dtype=float), self.lbu, self.ubu)
         self._last_cmd = u.copy()
@@ -439,5 +460,7 @@ class CascadeNmpc(ClosesSolvers):
             "param_rejected": 1.0 if rejected else 0.0,
             "coeffs_nominal": 1.0 if self._nominal else 0.0,
             "fallback_count": float(self._fallback),
+            "overrun": 1.0 if overrun else 0.0,
+            "overruns": float(self._overruns),
         }
         return ControlOutput(command=u, kind=CommandKind.ACTUATORS, info=record)
