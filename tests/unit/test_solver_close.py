@@ -57,3 +57,19 @@ def test_a_closed_solver_refuses_work(backend):
         ctrl.solver.solve(x[:6])
     with pytest.raises(SolverError, match="closed"):
         ctrl.reset()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_closing_one_solver_leaves_its_twin_working(backend):
+    # two solvers of the same problem share acados' generated library: closing one drops only
+    # its own handles
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=2.0)
+    x = np.zeros(12)
+    x[2], x[0] = 1.0, 0.2
+    a, b = (PositionNmpc(PositionNmpcConfig(backend=backend)) for _ in range(2))
+    first = b.step(0.0, x, ref, None).command
+    a.close()
+    b.reset()
+    again = b.step(0.0, x, ref, None)
+    assert again.info["status"] == 0.0 and again.command == pytest.approx(first)
+    b.close()
