@@ -148,7 +148,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     elif args.what == "long":
         from aerolearn.bench.long import format_table, run_long_benchmark
 
-        result = run_long_benchmark(steps=args.steps, quick=args.quick)
+        result = run_long_benchmark(steps=args.steps, quick=args.quick, trace=not args.no_trace)
     else:
         from aerolearn.bench.flc import format_table, run_flc_benchmark
 
@@ -259,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true")
     b.add_argument(
         "--steps", type=int, default=100_000, help="long: controller steps (default 100000)"
+    )
+    b.add_argument(
+        "--no-trace", action="store_true", help="long: without tracemalloc (timings undisturbed)"
     )
     b.add_argument("--out", help="write the result as JSON")
     b.set_defaults(fn=_cmd_bench)

@@ -41,3 +41,11 @@ def test_a_long_loop_keeps_its_memory_flat():
     assert d["exit_status"] == "ok" and d["tracking"]["mean_error_m"] < 0.3
     assert d["rss_growth_pct"] < 5.0
     assert d["traced_current_growth_mib"] < 2.0
+
+
+def test_timings_without_tracemalloc(tmp_path, capsys):
+    out = tmp_path / "long.json"
+    assert main(["bench", "long", "--steps", "200", "--no-trace", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["tracemalloc"] is False and "traced_mib" not in d
+    assert "tracemalloc off" in capsys.readouterr().out

@@ -215,6 +215,8 @@ def format_table(d: dict[str, Any]) -> str:
         f"RSS at step {k1}: {d['rss_mib'][str(k1)]:.1f} MiB, at step {k2}: "
         f"{d['rss_mib'][str(k2)]:.1f} MiB, growth {d.get('rss_growth_pct', math.nan):+.2f} %",
     ]
+    if not d["tracemalloc"]:
+        lines.append("tracemalloc off (--no-trace)")
     if "traced_mib" in d:
         t = d["traced_mib"]
         lines.append(
