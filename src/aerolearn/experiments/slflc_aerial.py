@@ -813,13 +813,21 @@ class WindLevelsConfig(WindHoverConfig):
     ----------
     levels : :class:`~aerolearn.sim.disturbances.WindLevel` values (1, 2, 3)
     repeats : flights per level and controller (thesis: 10)
+    sensitivity : must stay false: the level study flies no sensitivity flights (the drag
+        area's effect on the headline is shown by ``slflc/wind-hover``)
     """
 
     levels: tuple[int, ...] = (1, 2, 3)
     repeats: int = 10
+    sensitivity: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        require(
+            not self.sensitivity,
+            "sensitivity",
+            "slflc/wind-levels flies none; slflc/wind-hover shows the fan drag's effect",
+        )
         require(self.repeats >= 1, "repeats", f"must be >= 1, got {self.repeats}")
         for lv in self.levels:
             require(lv in (1, 2, 3), "levels", f"levels are 1, 2, 3; got {lv!r}")
