@@ -44,6 +44,7 @@ from aerolearn.control.nmpc import InputReference, PositionNmpc, PositionNmpcCon
 from aerolearn.errors import ShapeError
 from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
 from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
 from aerolearn.sim.interfaces import ControlOutput, EstimateOutput
 
@@ -150,7 +151,7 @@ class GpNmpcConfig:
         return from_mapping(cls, load_toml(path), where=str(path))
 
 
-class GpNmpc:
+class GpNmpc(ClosesSolvers):
     """GP-NMPC (thesis §5.4) implementing :class:`aerolearn.sim.interfaces.Controller`.
 
     Parameters
@@ -159,6 +160,8 @@ class GpNmpc:
     name : run label
     mixture : an existing mixture to use (e.g. a zero GP in tests); default a fresh one
     """
+
+    _solver_attrs = ("nmpc",)
 
     #: info keys added to the NMPC's
     GP_KEYS = (
