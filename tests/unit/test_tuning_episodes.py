@@ -108,3 +108,17 @@ def test_cli_has_tune():
 
     a = build_parser().parse_args(["tune", "quad-micro", "--character", "smooth", "--quick"])
     assert a.character == "smooth" and a.episodes == 500 and a.quick
+
+
+def test_cached_reference_windows_are_the_references_own():
+    from aerolearn.tuning.episodes import CachedReference
+
+    ref = mode_flight(FlightMode.SEQUENTIAL).reference
+    cached = CachedReference(ref)
+    for t in (0.0, 4.98, 5.0, 5.02, 19.9):
+        a, b = cached.window(t, 0.02, 31), ref.window(t, 0.02, 31)
+        for f in ("t", "pos", "vel", "acc", "yaw"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+        assert cached.window(t, 0.02, 31) is a  # computed once
+        assert not a.pos.flags.writeable
+    assert cached.duration == ref.duration

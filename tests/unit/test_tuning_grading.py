@@ -124,3 +124,15 @@ def test_character_reweights_and_changes_the_choice():
     assert chosen[FlightCharacter.SMOOTH] == "B"
     assert character_weights(FlightCharacter.NEUTRAL) == pytest.approx(np.ones(13))
     assert np.mean(character_weights(FlightCharacter.AGILE)) == pytest.approx(1.0)
+
+
+def test_world_velocity_of_one_state_is_the_batch_one():
+    from aerolearn.tuning.grading import world_velocity, world_velocity_row
+
+    x = np.random.default_rng(3).uniform(-1.5, 1.5, size=(200, 12))
+    rows = np.array([world_velocity_row(r) for r in x])
+    np.testing.assert_array_equal(rows, world_velocity(x))
+    # a pure yaw of 90 deg turns body u into world y
+    one = np.zeros(12)
+    one[3], one[8] = 1.0, np.pi / 2
+    assert world_velocity_row(one) == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)

@@ -107,13 +107,17 @@ def test_dnn_plant_agrees_with_physics_on_a_held_out_flight(small_model):
         [np.linalg.norm(s[k + 100, 0:3] - s[k, 0:3]) for k in range(39, len(s) - 101, 25)]
     )
     assert m["open_loop_pos_err_2s"] < 0.5 * hold
-    # the DNN plant stepped with the recorded commands is the same open-loop roll-out
+    # the DNN plant stepped with the recorded commands is the same open-loop roll-out, to the
+    # bit: its single-window fast path does the batch predict's arithmetic
     plant = DnnPlant(model)
     k = 39
     plant.buf[:, 0:12], plant.buf[:, 12:16] = s[: k + 1], c[: k + 1]
     xs = [plant.step(c[k + i]) for i in range(100)]
     ol = open_loop(model, s, c, k, 100)
-    assert np.asarray(xs) == pytest.approx(ol[1:], abs=1e-9)
+    np.testing.assert_array_equal(np.asarray(xs), ol[1:])
+    # a window written from outside is used as written (no stale cached velocity)
+    plant.buf[:, 0:12], plant.buf[:, 12:16] = s[: k + 1], c[: k + 1]
+    np.testing.assert_array_equal(plant.step(c[k]), ol[1])
 
 
 def test_torch_is_not_imported_with_aerolearn():

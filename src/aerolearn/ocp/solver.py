@@ -51,6 +51,9 @@ class OcpSolver(abc.ABC):
     """Base class of the backends; build one with :func:`aerolearn.ocp.build_solver`."""
 
     backend: Backend
+    #: evaluate the KKT residual and the cost after each feedback (for the solve info); a caller
+    #: that never reads them (the tuning sessions' thousands of episodes) turns this off
+    late_stats: bool = True
 
     def __init__(self, desc: OcpDescription) -> None:
         self.desc = desc
@@ -222,7 +225,7 @@ class OcpSolver(abc.ABC):
         except Exception:
             status, kkt, cost, iters = SolveStatus.SOLVER_ERROR, math.nan, math.nan, 0
         t_fb = (time.perf_counter() - t0) * 1e3
-        if status.ok and math.isnan(kkt):
+        if status.ok and math.isnan(kkt) and self.late_stats:
             # bookkeeping that is not part of the feedback latency (acados evaluates it on demand)
             kkt, cost = self._late_stats()
         return SolveInfo(status, kkt, t_prep, t_fb, cost, iters)

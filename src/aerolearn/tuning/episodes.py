@@ -25,7 +25,7 @@ from aerolearn.config import require
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.ocp import Backend
-from aerolearn.references.base import Reference
+from aerolearn.references.base import Reference, RefSample
 from aerolearn.references.trajectories import (
     Hover,
     MoveToSetpoint,
@@ -45,6 +45,7 @@ from aerolearn.tuning.grading import (
     decayed_tolerances,
     grade_mode,
     world_velocity,
+    world_velocity_row,
 )
 
 #: the flight modes in the order Algorithm 1 flies them
@@ -221,6 +222,39 @@ class ModeFlight:
         return x
 
 
+class CachedReference:
+    """A reference whose horizon windows are computed once and then reused.
+
+    Every episode of a session flies the same three references at the same sample times, so the
+    NMPC asks for the same windows thousands of times; this returns the arrays computed the first
+    time (read-only), which are exactly what the reference would compute again.
+
+    Parameters
+    ----------
+    reference : the wrapped reference
+    """
+
+    def __init__(self, reference: Reference) -> None:
+        self.reference = reference
+        self.duration = reference.duration
+        self._windows: dict[tuple[float, float, int], RefSample] = {}
+
+    def evaluate(self, t: np.ndarray | float) -> RefSample:
+        """The wrapped reference at times ``t`` (s)."""
+        return self.reference.evaluate(t)
+
+    def window(self, t0: float, dt: float, n: int) -> RefSample:
+        """The wrapped reference's window at ``t0 + k dt``, ``k < n`` (cached)."""
+        key = (float(t0), float(dt), int(n))
+        hit = self._windows.get(key)
+        if hit is None:
+            hit = self.reference.window(t0, dt, n)
+            for a in (hit.t, hit.pos, hit.vel, hit.acc, hit.yaw):
+                a.flags.writeable = False
+            self._windows[key] = hit
+        return hit
+
+
 def noise_std(cfg: FlightModesConfig) -> np.ndarray:
     """The (12,) measurement noise standard deviations of ``cfg`` (state units)."""
     return np.repeat(np.asarray(cfg.meas_noise, float), 3)
@@ -296,6 +330,7 @@ def fly_model(
     x = flight.x0()
     rng = np.random.default_rng(c.noise_seed)
     std = noise_std(c)
+    noisy = bool(np.any(std != 0.0))
     hover = np.array([0.0, 0.0, x[8], controller.config.mass * GRAVITY])
     plant.reset(x, hover)
     controller.reset()
@@ -316,11 +351,12 @@ def fly_model(
             status = "fly-away"
             break
         if check is not None:
-            v = world_velocity(x)[0]
+            v = world_velocity_row(x)
             if not check.update(x[0:3] - rpos[k], v - rvel[k]):
                 status = "stopped-early"
                 break
-        u = controller.step(k * dt, x + std * rng.normal(size=12), ref, None).command
+        meas = x + std * rng.normal(size=12) if noisy else x
+        u = controller.step(k * dt, meas, ref, None).command
         cmds[k] = u
         if k < n - 1:
             x = plant.step(u)

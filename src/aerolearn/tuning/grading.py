@@ -166,6 +166,21 @@ def world_velocity(state: np.ndarray) -> np.ndarray:
     return np.column_stack([vx, vy, vz])
 
 
+def world_velocity_row(state: np.ndarray) -> np.ndarray:
+    """World-frame velocity (3,) of one 12-state (m/s): :func:`world_velocity` in scalar
+    arithmetic (the same operations in the same order, without the array overhead)."""
+    u, v, w, ph, th, ps = (float(a) for a in state[3:9])
+    cf, sf, ct, st = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+    cp, sp = math.cos(ps), math.sin(ps)
+    return np.array(
+        [
+            ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w,
+            ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w,
+            -st * u + sf * ct * v + cf * ct * w,
+        ]
+    )
+
+
 def criteria(
     dt: float,
     pos: np.ndarray,

@@ -28,6 +28,7 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.tuning.data import FlightDataset
+from aerolearn.tuning.grading import world_velocity_row
 
 LANES = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12))
 
@@ -395,6 +396,10 @@ def evaluate_model(
 class DnnPlant:
     """The DNN model as a 50 Hz plant (:class:`~aerolearn.tuning.episodes.ModelPlant`).
 
+    :meth:`step` is :meth:`DnnModel.predict` on one window, without its batch overhead: the
+    network sees the same arrays, the window shifts in place, and the world velocity of the
+    current state is the one computed for it as the previous step's next state.
+
     Parameters
     ----------
     model : trained model
@@ -404,17 +409,42 @@ class DnnPlant:
         self.model = model
         self.dt = 1.0 / model.rate_hz
         self.buf = np.zeros((model.window, 16))
+        self._mean = np.asarray(model.norm.in_mean, float)
+        self._std = np.asarray(model.norm.in_std, float)
+        self._out_mean = np.asarray(model.norm.out_mean, float)
+        self._out_std = np.asarray(model.norm.out_std, float)
+        self._v_key = np.full(6, np.nan)
+        self._v = np.zeros(3)
 
     def reset(self, x0: np.ndarray, u0: np.ndarray) -> None:
         """Start at rest in ``x0`` with ``u0`` held over the past window."""
         self.buf[:, 0:12] = np.asarray(x0, float)
         self.buf[:, 12:16] = np.asarray(u0, float)
 
+    def _world_velocity(self, x: np.ndarray) -> np.ndarray:
+        # the cached value is reused only for the very state it was computed for (a caller may
+        # have written the window itself)
+        if not np.array_equal(x[3:9], self._v_key):
+            self._v_key = x[3:9].copy()
+            self._v = world_velocity_row(x)
+        return self._v
+
     def step(self, u: np.ndarray) -> np.ndarray:
         """Apply ``u`` (rad, rad, rad, N) for one interval; the next 12-state."""
-        self.buf[-1, 12:16] = u
-        nxt = self.model.predict(self.buf[None])[0]
-        self.buf = np.roll(self.buf, -1, axis=0)
-        self.buf[-1, 0:12] = nxt
-        self.buf[-1, 12:16] = u
+        m, buf = self.model, self.buf
+        buf[-1, 12:16] = u
+        cur = buf[-1, 0:12].copy()
+        w = buf.copy()
+        w[:, 0:3] -= cur[0:3]
+        z = ((w - self._mean) / self._std)[None]
+        out = m.numpy(split_lanes(z))[0]
+        nxt = cur + (out * self._out_std + self._out_mean)
+        if m.kinematic_position:
+            vc = self._world_velocity(cur)
+            vn = world_velocity_row(nxt)
+            nxt[0:3] = cur[0:3] + 0.5 * (vc + vn) / m.rate_hz
+            self._v_key, self._v = nxt[3:9].copy(), vn
+        buf[:-1] = buf[1:]
+        buf[-1, 0:12] = nxt
+        buf[-1, 12:16] = u
         return nxt.copy()

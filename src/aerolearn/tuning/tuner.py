@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +12,9 @@ import numpy as np
 from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.tuning.episodes import (
+    CachedReference,
     FlightModesConfig,
+    ModeFlight,
     TunedNmpc,
     TunedNmpcConfig,
     WeightSet,
@@ -27,7 +29,7 @@ from aerolearn.tuning.exploration import (
     run_session,
     run_tpe_session,
 )
-from aerolearn.tuning.grading import GradingConfig
+from aerolearn.tuning.grading import FlightMode, GradingConfig
 
 
 def vehicle_of(name_or_path: str) -> VehicleParams:
@@ -72,7 +74,14 @@ class DnnEvaluator:
 
         self.plant = DnnPlant(DnnModel.load(model_path))
         self.nmpc = TunedNmpc(vehicle, design)
+        # the solve info's KKT residual and cost are never read here
+        self.nmpc.controller.solver.late_stats = False
         self.modes, self.grading = modes or FlightModesConfig(), grading or GradingConfig()
+        self._refs: dict[FlightMode, CachedReference] = {}
+
+    def _cached(self, flight: ModeFlight) -> ModeFlight:
+        ref = self._refs.setdefault(flight.mode, CachedReference(flight.reference))
+        return replace(flight, reference=ref)
 
     def __call__(self, weights: np.ndarray, n_positive: int) -> tuple[float, dict[str, Any]]:
         """Grade the scaled weights (10,)."""
@@ -80,7 +89,7 @@ class DnnEvaluator:
         ctrl = self.nmpc.apply(w)
         res = run_episode(
             w,
-            lambda f, tol: fly_model(self.plant, ctrl, f, tol, self.modes),
+            lambda f, tol: fly_model(self.plant, ctrl, self._cached(f), tol, self.modes),
             n_positive,
             self.modes,
             self.grading,
