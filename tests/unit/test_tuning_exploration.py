@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +58,14 @@ def test_integers_then_scaled_and_symmetry_heuristic():
         for a, b in ((0, 1), (3, 4), (6, 7)):
             assert abs(n[b] - n[a]) <= 0.1 * n[a] + 0.5
     w = to_weights(np.full(10, 50))
-    assert w[0] == 500 and w[3] == 50 and w[9] == pytest.approx(0.05)  # O(1e2), O(1e1), O(1e-2)
+    assert w[0] == 50 and w[3] == 5 and w[9] == pytest.approx(0.05)  # < 1e2, < 1e1, O(1e-2)
+    # the thesis's tuned sets (sec. 6.6.1, 6.6.2) are integers of the space times its scales
+    for tuned in (
+        (16, 11, 13, 2.0, 2.1, 2.3, 17, 13, 76, 0.058),
+        (17, 11, 14, 1.5, 1.8, 1.9, 20, 15, 68, 0.064),
+    ):
+        ints = np.asarray(tuned) / np.asarray(SCALES)
+        assert np.allclose(ints, np.round(ints)) and ints.min() >= 10 and ints.max() <= 99
     # exploitation stays within lambda of the best set
     best = np.full(10, 50)
     n, rand = propose(ExplorationConfig(epsilon=0.0, lam=0.1, heuristic=False, seed=1), 7, best)
@@ -151,3 +159,17 @@ def test_tpe_baseline_runs_and_resumes_without_loss(tmp_path):
     for e in r.episodes:
         for a, b in ((0, 1), (3, 4), (6, 7)):
             assert abs(e.ints[b] - e.ints[a]) <= 0.1 * e.ints[a] + 0.5
+
+
+def test_budget_of_failed_trials_only_counts_negative_grades(tmp_path):
+    from aerolearn.tuning.exploration import Budget
+
+    cfg = ExplorationConfig(episodes=60, epsilon=0.5, seed=2)
+    trials = _run(tmp_path, "trials", cfg)
+    failed = _run(tmp_path, "failed", replace(cfg, budget=Budget.FAILED))
+    assert len(trials.episodes) == 60
+    n_pos = len(failed.table)
+    assert n_pos > 0 and len(failed.episodes) == 60 + n_pos
+    assert sum(not e.positive for e in failed.episodes) == 60
+    # the same draws while both run: the first 60 trials are the same trials
+    assert [e.ints for e in failed.episodes[:60]] == [e.ints for e in trials.episodes]

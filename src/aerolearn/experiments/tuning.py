@@ -43,6 +43,7 @@ from aerolearn.tuning.episodes import (
     mode_flight,
 )
 from aerolearn.tuning.exploration import (
+    Budget,
     Episode,
     ExplorationConfig,
     SessionResult,
@@ -188,6 +189,8 @@ class BenchmarkConfig:
     vehicle : vehicle name or TOML
     modes, grading : flight modes and grading
     plant : ``"dnn"`` (the thesis: sessions on the DNN plant) or ``"physics"``
+    budget : what an episode budget counts: every trial (default) or, as Algorithm 1's listing
+        reads literally, only the negatively graded ones (:class:`Budget`; not for TPE)
     """
 
     episodes: tuple[int, ...] = (100, 500, 1000)
@@ -199,6 +202,7 @@ class BenchmarkConfig:
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
     plant: str = "dnn"
+    budget: Budget = Budget.TRIALS
 
     def __post_init__(self) -> None:
         require(self.plant in ("dnn", "physics"), "plant", "must be 'dnn' or 'physics'")
@@ -218,6 +222,7 @@ def _spec(
         lam=cfg.lam,
         heuristic=setting != "no_heuristic",
         seed=derive_seed(seed, setting, episodes, i),
+        budget=cfg.budget,
     )
     return SessionSpec(
         f"{setting}_{episodes}_{i}",

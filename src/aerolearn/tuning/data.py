@@ -157,24 +157,18 @@ def load_table(path: str | Path, rate_hz: float = 50.0) -> FlightDataset:
 
 
 def _random_weights(rng: np.random.Generator):
+    """A log-uniform weight set over the search space (6.4), x/y within 10 % of each other."""
     from aerolearn.tuning.episodes import WeightSet
+    from aerolearn.tuning.exploration import INT_HIGH, INT_LOW, SCALES
 
-    def lu(lo: float, hi: float, n: int = 1) -> np.ndarray:
-        return np.exp(rng.uniform(np.log(lo), np.log(hi), n))
+    def lu(i: int) -> float:
+        lo, hi = INT_LOW * SCALES[i], (INT_HIGH + 1) * SCALES[i]
+        return float(np.exp(rng.uniform(np.log(lo), np.log(hi), 1))[0])
 
-    wxy = lu(100, 1000)[0]
-    wv = lu(10, 100)[0]
-    wa = lu(100, 1000)[0]
+    wxy, wv, wa = lu(0), lu(3), lu(6)
     return WeightSet(
-        (
-            wxy,
-            wxy * rng.uniform(0.9, 1.1),
-            lu(100, 1000)[0],
-            wv,
-            wv * rng.uniform(0.9, 1.1),
-            lu(10, 100)[0],
-        ),
-        (wa, wa * rng.uniform(0.9, 1.1), lu(100, 1000)[0], lu(0.01, 0.1)[0]),
+        (wxy, wxy * rng.uniform(0.9, 1.1), lu(2), wv, wv * rng.uniform(0.9, 1.1), lu(5)),
+        (wa, wa * rng.uniform(0.9, 1.1), lu(8), lu(9)),
     )
 
 

@@ -135,7 +135,7 @@ def nmpc_config(
 
 
 #: a flyable starting weight set (used to build the solver and to collect flight data)
-DEFAULT_WEIGHTS = WeightSet((300.0, 300.0, 400.0, 30.0, 30.0, 40.0), (300.0, 300.0, 300.0, 0.05))
+DEFAULT_WEIGHTS = WeightSet((30.0, 30.0, 40.0, 3.0, 3.0, 4.0), (30.0, 30.0, 30.0, 0.005))
 
 
 class TunedNmpc:

@@ -1,8 +1,16 @@
 """Active exploration of NMPC weight sets (thesis Algorithm 1), its SQLite store, and baselines.
 
-Search space (6.4): every weight is an integer ``n`` in ``[10, 99]`` explored first, then scaled by
-its order of magnitude: ``W_x = diag(O(10^2) x 3, O(10^1) x 3)`` -> scale 10, 10, 10, 1, 1, 1;
-``W_u = diag(O(10^2) x 3, O(10^-2))`` -> scale 10, 10, 10, 1e-3.
+Search space (6.4): every weight is an integer ``n`` in ``[10, 99]`` explored first, then scaled
+by 1, 1, 1, 0.1, 0.1, 0.1 (``W_x``: position, velocity) and 1, 1, 1, 1e-3 (``W_u``: attitude,
+thrust). (6.4) states only orders of magnitude, ``W_x = diag(O(10^2) x 3, O(10^1) x 3)``,
+``W_u = diag(O(10^2) x 3, O(10^-2))``, read here as bounds (position < 10^2, velocity < 10^1,
+attitude < 10^2) and the thrust's order (10^-2). The scaling is fixed by the thesis's own tuned
+sets, which the search produced: ``W_x = diag(16, 11, 13, 2.0, 2.1, 2.3)``,
+``W_u = diag(17, 13, 76, 0.058)`` (§6.6.1) and ``diag(17, 11, 14, 1.5, 1.8, 1.9)``,
+``diag(20, 15, 68, 0.064)`` (§6.6.2) are two-digit integers times exactly these scales (as are
+the trial-and-error weights (3.6)). Scaling 10, 10, 10, 1, 1, 1, 10, 10, 10, 1e-3 instead (the
+orders of (6.4) read literally) leaves both tuned sets outside the space even up to a common
+factor: their thrust weight relative to the position weights would be 10x too large for it.
 
 Each episode draws ``eps* ~ U[0, 1]``: if ``eps* < eps`` (or the lookup table is still empty) a
 random set is drawn, else a set within ``lambda`` (a fraction of each weight's magnitude) of the
@@ -20,6 +28,7 @@ uninterrupted one would.
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import sqlite3
@@ -34,11 +43,21 @@ import numpy as np
 from aerolearn.config import require
 from aerolearn.parallel import derive_seed
 
-#: scale of each integer in [10, 99] (the order of magnitude of (6.4) / 10)
-SCALES: tuple[float, ...] = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 10.0, 1e-3)
+#: scale of each integer in [10, 99] (see the module docstring: the thesis's tuned sets)
+SCALES: tuple[float, ...] = (1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 1.0, 1.0, 1.0, 1e-3)
 #: (x index, y index) pairs of the symmetry heuristic
 SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = ((0, 1), (3, 4), (6, 7))
 INT_LOW, INT_HIGH = 10, 99
+
+
+class Budget(enum.StrEnum):
+    """What the episode budget of a session counts."""
+
+    #: every trial is an episode (a session is ``episodes`` trials)
+    TRIALS = "trials"
+    #: Algorithm 1's listing taken literally: ``episode <- episode + 1`` only where a flight mode
+    #: grades negative, so positively graded trials do not use up the budget
+    FAILED = "failed"
 
 
 @dataclass(frozen=True)
@@ -53,6 +72,7 @@ class ExplorationConfig:
     heuristic : draw y weights within ``symmetry`` of the x ones
     symmetry : the heuristic's relative radius (thesis 0.1)
     seed : session seed
+    budget : what ``episodes`` counts (:class:`Budget`)
     """
 
     episodes: int = 500
@@ -61,6 +81,7 @@ class ExplorationConfig:
     heuristic: bool = True
     symmetry: float = 0.1
     seed: int = 0
+    budget: Budget = Budget.TRIALS
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", "must be >= 1")
@@ -250,7 +271,12 @@ def run_session(
     table: list[tuple[np.ndarray, float]] = [(np.asarray(i), float(g)) for i, g in initial_table]
     table += [(np.asarray(e.ints), e.grade) for e in done if e.positive]
     episodes = list(done)
-    for k in range(len(done), cfg.episodes):
+
+    def used(eps: list[Episode]) -> int:
+        return len(eps) if cfg.budget is Budget.TRIALS else sum(not e.positive for e in eps)
+
+    while used(episodes) < cfg.episodes:
+        k = len(episodes)
         best = max(table, key=lambda t: t[1])[0] if table else None
         ints, rand = propose(cfg, k, best)
         t0 = time.perf_counter()
