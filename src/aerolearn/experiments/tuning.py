@@ -595,6 +595,16 @@ class Evaluate(Experiment):
                     ax.legend()
             runs[f"set_{rank + 1}"] = row
         extra: dict[str, Any] = {"sets": float(len(sets))}
+        notes: list[str] = []
+        figures: dict[str, Any] = {"best_set_errors": fig}
+        if not sets:
+            # nothing was graded positively: a figure with empty axes would show nothing
+            plt.close(fig)
+            figures = {}
+            notes.append(
+                "No weight set was graded positively in the session, so there is no set to "
+                "evaluate and no figure (a --quick session is short; run more episodes)."
+            )
         if sets:
             extra["best_hover_physics_euclid_m"] = runs["set_1"]["hover.physics_euclid_m"]
             extra["best_hover_dnn_euclid_m"] = runs["set_1"]["hover.dnn_euclid_m"]
@@ -604,8 +614,9 @@ class Evaluate(Experiment):
             extra["weights_toml"] = json.dumps(sets[0].weights)
         return ExperimentResult(
             runs=runs,
-            figures={"best_set_errors": fig},
+            figures=figures,
             extra=extra,
+            notes=notes,
             thesis=[
                 ThesisRow(
                     "best set, hover mean Euclidean error",
