@@ -13,4 +13,4 @@ Sub-packages (dependencies point one way, top to bottom):
 
 from __future__ import annotations
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
