@@ -66,7 +66,7 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
-from aerolearn.estimation.gating import InnovationGate, Verdict, check_gating
+from aerolearn.estimation.gating import InnovationGate, check_gating
 from aerolearn.estimation.window import solve_window
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode, rk4
 from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
@@ -290,12 +290,7 @@ class CascadeNmhe(ClosesSolvers):
         if self._gate.begin(t):
             self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
         nu, pred = self.innovation(t, meas, cmd, predicted=True)
-        verdict = self._gate.judge(nu)
-        if verdict is Verdict.REJECT:
-            meas = pred  # keep the window on its time grid: the model's prediction stands in
-        elif verdict is Verdict.RESET:
-            self._reset_event()  # the data really changed: start again from it
-        self._gate.sampled(t)
+        meas = self._gate.screen(t, nu, meas, pred, self._reset_event)
         if self._z:
             self._u.append(cmd)
         self._z.append(meas)

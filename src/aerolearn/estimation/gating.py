@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
+
+import numpy as np
 
 from aerolearn.config import require, require_int, require_positive
 
@@ -94,6 +97,28 @@ class InnovationGate:
                 return Verdict.REJECT
             return Verdict.RESET
         return Verdict.ACCEPT
+
+    def screen(
+        self,
+        t: float,
+        innovation: float,
+        sample: np.ndarray,
+        predicted: np.ndarray,
+        reset: Callable[[], None],
+    ) -> np.ndarray:
+        """The sample that goes into the window at ``t`` (s), after :meth:`judge`.
+
+        A rejected ``sample`` is replaced by the model's ``predicted`` one (the window keeps its
+        time grid); a RESET verdict calls ``reset`` (the data really changed: the estimator starts
+        again from it). Records the sample with :meth:`sampled`.
+        """
+        verdict = self.judge(innovation)
+        if verdict is Verdict.REJECT:
+            sample = predicted
+        elif verdict is Verdict.RESET:
+            reset()
+        self.sampled(t)
+        return sample
 
     def reset_event(self) -> None:
         """Record that the estimator reset (after :meth:`begin`'s stale window or a RESET)."""

@@ -47,7 +47,7 @@ from aerolearn.config import (
     require_vector,
 )
 from aerolearn.errors import ShapeError
-from aerolearn.estimation.gating import InnovationGate, Verdict, check_gating
+from aerolearn.estimation.gating import InnovationGate, check_gating
 from aerolearn.estimation.window import solve_window
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
 from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
@@ -231,12 +231,7 @@ class Nmhe(ClosesSolvers):
         if self._gate.begin(t):
             self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
         nu, z_pred = self.innovation(t, z, predicted=True)
-        verdict = self._gate.judge(nu)
-        if verdict is Verdict.REJECT:
-            z = z_pred  # keep the window on its time grid: the model's prediction stands in
-        elif verdict is Verdict.RESET:
-            self._reset_event()  # the data really changed: start again from it
-        self._gate.sampled(t)
+        z = self._gate.screen(t, nu, z, z_pred, self._reset_event)
         self._z.append(z)
         if len(self._z) < self.config.M:
             return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
