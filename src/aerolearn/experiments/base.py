@@ -3,7 +3,7 @@
 An experiment is a subclass of :class:`Experiment` registered with :func:`register`. It declares a
 frozen config dataclass (its defaults are the thesis's setting; ``aerolearn show NAME`` prints them
 as TOML), a quick variant for tests, and :meth:`Experiment.run`, which flies its runs and returns an
-:class:`ExperimentResult`. :mod:`aerolearn.experiments.runner` turns that into ``metrics.json``,
+:class:`ExperimentResult`. :mod:`aerolearn.experiments.report` turns that into ``metrics.json``,
 figures and ``report.md``.
 """
 
