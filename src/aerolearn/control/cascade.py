@@ -68,7 +68,7 @@ from aerolearn.ocp import (
 )
 from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 #: L-NMPC thrust reference split (thesis u^r): rotor speeds (rad/s) and tilt (rad)
 THESIS_U_REF_LOW = (595.0, 605.0, 544.0, 0.173)
@@ -364,9 +364,7 @@ class CascadeNmpc(ClosesSolvers):
         estimate: EstimateOutput | None,
     ) -> ControlOutput:
         """One cascade step; see the module docstring for the fault behaviour."""
-        meas = np.asarray(measurement, dtype=float)
-        if meas.shape != (12,):
-            raise ShapeError(f"measurement: expected shape (12,), got {meas.shape}")
+        meas = state_measurement(measurement, "measurement")
         rejected = self._update_coeffs(estimate)
         x = self._state(meas, estimate)
         hi = lo = SolveInfo(SolveStatus.INVALID_INPUT)

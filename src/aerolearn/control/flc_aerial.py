@@ -54,10 +54,9 @@ from aerolearn.control.flc import (
     _validate_common,
     validate_axis,
 )
-from aerolearn.errors import ShapeError
 from aerolearn.models import GRAVITY
 from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 __all__ = [
     "INFO_KEYS",
@@ -318,9 +317,7 @@ class AerialFlc:
         ShapeError
             if ``measurement`` does not have 12 entries (a programming error, not a fault).
         """
-        meas = np.asarray(measurement, dtype=float)
-        if meas.shape != (12,):
-            raise ShapeError(f"measurement must have shape (12,), got {meas.shape}")
+        meas = state_measurement(measurement, "measurement")
         state = meas.tolist()
         ref = reference.evaluate(t)
         rp = ref.pos[0].tolist()

@@ -41,12 +41,11 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.control.nmpc import InputReference, PositionNmpc, PositionNmpcConfig
-from aerolearn.errors import ShapeError
 from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
 from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
 from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import ControlOutput, EstimateOutput
+from aerolearn.sim.interfaces import ControlOutput, EstimateOutput, state_measurement
 
 #: thesis ch.5 weights (§5.4.2); W_N = 1.5 W_x
 W_X_CH5 = (25.0, 25.0, 30.0, 1.5, 1.5, 1.3)
@@ -280,9 +279,7 @@ class GpNmpc(ClosesSolvers):
         estimate: EstimateOutput | None,
     ) -> ControlOutput:
         """One control step (module docstring); ``estimate`` is ignored (the GP replaces it)."""
-        meas = np.asarray(measurement, dtype=float)
-        if meas.shape != (12,):
-            raise ShapeError(f"measurement: expected shape (12,), got {meas.shape}")
+        meas = state_measurement(measurement, "measurement")
         c = self.config
         t_gp = time.perf_counter()
         info_gp = dict.fromkeys(self.GP_KEYS, 0.0)

@@ -35,7 +35,7 @@ from aerolearn.models.dynamics import attitude_from_thrust_vector
 from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
 from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 
 class InputReference(enum.Enum):
@@ -312,9 +312,7 @@ class PositionNmpc(ClosesSolvers):
         estimate: EstimateOutput | None,
     ) -> ControlOutput:
         """One control step; see the module docstring for the fault behaviour."""
-        meas = np.asarray(measurement, dtype=float)
-        if meas.shape != (12,):
-            raise ShapeError(f"measurement: expected shape (12,), got {meas.shape}")
+        meas = state_measurement(measurement, "measurement")
         rejected = self._update_params(estimate)
         info = SolveInfo(SolveStatus.INVALID_INPUT)
         if np.all(np.isfinite(meas)) and self._set_reference(t, reference):

@@ -16,11 +16,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from aerolearn.config import require, require_number, require_positive, require_weights
-from aerolearn.errors import ShapeError
 from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
+from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 
 @dataclass(frozen=True)
@@ -129,9 +128,7 @@ class PidController:
         """
         t0 = time.perf_counter()
         c = self.cfg
-        x = np.asarray(measurement, dtype=float)
-        if x.shape != (12,):
-            raise ShapeError(f"{self.name}: measurement must be a 12-state, got shape {x.shape}")
+        x = state_measurement(measurement, f"{self.name}: measurement")
         if not np.all(np.isfinite(x)):
             # no usable measurement: hold the previous command (bounded, finite)
             return ControlOutput(

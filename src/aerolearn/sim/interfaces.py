@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from aerolearn.errors import ShapeError
 from aerolearn.references.base import Reference
 
 
@@ -32,6 +33,18 @@ class CommandKind(enum.Enum):
     #: actuator commands sent straight to the rotors: ``[Omega_1..Omega_4]`` (rad/s) for a
     #: quadrotor, ``[Omega_1, Omega_2, Omega_3, mu]`` (rad/s, rad) for a tricopter.
     ACTUATORS = "actuators"
+
+
+def state_measurement(measurement: np.ndarray, who: str = "measurement") -> np.ndarray:
+    """``measurement`` as a float 12-state vector (m, m/s, rad, rad/s; see :mod:`aerolearn.models`).
+
+    Raises :class:`~aerolearn.errors.ShapeError` naming ``who`` when it does not have shape
+    ``(12,)`` (a programming error, not a sensor fault: non-finite entries pass through).
+    """
+    x = np.asarray(measurement, dtype=float)
+    if x.shape != (12,):
+        raise ShapeError(f"{who}: expected a 12-state of shape (12,), got shape {x.shape}")
+    return x
 
 
 @dataclass(frozen=True)
