@@ -173,3 +173,34 @@ def test_budget_of_failed_trials_only_counts_negative_grades(tmp_path):
     assert sum(not e.positive for e in failed.episodes) == 60
     # the same draws while both run: the first 60 trials are the same trials
     assert [e.ints for e in failed.episodes[:60]] == [e.ints for e in trials.episodes]
+
+
+def test_a_shorter_budget_is_the_start_of_a_longer_session(tmp_path):
+    """budget_prefix cuts out exactly the session a smaller budget flies with the same seed."""
+    from aerolearn.tuning.exploration import Budget, budget_prefix
+
+    cfg = ExplorationConfig(episodes=50, epsilon=0.5, seed=4)
+    long = _run(tmp_path, "long", cfg)
+    short = _run(tmp_path, "short", replace(cfg, episodes=20))
+    cut = budget_prefix(long.episodes, 20)
+    assert [(e.ints, e.grade) for e in cut] == [(e.ints, e.grade) for e in short.episodes]
+    assert len(long.table) > len(short.table) > 0  # the cut is not the whole session
+    # counting only failed trials: the prefix ends at the 20th failure
+    lf = _run(tmp_path, "lf", replace(cfg, budget=Budget.FAILED))
+    sf = _run(tmp_path, "sf", replace(cfg, episodes=20, budget=Budget.FAILED))
+    cut = budget_prefix(lf.episodes, 20, Budget.FAILED)
+    assert [e.ints for e in cut] == [e.ints for e in sf.episodes]
+    assert not cut[-1].positive and sum(not e.positive for e in cut) == 20
+    with pytest.raises(ValueError, match="no prefix of 60"):
+        budget_prefix(long.episodes, 60)
+
+
+def test_a_shorter_tpe_session_is_the_start_of_a_longer_one(tmp_path):
+    pytest.importorskip("optuna")
+    from aerolearn.tuning.exploration import budget_prefix
+
+    store = SessionStore(tmp_path / "t.sqlite")
+    long = run_tpe_session("long", 40, 3, Toy(), store)
+    short = run_tpe_session("short", 25, 3, Toy(), store)
+    store.close()
+    assert [e.ints for e in budget_prefix(long.episodes, 25)] == [e.ints for e in short.episodes]

@@ -48,6 +48,7 @@ from aerolearn.tuning.exploration import (
     ExplorationConfig,
     SessionResult,
     SessionStore,
+    budget_prefix,
     run_session,
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
@@ -230,6 +231,13 @@ class BenchmarkConfig:
     plant : ``"dnn"`` (the thesis: sessions on the DNN plant) or ``"physics"``
     budget : what an episode budget counts: every trial (default) or, as Algorithm 1's listing
         reads literally, only the negatively graded ones (:class:`Budget`; not for TPE)
+    shared_budgets : fly each setting's sessions once, at the largest budget, and take the
+        smaller budgets as their first episodes (:func:`~aerolearn.tuning.exploration.budget_prefix`:
+        exactly the sessions a smaller budget would fly with the same seeds); otherwise every
+        budget flies its own sessions with their own seeds (the thesis's batches)
+    scaling_sessions, scaling_episodes : after the benchmark, this many extra active sessions of
+        this many episodes are flown on 1 worker and again on ``--workers`` (or ``--address``),
+        into a scratch store, and the report gives the speed-up (0: not measured)
     """
 
     episodes: tuple[int, ...] = (100, 500, 1000)
@@ -242,9 +250,14 @@ class BenchmarkConfig:
     grading: GradingConfig = field(default_factory=GradingConfig)
     plant: str = "dnn"
     budget: Budget = Budget.TRIALS
+    shared_budgets: bool = True
+    scaling_sessions: int = 4
+    scaling_episodes: int = 50
 
     def __post_init__(self) -> None:
         require(self.plant in ("dnn", "physics"), "plant", "must be 'dnn' or 'physics'")
+        require(self.scaling_sessions >= 0, "scaling_sessions", "must be >= 0 (0: not measured)")
+        require(self.scaling_episodes >= 1, "scaling_episodes", "must be >= 1")
         require(all(e >= 1 for e in self.episodes), "episodes", "must be >= 1")
         require(self.sessions >= 1, "sessions", "must be >= 1")
         bad = set(self.settings) - {"active", "random", "no_heuristic", "tpe"}
@@ -252,19 +265,27 @@ class BenchmarkConfig:
 
 
 def _spec(
-    setting: str, episodes: int, i: int, cfg: BenchmarkConfig, db: Path, model: Path, seed: int
+    setting: str,
+    episodes: int,
+    i: int,
+    cfg: BenchmarkConfig,
+    db: Path,
+    model: Path,
+    seed: int,
+    name: str = "",
 ) -> SessionSpec:
     eps = {"active": 0.5, "random": 1.0, "no_heuristic": 0.5, "tpe": 0.5}[setting]
+    keys = (setting, i) if cfg.shared_budgets else (setting, episodes, i)
     ex = ExplorationConfig(
         episodes=episodes,
         epsilon=eps,
         lam=cfg.lam,
         heuristic=setting != "no_heuristic",
-        seed=derive_seed(seed, setting, episodes, i),
+        seed=derive_seed(seed, *keys),
         budget=cfg.budget,
     )
     return SessionSpec(
-        f"{setting}_{episodes}_{i}",
+        name or f"{setting}_{episodes}_{i}",
         str(db),
         str(model),
         cfg.vehicle,
@@ -310,14 +331,16 @@ class Benchmark(Experiment):
     config_cls = BenchmarkConfig
 
     def quick_config(self, cfg: BenchmarkConfig) -> BenchmarkConfig:
-        return replace(cfg, episodes=(20,), sessions=2)
+        return replace(cfg, episodes=(20,), sessions=2, scaling_sessions=2, scaling_episodes=5)
 
     def run(self, cfg: BenchmarkConfig, ctx: RunContext) -> ExperimentResult:
         model = resolve_model(cfg.model, ctx, cfg.vehicle) if cfg.plant == "dnn" else Path("-")
         db = _db(ctx)
+        budgets = sorted(set(cfg.episodes))
+        flown = [budgets[-1]] if cfg.shared_budgets else budgets
         specs = [
             _spec(s, n, i, cfg, db, model, ctx.seed)
-            for n in cfg.episodes
+            for n in flown
             for s in cfg.settings
             for i in range(cfg.sessions)
         ]
@@ -327,12 +350,14 @@ class Benchmark(Experiment):
         _keep_db(ctx)
         runs: dict[str, dict[str, Any]] = {}
         extra: dict[str, Any] = {"wall_s": wall, "workers": ctx.workers, "model": str(model)}
-        for n in cfg.episodes:
+        for n in budgets:
             for s in cfg.settings:
+                src = budgets[-1] if cfg.shared_budgets else n
+                budget = Budget.TRIALS if s == "tpe" else cfg.budget
                 rs = [
-                    r
+                    SessionResult(r.name, budget_prefix(r.episodes, n, budget))
                     for sp, r in zip(specs, results, strict=True)
-                    if sp.name.startswith(f"{s}_{n}_")
+                    if sp.name.startswith(f"{s}_{src}_")
                 ]
                 summ = summarize_sessions(rs)
                 runs[f"{s}_{n}"] = summ
@@ -341,43 +366,171 @@ class Benchmark(Experiment):
         best = max((e for r in results for e in r.table), key=lambda e: e.grade, default=None)
         extra["best_weights"] = best.weights if best else None
         extra["best_grade"] = best.grade if best else None
-        thesis = []
-        for n in cfg.episodes:
-            a, r = runs.get(f"active_{n}"), runs.get(f"random_{n}")
-            if a and r and n in _THESIS_64:
-                thesis.append(
-                    ThesisRow(
-                        f"positive sets, {n} ep. (eps 0.5 / 1), mean",
-                        f"{_THESIS_64[n][0]} / {_THESIS_64[n][1]}",
-                        f"{a['positive_sets_mean']:.1f} / {r['positive_sets_mean']:.1f}",
-                    )
+        flight_s = sum(e.wall_s for r in results for e in r.episodes)
+        notes = [
+            f"{len(specs)} sessions, {flight_s:.0f} s of episode time summed over them, in "
+            f"{wall:.0f} s of wall time with {ctx.workers} worker(s)"
+            + (f" at {ctx.address}" if ctx.address else "")
+            + " (a resumed run's wall time covers only what it flew).",
+            "BO baseline: Optuna TPE (integer search space, cheap per trial, robust to the "
+            "-G_max cliff of failed sets, which a GP-based BoTorch model would smooth over).",
+        ]
+        if cfg.shared_budgets and len(budgets) > 1:
+            notes.append(
+                f"Budgets {', '.join(map(str, budgets[:-1]))} are the first episodes of the "
+                f"{budgets[-1]}-episode sessions: exactly the sessions those budgets fly with the "
+                "same seeds, so the rows are the same sessions cut short, not independent batches "
+                "(set shared_budgets = false for independent batches)."
+            )
+        if cfg.budget is Budget.FAILED:
+            notes.append(
+                "Budget counts only negatively graded trials (Algorithm 1's listing taken "
+                "literally); TPE counts every trial."
+            )
+        if cfg.scaling_sessions:
+            sc = _scaling(cfg, ctx, model)
+            extra.update({f"scaling.{k}": v for k, v in sc.items()})
+            if sc:
+                notes.append(
+                    f"Scaling: {cfg.scaling_sessions} sessions of {cfg.scaling_episodes} episodes "
+                    f"took {sc['wall_1_worker_s']:.1f} s on 1 worker and "
+                    f"{sc['wall_n_workers_s']:.1f} s on {sc['workers']:.0f} "
+                    f"({sc['speedup']:.2f}x; wall time, Ray already started)."
                 )
-                thesis.append(
-                    ThesisRow(
-                        f"failed sessions, {n} ep. (eps 0.5 / 1)",
-                        f"{_THESIS_63[n][0]} / {_THESIS_63[n][1]}",
-                        f"{a['failed_sessions']:.0f} / {r['failed_sessions']:.0f}",
-                    )
-                )
-            nh = runs.get(f"no_heuristic_{n}")
-            if nh and a and n in _THESIS_62:
-                thesis.append(
-                    ThesisRow(
-                        f"failed sessions, {n} ep. (no heuristic / heuristic)",
-                        f"{_THESIS_62[n]} / {_THESIS_63[n][0]}",
-                        f"{nh['failed_sessions']:.0f} / {a['failed_sessions']:.0f}",
-                    )
-                )
+            else:
+                notes.append("Scaling not measured: it needs --workers > 1 or --address.")
         return ExperimentResult(
             runs=runs,
             extra=extra,
-            thesis=thesis,
-            notes=[
-                f"{len(specs)} sessions in {wall:.0f} s with {ctx.workers} worker(s).",
-                "BO baseline: Optuna TPE (integer search space, cheap per trial, robust to the "
-                "-G_max cliff of failed sets, which a GP-based BoTorch model would smooth over).",
-            ],
+            thesis=_benchmark_thesis_rows(runs, budgets),
+            notes=notes,
+            figures={"positive_sets": _positive_sets_figure(specs, results, cfg, budgets)},
         )
+
+
+def _positive_sets_figure(
+    specs: list[SessionSpec], results: list[SessionResult], cfg: BenchmarkConfig, budgets: list[int]
+) -> Any:
+    """Positive sets found against episodes: mean (line) and range (band) over each setting's
+    sessions, the budgets marked; the right axis gives the tolerance factor (6.8) they imply."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    top = 0.0
+    for s in cfg.settings:
+        rs = [r for sp, r in zip(specs, results, strict=True) if sp.name.startswith(f"{s}_")]
+        n = min(len(r.episodes) for r in rs)
+        cum = np.array([np.cumsum([e.positive for e in r.episodes[:n]]) for r in rs], float)
+        x = np.arange(1, n + 1)
+        (line,) = ax.plot(x, cum.mean(axis=0), label=f"{s} (mean of {len(rs)})")
+        ax.fill_between(x, cum.min(axis=0), cum.max(axis=0), color=line.get_color(), alpha=0.15)
+        top = max(top, float(cum.max()))
+    for n in budgets:
+        ax.axvline(n, color="0.6", lw=0.8, ls="--")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("positively graded sets N_w")
+    ax.set_ylim(0, max(1.0, 1.1 * top))
+    ax.legend(loc="lower right")
+    right = ax.secondary_yaxis(
+        "right",
+        functions=(
+            lambda nw: np.exp(-np.asarray(nw, float) / cfg.grading.decay),
+            lambda f: -cfg.grading.decay * np.log(np.clip(np.asarray(f, float), 1e-9, None)),
+        ),
+    )
+    right.set_ylabel(f"tolerance factor exp(-N_w / {cfg.grading.decay:g}) (6.8)")
+    ax.set_title("positive sets per session (band: min-max over sessions)")
+    fig.tight_layout()
+    return fig
+
+
+def _scaling(cfg: BenchmarkConfig, ctx: RunContext, model: Path) -> dict[str, float]:
+    """Wall time of ``cfg.scaling_sessions`` active sessions on 1 worker and on ``ctx.workers``.
+
+    Both runs fly the same sessions into fresh scratch stores (nothing is resumed); the
+    ``ctx.workers`` run goes second, on the Ray that the benchmark started. Empty if only one
+    worker is available.
+    """
+    import tempfile
+
+    if ctx.workers <= 1 and not ctx.address:
+        return {}
+    out: dict[str, float] = {"sessions": float(cfg.scaling_sessions), "workers": ctx.workers}
+    with tempfile.TemporaryDirectory(prefix="aerolearn-scaling-") as tmp:
+        for key, workers, address in (
+            ("1_worker", 1, None),
+            ("n_workers", ctx.workers, ctx.address),
+        ):
+            db = Path(tmp) / f"{key}.sqlite"
+            specs = [
+                _spec("active", cfg.scaling_episodes, i, cfg, db, model, ctx.seed, f"scale_{i}")
+                for i in range(cfg.scaling_sessions)
+            ]
+            t0 = time.perf_counter()
+            res = pmap(session_task, specs, workers, address, f"scaling, {workers} worker(s)",
+                       ctx.progress)  # fmt: skip
+            out[f"wall_{key}_s"] = time.perf_counter() - t0
+            out[f"episodes_per_s_{key}"] = sum(len(r.episodes) for r in res) / out[f"wall_{key}_s"]
+    out["speedup"] = out["wall_1_worker_s"] / out["wall_n_workers_s"]
+    return out
+
+
+_THESIS_65 = {
+    100: ("10.52 / 10.76", "7.18 / 7.18"),
+    500: ("9.08 / 10.21", "8.64 / 9.21"),
+    1000: ("9.01 / 10.29", "8.64 / 9.17"),
+}
+
+
+def _benchmark_thesis_rows(runs: dict[str, dict[str, Any]], budgets: list[int]) -> list[ThesisRow]:
+    """Tables 6.2–6.5 of the thesis beside the benchmark's numbers."""
+    rows: list[ThesisRow] = []
+    for n in budgets:
+        a, r = runs.get(f"active_{n}"), runs.get(f"random_{n}")
+        if a and r and n in _THESIS_64:
+            ratio = (
+                a["positive_sets_mean"] / r["positive_sets_mean"]
+                if r["positive_sets_mean"]
+                else math.inf
+            )
+            rows += [
+                ThesisRow(
+                    f"T6.4 positive sets, {n} ep. (eps 0.5 / 1), mean",
+                    f"{_THESIS_64[n][0]} / {_THESIS_64[n][1]}",
+                    f"{a['positive_sets_mean']:.1f} / {r['positive_sets_mean']:.1f} ({ratio:.2f}x)",
+                ),
+                ThesisRow(
+                    f"T6.3 failed sessions, {n} ep. (eps 0.5 / 1)",
+                    f"{_THESIS_63[n][0]} / {_THESIS_63[n][1]}",
+                    f"{a['failed_sessions']:.0f} / {r['failed_sessions']:.0f}",
+                ),
+                ThesisRow(
+                    f"T6.5 grade mean / max, {n} ep., eps 0.5 | eps 1",
+                    f"{_THESIS_65[n][0]} | {_THESIS_65[n][1]}",
+                    f"{a['grade_mean']:.2f} / {a['grade_max']:.2f} | "
+                    f"{r['grade_mean']:.2f} / {r['grade_max']:.2f}",
+                ),
+            ]
+        nh = runs.get(f"no_heuristic_{n}")
+        if nh and a and n in _THESIS_62:
+            rows.append(
+                ThesisRow(
+                    f"T6.2 failed sessions, {n} ep. (no heuristic / heuristic)",
+                    f"{_THESIS_62[n]} / {_THESIS_63[n][0]}",
+                    f"{nh['failed_sessions']:.0f} / {a['failed_sessions']:.0f}",
+                )
+            )
+        t = runs.get(f"tpe_{n}")
+        if t:
+            rows.append(
+                ThesisRow(
+                    f"TPE positive sets, {n} ep., mean / max (failed sessions)",
+                    "-",
+                    f"{t['positive_sets_mean']:.1f} / {t['positive_sets_max']:.0f} "
+                    f"({t['failed_sessions']:.0f})",
+                )
+            )
+    return rows
 
 
 @dataclass(frozen=True)
@@ -394,6 +547,8 @@ class FineTuneConfig:
     model, vehicle, modes, grading : as in the benchmark
     from_db, from_session : take the simulation session from this SQLite file (e.g. a
         benchmark's ``sessions.sqlite``) instead of running one
+    from_episodes : the first this many episodes of that session (0: all; the default 500 is the
+        thesis's 500-episode session cut out of the default benchmark's 1000-episode one)
     """
 
     sim_episodes: int = 500
@@ -409,7 +564,8 @@ class FineTuneConfig:
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
     from_db: str = ""
-    from_session: str = "active_500_0"
+    from_session: str = "active_1000_0"
+    from_episodes: int = 500
 
 
 def _dnn_session(
@@ -427,6 +583,15 @@ def _dnn_session(
     )
 
 
+def _session_config(db: str, name: str) -> str:
+    store = SessionStore(db)
+    try:
+        row = store.db.execute("SELECT config FROM sessions WHERE name=?", (name,)).fetchone()
+    finally:
+        store.close()
+    return row[0] if row else "{}"
+
+
 def _sim_session(cfg: Any, model: Path, ctx: RunContext) -> SessionResult:
     """The simulation session: read from ``cfg.from_db`` or run one on the DNN plant."""
     if cfg.from_db:
@@ -436,7 +601,22 @@ def _sim_session(cfg: Any, model: Path, ctx: RunContext) -> SessionResult:
         finally:
             store.close()
         if not eps:
-            raise ValueError(f"{cfg.from_db}: no session {cfg.from_session!r}")
+            store = SessionStore(cfg.from_db)
+            try:
+                names = [r[0] for r in store.db.execute("SELECT name FROM sessions ORDER BY name")]
+            finally:
+                store.close()
+            raise ValueError(
+                f"{cfg.from_db}: no session {cfg.from_session!r} (it has: {', '.join(names)})"
+            )
+        if cfg.from_episodes:
+            budget = Budget(json.loads(_session_config(cfg.from_db, cfg.from_session)).get(
+                "budget", Budget.TRIALS))  # fmt: skip
+            eps = (
+                budget_prefix(eps, cfg.from_episodes, budget)
+                if len(eps) > cfg.from_episodes
+                else eps
+            )
         return SessionResult(cfg.from_session, eps)
     return _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
 
@@ -531,6 +711,7 @@ class EvaluateConfig:
     sim_episodes : episodes of the DNN session providing the sets; best : how many sets
     model, vehicle, modes, grading : as in the benchmark
     from_db, from_session : take the simulation session from this SQLite file instead of running one
+    from_episodes : the first this many episodes of that session (0: all)
     """
 
     sim_episodes: int = 500
@@ -540,7 +721,8 @@ class EvaluateConfig:
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
     from_db: str = ""
-    from_session: str = "active_500_0"
+    from_session: str = "active_1000_0"
+    from_episodes: int = 500
 
 
 def euclidean_mean(state: np.ndarray, ref_pos: np.ndarray) -> float:

@@ -20,6 +20,7 @@ separating flights (rows of one flight consecutive, in time order). ``.csv`` is 
 from __future__ import annotations
 
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -314,7 +315,7 @@ def collect_flights(
 
     from aerolearn.parallel import derive_seed
     from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
-    from aerolearn.sim.runner import RunnerConfig, simulate
+    from aerolearn.sim.runner import FeasibilityWarning, RunnerConfig, simulate
     from aerolearn.tuning.episodes import DEFAULT_WEIGHTS, TunedNmpc
 
     tn = TunedNmpc(vehicle)
@@ -329,14 +330,18 @@ def collect_flights(
         pts = random_setpoints(n_pts, seed=int(rng.integers(1 << 30)), start=start, min_step=0.3)
         trans = float(rng.choice([0.0, rng.uniform(0.5, min(2.0, dwell))]))
         ref = SequentialSetpoints(points=pts, dwell=dwell, transition=trans)
-        log = simulate(
-            vehicle,
-            ctrl,
-            ref,
-            min(duration, ref.duration),
-            config=RunnerConfig(fly_away_m=4.0),
-            seed=derive_seed(seed, "sim", i),
-        )
+        with warnings.catch_warnings():
+            # stepped setpoints are infeasible by design (the data should show how the NMPC
+            # handles them); the runner's warning would repeat for most of the flights
+            warnings.simplefilter("ignore", FeasibilityWarning)
+            log = simulate(
+                vehicle,
+                ctrl,
+                ref,
+                min(duration, ref.duration),
+                config=RunnerConfig(fly_away_m=4.0),
+                seed=derive_seed(seed, "sim", i),
+            )
         ok = np.all(np.isfinite(log.state), axis=1) & np.all(np.isfinite(log.command), axis=1)
         n = int(np.argmin(ok)) if not ok.all() else len(ok)
         if n >= 60:

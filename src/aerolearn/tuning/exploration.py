@@ -247,6 +247,36 @@ class SessionResult:
         }
 
 
+def used_budget(episodes: list[Episode], budget: Budget = Budget.TRIALS) -> int:
+    """How much of a session's budget ``episodes`` used: every trial, or only the failed ones."""
+    return len(episodes) if budget is Budget.TRIALS else sum(not e.positive for e in episodes)
+
+
+def budget_prefix(episodes: list[Episode], n: int, budget: Budget = Budget.TRIALS) -> list[Episode]:
+    """The episodes a session with budget ``n`` (same seed and settings) would have flown.
+
+    An episode's draws depend only on the session seed, its index and the episodes before it, so
+    a session of budget ``n`` is the start of any longer one: its first ``n`` trials
+    (:attr:`Budget.TRIALS`), or every trial up to and including its ``n``-th failed one
+    (:attr:`Budget.FAILED`). The same holds for a seeded TPE session (every trial counts).
+
+    Raises
+    ------
+    ValueError : if ``episodes`` did not reach budget ``n``
+    """
+    require(n >= 1, "n", "must be >= 1")
+    if budget is Budget.TRIALS:
+        if len(episodes) < n:
+            raise ValueError(f"a session of {len(episodes)} trials has no prefix of {n} trials")
+        return list(episodes[:n])
+    failed = 0
+    for k, e in enumerate(episodes):
+        failed += not e.positive
+        if failed == n:
+            return list(episodes[: k + 1])
+    raise ValueError(f"a session with {failed} failed trials has no prefix of {n} failed trials")
+
+
 def run_session(
     name: str,
     cfg: ExplorationConfig,
@@ -272,10 +302,7 @@ def run_session(
     table += [(np.asarray(e.ints), e.grade) for e in done if e.positive]
     episodes = list(done)
 
-    def used(eps: list[Episode]) -> int:
-        return len(eps) if cfg.budget is Budget.TRIALS else sum(not e.positive for e in eps)
-
-    while used(episodes) < cfg.episodes:
+    while used_budget(episodes, cfg.budget) < cfg.episodes:
         k = len(episodes)
         best = max(table, key=lambda t: t[1])[0] if table else None
         ints, rand = propose(cfg, k, best)
