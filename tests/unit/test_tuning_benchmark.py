@@ -63,3 +63,32 @@ def test_scaling_flies_the_same_sessions_on_one_and_two_workers(tmp_path):
     assert sc["speedup"] == pytest.approx(sc["wall_1_worker_s"] / sc["wall_n_workers_s"])
     assert list(tmp_path.iterdir()) == []  # a scratch store, not the run's
     assert _scaling(cfg, RunContext(out_dir=tmp_path, progress=False), None) == {}
+
+
+def test_resume_of_a_finished_benchmark_flies_nothing_again(tmp_path):
+    """--resume after a finished run starts from the sessions kept beside the report."""
+    import json
+
+    from aerolearn.experiments.report import run_experiment
+    from aerolearn.tuning import exploration
+
+    cfg = tmp_path / "b.toml"
+    cfg.write_text(
+        'episodes = [2]\nsessions = 1\nsettings = ["random"]\nplant = "physics"\n'
+        "scaling_sessions = 0\n"
+    )
+    out = tmp_path / "out"
+    run_experiment("tuning/benchmark", cfg, out=out, progress=False)
+    first = json.loads((out / "metrics.json").read_text())
+    assert not (out / "checkpoints").exists() and (out / "sessions.sqlite").exists()
+    calls = []
+    real = exploration.propose
+    exploration.propose = lambda *a, **k: calls.append(a) or real(*a, **k)
+    try:
+        run_experiment("tuning/benchmark", cfg, out=out, progress=False, resume=True)
+    finally:
+        exploration.propose = real
+    assert calls == []  # no trial was drawn, let alone flown
+    again = json.loads((out / "metrics.json").read_text())
+    key = "random_2.session_wall_s_mean"
+    assert again.get("extra", again)[key] == first.get("extra", first)[key]

@@ -32,6 +32,9 @@ class RunContext:
     progress : show progress bars
     checkpoint_dir : where repeats and sweeps store finished runs (None: nowhere); a run resumed
         with the same directory skips what is already there
+    resume : the run was asked to resume (``--resume``): an experiment that keeps its finished
+        work beside the report (the tuning sessions' ``sessions.sqlite``) may pick it up from there
+        once the checkpoints of a finished run are gone
     """
 
     seed: int = 0
@@ -41,6 +44,7 @@ class RunContext:
     address: str | None = None
     progress: bool = True
     checkpoint_dir: Path | None = None
+    resume: bool = False
 
 
 @dataclass(frozen=True)

@@ -108,6 +108,7 @@ def run_experiment(
         address=address,
         progress=progress,
         checkpoint_dir=ckpt,
+        resume=resume,
     )
     result = exp.run(cfg, ctx)
     per_repeat: list[ExperimentResult] = [result]

@@ -8,8 +8,9 @@
 * ``tuning/evaluate``: the best ten sets on hover and sequential setpoints, DNN and physics plant.
 
 Sessions are stored in SQLite under the run's checkpoint directory as they go (``--resume`` picks
-an interrupted run up) and copied beside the report at the end; sessions run in parallel on Ray
-(``--workers``, ``--address``).
+an interrupted run up) and copied beside the report at the end (``--resume`` of a finished run
+starts from that copy, so a report can be rewritten without flying again); sessions run in
+parallel on Ray (``--workers``, ``--address``).
 """
 
 from __future__ import annotations
@@ -203,9 +204,15 @@ def resolve_model(path: str, ctx: RunContext, vehicle: str = "quad-micro") -> Pa
 
 
 def _db(ctx: RunContext) -> Path:
+    """The run's session store. A ``--resume`` of a finished run (its checkpoints removed) starts
+    from the ``sessions.sqlite`` kept beside the report, so no finished session is flown again."""
     root = ctx.checkpoint_dir or ctx.out_dir
     root.mkdir(parents=True, exist_ok=True)
-    return root / "sessions.sqlite"
+    db = root / "sessions.sqlite"
+    kept = ctx.out_dir / "sessions.sqlite"
+    if ctx.resume and not db.exists() and kept.exists() and kept.resolve() != db.resolve():
+        shutil.copy2(kept, db)
+    return db
 
 
 def _keep_db(ctx: RunContext) -> None:
