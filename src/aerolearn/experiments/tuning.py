@@ -419,13 +419,18 @@ def _positive_sets_figure(
     specs: list[SessionSpec], results: list[SessionResult], cfg: BenchmarkConfig, budgets: list[int]
 ) -> Any:
     """Positive sets found against episodes: mean (line) and range (band) over each setting's
-    sessions, the budgets marked; the right axis gives the tolerance factor (6.8) they imply."""
+    sessions of the largest budget, the budgets marked; the right axis gives the tolerance factor
+    (6.8) they imply."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
     top = 0.0
     for s in cfg.settings:
-        rs = [r for sp, r in zip(specs, results, strict=True) if sp.name.startswith(f"{s}_")]
+        rs = [
+            r
+            for sp, r in zip(specs, results, strict=True)
+            if sp.name.startswith(f"{s}_{budgets[-1]}_")
+        ]
         n = min(len(r.episodes) for r in rs)
         cum = np.array([np.cumsum([e.positive for e in r.episodes[:n]]) for r in rs], float)
         x = np.arange(1, n + 1)
