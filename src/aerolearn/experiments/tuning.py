@@ -437,9 +437,12 @@ def _positive_sets_figure(
         (line,) = ax.plot(x, cum.mean(axis=0), label=f"{s} (mean of {len(rs)})")
         ax.fill_between(x, cum.min(axis=0), cum.max(axis=0), color=line.get_color(), alpha=0.15)
         top = max(top, float(cum.max()))
-    for n in budgets:
-        ax.axvline(n, color="0.6", lw=0.8, ls="--")
-    ax.set_xlabel("trial")
+    if cfg.budget is Budget.TRIALS:
+        for n in budgets:
+            ax.axvline(n, color="0.6", lw=0.8, ls="--")
+        ax.set_xlabel("trial")
+    else:  # a budget of failed trials ends each session at its own trial count
+        ax.set_xlabel("trial (the budgets count failed trials only; not marked)")
     ax.set_ylabel("positively graded sets N_w")
     ax.set_ylim(0, max(1.0, 1.1 * top))
     ax.legend(loc="lower right")
