@@ -204,3 +204,28 @@ def test_a_shorter_tpe_session_is_the_start_of_a_longer_one(tmp_path):
     short = run_tpe_session("short", 25, 3, Toy(), store)
     store.close()
     assert [e.ints for e in budget_prefix(long.episodes, 25)] == [e.ints for e in short.episodes]
+
+
+def test_store_retries_a_locked_schema_set_up(tmp_path, monkeypatch):
+    """Two workers opening a new store at once: 'database is locked' from the WAL switch is retried."""
+    import sqlite3
+
+    real, calls = SessionStore._create_schema, []
+
+    def flaky(self):
+        calls.append(1)
+        if len(calls) <= 2:
+            raise sqlite3.OperationalError("database is locked")
+        real(self)
+
+    monkeypatch.setattr(SessionStore, "_create_schema", flaky)
+    store = SessionStore(tmp_path / "s.sqlite")
+    assert len(calls) == 3 and store.open_session("a", {}) == []
+    store.close()
+
+    def broken(self):
+        raise sqlite3.OperationalError("no such table: x")
+
+    monkeypatch.setattr(SessionStore, "_create_schema", broken)
+    with pytest.raises(sqlite3.OperationalError, match="no such table"):
+        SessionStore(tmp_path / "t.sqlite")

@@ -157,6 +157,20 @@ class SessionStore:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.db = sqlite3.connect(self.path, timeout=60.0)
+        # switching a new file to WAL can answer "database is locked" at once, without waiting
+        # on the busy timeout, while another process (a second Ray worker) does the same
+        deadline = time.monotonic() + 60.0
+        while True:
+            try:
+                self._create_schema()
+                break
+            except sqlite3.OperationalError as e:
+                if "locked" not in str(e) or time.monotonic() > deadline:
+                    raise
+                self.db.rollback()
+                time.sleep(0.05)
+
+    def _create_schema(self) -> None:
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute(
             "CREATE TABLE IF NOT EXISTS sessions (name TEXT PRIMARY KEY, config TEXT NOT NULL)"
