@@ -234,9 +234,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
+    from aerolearn.config import from_mapping, load_toml
+    from aerolearn.tuning.exploration import SearchSpace
     from aerolearn.tuning.grading import FlightCharacter
     from aerolearn.tuning.tune import tune
 
+    space = from_mapping(SearchSpace, load_toml(args.space), args.space) if args.space else None
     paths = tune(
         args.vehicle,
         args.out,
@@ -251,6 +254,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         address=args.address,
         quick=args.quick,
         progress=not args.no_progress,
+        space=space,
     )
     if not paths:
         print("no positively graded weight set found; try more --episodes or --sessions")
@@ -349,6 +353,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--log",
         action="append",
         help="flight log to train the DNN from (.ulg, or .csv/.parquet of docs/logs.md); repeatable",
+    )
+    t.add_argument(
+        "--space",
+        help="TOML of the search space (6.4): int_low, int_high, scales (10); default quad-micro's",
     )
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--workers", type=int, default=1)

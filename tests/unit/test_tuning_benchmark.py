@@ -1,5 +1,6 @@
 """tuning/benchmark's shared budgets and the simulation session that fine-tune/evaluate read."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import pytest
@@ -92,3 +93,24 @@ def test_resume_of_a_finished_benchmark_flies_nothing_again(tmp_path):
     again = json.loads((out / "metrics.json").read_text())
     key = "random_2.session_wall_s_mean"
     assert again.get("extra", again)[key] == first.get("extra", first)[key]
+
+
+def test_space_reaches_the_benchmark_sessions_and_fine_tuning_reads_the_stored_one(tmp_path):
+    from aerolearn.config import from_mapping
+    from aerolearn.experiments.tuning import _spec, session_space
+    from aerolearn.tuning.exploration import SearchSpace
+
+    cfg = from_mapping(BenchmarkConfig, {"space": {"int_low": 2, "int_high": 30}})
+    spec = _spec("random", 5, 0, cfg, tmp_path / "s.sqlite", tmp_path / "m.pt", 0)
+    assert spec.exploration.space == SearchSpace(2, 30)
+    store = SessionStore(tmp_path / "s.sqlite")
+    try:
+        store.open_session("x", spec.exploration.stored())
+        store.open_session("y", replace(spec.exploration, space=SearchSpace()).stored())
+    finally:
+        store.close()
+    read = SimpleNamespace(from_db=str(tmp_path / "s.sqlite"), space=SearchSpace(5, 50))
+    assert session_space(SimpleNamespace(**vars(read), from_session="x")) == SearchSpace(2, 30)
+    assert session_space(SimpleNamespace(**vars(read), from_session="y")) == SearchSpace()
+    own = SimpleNamespace(from_db="", space=SearchSpace(5, 50))
+    assert session_space(own) == SearchSpace(5, 50)

@@ -107,7 +107,29 @@ def test_cli_has_tune():
     from aerolearn.cli import build_parser
 
     a = build_parser().parse_args(["tune", "quad-micro", "--character", "smooth", "--quick"])
-    assert a.character == "smooth" and a.episodes == 500 and a.quick
+    assert a.character == "smooth" and a.episodes == 500 and a.quick and a.space is None
+
+
+def test_cli_tune_reads_its_search_space_and_names_a_bad_key(tmp_path, monkeypatch):
+    import aerolearn.tuning.tune as tune_mod
+    from aerolearn.cli import build_parser
+    from aerolearn.errors import ConfigError
+    from aerolearn.tuning.exploration import SearchSpace
+
+    seen = {}
+    monkeypatch.setattr(tune_mod, "tune", lambda *a, **k: seen.update(k) or [tmp_path / "x.toml"])
+    good = tmp_path / "space.toml"
+    good.write_text(
+        "int_low = 1\nint_high = 50\nscales = [1, 1, 1, 0.1, 0.1, 0.1, 1, 1, 1, 1e-4]\n"
+    )
+    a = build_parser().parse_args(["tune", "quad-m100", "--space", str(good)])
+    assert a.fn(a) == 0
+    assert seen["space"] == SearchSpace(1, 50, (1, 1, 1, 0.1, 0.1, 0.1, 1, 1, 1, 1e-4))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("int_lo = 1\n")
+    a = build_parser().parse_args(["tune", "quad-m100", "--space", str(bad)])
+    with pytest.raises(ConfigError, match="int_lo"):
+        a.fn(a)
 
 
 def test_cached_reference_windows_are_the_references_own():
@@ -122,3 +144,21 @@ def test_cached_reference_windows_are_the_references_own():
         assert cached.window(t, 0.02, 31) is a  # computed once
         assert not a.pos.flags.writeable
     assert cached.duration == ref.duration
+
+
+def test_tune_adapts_the_thrust_weight_scale_to_the_vehicle_mass(tmp_path, monkeypatch):
+    import aerolearn.tuning.tune as tune_mod
+    from aerolearn.tuning.exploration import REFERENCE_MASS_KG, SearchSpace
+
+    assert SearchSpace().for_mass(REFERENCE_MASS_KG) == SearchSpace()
+    heavy = SearchSpace().for_mass(3.8)
+    assert heavy.scales[:9] == SearchSpace().scales[:9]
+    assert heavy.scales[9] == pytest.approx(1e-3 * (0.89 / 3.8) ** 2)
+    specs = []
+    monkeypatch.setattr(tune_mod, "pmap", lambda fn, s, *a, **k: specs.extend(s) or [])
+    tune_mod.tune("quad-m100", tmp_path / "t.toml", model="given.pt", sessions=2, progress=False)
+    assert [s.exploration.space for s in specs] == [heavy, heavy]
+    given = SearchSpace(1, 50)
+    specs.clear()
+    tune_mod.tune("quad-m100", tmp_path / "t.toml", model="given.pt", space=given, progress=False)
+    assert specs[0].exploration.space == given

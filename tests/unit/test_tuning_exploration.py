@@ -229,3 +229,40 @@ def test_store_retries_a_locked_schema_set_up(tmp_path, monkeypatch):
     monkeypatch.setattr(SessionStore, "_create_schema", broken)
     with pytest.raises(sqlite3.OperationalError, match="no such table"):
         SessionStore(tmp_path / "t.sqlite")
+
+
+def test_a_configured_search_space_bounds_every_draw_and_scales_the_weights(tmp_path):
+    from aerolearn.config import from_mapping
+    from aerolearn.errors import ConfigError
+    from aerolearn.tuning.exploration import SearchSpace
+
+    scales = (2.0, 2.0, 2.0, 0.5, 0.5, 0.5, 1.0, 1.0, 1.0, 1e-4)
+    sp = from_mapping(SearchSpace, {"int_low": 1, "int_high": 20, "scales": list(scales)})
+    cfg = ExplorationConfig(episodes=80, epsilon=0.5, seed=4, space=sp)
+    r = _run(tmp_path, "small", cfg, ev=lambda w, n: (float(w[0]), {}))
+    ints = np.array([e.ints for e in r.episodes])
+    assert ints.min() >= 1 and ints.max() <= 20 and ints.min() < 10  # below the default's 10
+    for e in r.episodes:
+        assert np.allclose(e.weights, np.asarray(e.ints) * np.asarray(scales))
+    tstore = SessionStore(tmp_path / "t.sqlite")
+    try:
+        t = run_tpe_session("tpe", 30, 0, lambda w, n: (float(w[0]), {}), tstore, space=sp)
+    finally:
+        tstore.close()
+    assert max(max(e.ints) for e in t.episodes) <= 20
+    # the default space leaves stored configurations as they were before it existed; another one
+    # is part of the session's identity
+    assert "space" not in ExplorationConfig().stored() and "space" in cfg.stored()
+    store = SessionStore(tmp_path / "s.sqlite")
+    try:
+        with pytest.raises(ValueError, match="another configuration"):
+            run_session("small", replace(cfg, space=SearchSpace()), Toy(), store)
+    finally:
+        store.close()
+    for bad, name in (
+        ({"int_low": 0}, "int_low"),
+        ({"scales": [1.0] * 9}, "scales"),
+        ({"int_high": 5}, "int_high"),
+    ):
+        with pytest.raises(ConfigError, match=f"space.{name}"):
+            from_mapping(SearchSpace, bad)

@@ -15,6 +15,7 @@ parallel on Ray (``--workers``, ``--address``).
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import shutil
@@ -47,6 +48,7 @@ from aerolearn.tuning.exploration import (
     Budget,
     Episode,
     ExplorationConfig,
+    SearchSpace,
     SessionResult,
     SessionStore,
     budget_prefix,
@@ -54,7 +56,15 @@ from aerolearn.tuning.exploration import (
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
 from aerolearn.tuning.model import TrainConfig
-from aerolearn.tuning.tuner import PhysicsEvaluator, SessionSpec, session_task, vehicle_of
+from aerolearn.tuning.tuner import (
+    Method,
+    PhysicsEvaluator,
+    Plant,
+    SessionSpec,
+    as_enum,
+    session_task,
+    vehicle_of,
+)
 
 #: where ``tuning/train-model`` writes its checkpoint by default
 DEFAULT_MODEL = Path("runs") / "tuning-train-model" / "model.pt"
@@ -77,6 +87,7 @@ class TrainModelConfig:
     hover_thrust : normalized hover thrust of the logged vehicle (0: from each log)
     max_thrust_N : thrust at full command, N (0: ``mass g / hover_thrust``)
     train : training settings
+    space : the search space whose random weight sets fly half of the physics-plant flights
     """
 
     vehicle: str = "quad-micro"
@@ -88,6 +99,7 @@ class TrainModelConfig:
     hover_thrust: float = 0.0
     max_thrust_N: float = 0.0
     train: TrainConfig = field(default_factory=lambda: TrainConfig(max_epochs=150, patience=15))
+    space: SearchSpace = field(default_factory=SearchSpace)
 
     def __post_init__(self) -> None:
         require(self.n_flights >= 2, "n_flights", "must be >= 2")
@@ -120,7 +132,12 @@ def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -
         (out_dir / "dataset-notes.txt").write_text("\n".join(notes) + "\n")
     else:
         ds = collect_flights(
-            vehicle_of(cfg.vehicle), cfg.n_flights, cfg.duration, seed=seed, progress=progress
+            vehicle_of(cfg.vehicle),
+            cfg.n_flights,
+            cfg.duration,
+            seed=seed,
+            progress=progress,
+            space=cfg.space,
         )
     ds.save(out_dir / "dataset.npz")
     model = train_model(ds, replace(cfg.train, seed=seed), progress=progress)
@@ -221,6 +238,28 @@ def _keep_db(ctx: RunContext) -> None:
         shutil.copy2(src, ctx.out_dir / "sessions.sqlite")
 
 
+class Setting(enum.StrEnum):
+    """A benchmark setting (the columns of Tables 6.2–6.5 and the BO baseline)."""
+
+    #: Algorithm 1, eps 0.5, lambda 20 %, x/y heuristic (the thesis's choice)
+    ACTIVE = "active"
+    #: eps 1 with the heuristic: the thesis's random search
+    RANDOM = "random"
+    #: eps 0.5 without the x/y heuristic (Table 6.2)
+    NO_HEURISTIC = "no_heuristic"
+    #: Optuna TPE with the heuristic
+    TPE = "tpe"
+
+
+#: each setting's epsilon
+SETTING_EPSILON = {
+    Setting.ACTIVE: 0.5,
+    Setting.RANDOM: 1.0,
+    Setting.NO_HEURISTIC: 0.5,
+    Setting.TPE: 0.5,
+}
+
+
 @dataclass(frozen=True)
 class BenchmarkConfig:
     """Tables 6.2–6.5 and the BO baseline.
@@ -229,13 +268,15 @@ class BenchmarkConfig:
     ----------
     episodes : episode budgets (thesis 100, 500, 1000)
     sessions : sessions per setting (thesis 10)
-    settings : ``active`` (eps 0.5, heuristic), ``random`` (eps 1, heuristic), ``no_heuristic``
-        (eps 0.5 without the x/y heuristic), ``tpe`` (Optuna TPE, heuristic)
+    settings : :class:`Setting` values: ``active`` (eps 0.5, heuristic), ``random`` (eps 1,
+        heuristic), ``no_heuristic`` (eps 0.5 without the x/y heuristic), ``tpe`` (Optuna TPE,
+        heuristic)
     lam : neighbourhood radius (thesis 0.2)
     model : DNN checkpoint (default: ``runs/tuning-train-model/model.pt`` or train one)
     vehicle : vehicle name or TOML
     modes, grading : flight modes and grading
-    plant : ``"dnn"`` (the thesis: sessions on the DNN plant) or ``"physics"``
+    plant : :class:`~aerolearn.tuning.tuner.Plant`: ``dnn`` (the thesis: sessions on the DNN
+        plant) or ``physics``
     budget : what an episode budget counts: every trial (default) or, as Algorithm 1's listing
         reads literally, only the negatively graded ones (:class:`Budget`; not for TPE)
     shared_budgets : fly each setting's sessions once, at the largest budget, and take the
@@ -245,30 +286,33 @@ class BenchmarkConfig:
     scaling_sessions, scaling_episodes : after the benchmark, this many extra active sessions of
         this many episodes are flown on 1 worker and again on ``--workers`` (or ``--address``),
         into a scratch store, and the report gives the speed-up (0: not measured)
+    space : the search space (6.4) of every setting (:class:`SearchSpace`; ``[space]`` in TOML)
     """
 
     episodes: tuple[int, ...] = (100, 500, 1000)
     sessions: int = 10
-    settings: tuple[str, ...] = ("active", "random", "no_heuristic", "tpe")
+    settings: tuple[Setting, ...] = tuple(Setting)
     lam: float = 0.2
     model: str = ""
     vehicle: str = "quad-micro"
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
-    plant: str = "dnn"
+    plant: Plant = Plant.DNN
     budget: Budget = Budget.TRIALS
     shared_budgets: bool = True
     scaling_sessions: int = 4
     scaling_episodes: int = 50
+    space: SearchSpace = field(default_factory=SearchSpace)
 
     def __post_init__(self) -> None:
-        require(self.plant in ("dnn", "physics"), "plant", "must be 'dnn' or 'physics'")
+        object.__setattr__(self, "plant", as_enum(Plant, self.plant, "plant"))
+        settings = tuple(as_enum(Setting, v, f"settings[{i}]") for i, v in enumerate(self.settings))
+        object.__setattr__(self, "settings", settings)
         require(self.scaling_sessions >= 0, "scaling_sessions", "must be >= 0 (0: not measured)")
         require(self.scaling_episodes >= 1, "scaling_episodes", "must be >= 1")
         require(all(e >= 1 for e in self.episodes), "episodes", "must be >= 1")
         require(self.sessions >= 1, "sessions", "must be >= 1")
-        bad = set(self.settings) - {"active", "random", "no_heuristic", "tpe"}
-        require(not bad, "settings", f"unknown setting(s) {sorted(bad)}")
+        require(len(set(settings)) == len(settings), "settings", "lists a setting twice")
 
 
 def _spec(
@@ -281,15 +325,17 @@ def _spec(
     seed: int,
     name: str = "",
 ) -> SessionSpec:
-    eps = {"active": 0.5, "random": 1.0, "no_heuristic": 0.5, "tpe": 0.5}[setting]
+    setting = Setting(setting)
+    eps = SETTING_EPSILON[setting]
     keys = (setting, i) if cfg.shared_budgets else (setting, episodes, i)
     ex = ExplorationConfig(
         episodes=episodes,
         epsilon=eps,
         lam=cfg.lam,
-        heuristic=setting != "no_heuristic",
+        heuristic=setting is not Setting.NO_HEURISTIC,
         seed=derive_seed(seed, *keys),
         budget=cfg.budget,
+        space=cfg.space,
     )
     return SessionSpec(
         name or f"{setting}_{episodes}_{i}",
@@ -297,7 +343,7 @@ def _spec(
         str(model),
         cfg.vehicle,
         ex,
-        "tpe" if setting == "tpe" else "active",
+        Method.TPE if setting is Setting.TPE else Method.ACTIVE,
         cfg.modes,
         cfg.grading,
         cfg.plant,
@@ -341,7 +387,7 @@ class Benchmark(Experiment):
         return replace(cfg, episodes=(20,), sessions=2, scaling_sessions=2, scaling_episodes=5)
 
     def run(self, cfg: BenchmarkConfig, ctx: RunContext) -> ExperimentResult:
-        model = resolve_model(cfg.model, ctx, cfg.vehicle) if cfg.plant == "dnn" else Path("-")
+        model = resolve_model(cfg.model, ctx, cfg.vehicle) if cfg.plant is Plant.DNN else Path("-")
         db = _db(ctx)
         budgets = sorted(set(cfg.episodes))
         flown = [budgets[-1]] if cfg.shared_budgets else budgets
@@ -360,7 +406,7 @@ class Benchmark(Experiment):
         for n in budgets:
             for s in cfg.settings:
                 src = budgets[-1] if cfg.shared_budgets else n
-                budget = Budget.TRIALS if s == "tpe" else cfg.budget
+                budget = Budget.TRIALS if s is Setting.TPE else cfg.budget
                 rs = [
                     SessionResult(r.name, budget_prefix(r.episodes, n, budget))
                     for sp, r in zip(specs, results, strict=True)
@@ -478,7 +524,9 @@ def _scaling(cfg: BenchmarkConfig, ctx: RunContext, model: Path) -> dict[str, fl
         ):
             db = Path(tmp) / f"{key}.sqlite"
             specs = [
-                _spec("active", cfg.scaling_episodes, i, cfg, db, model, ctx.seed, f"scale_{i}")
+                _spec(
+                    Setting.ACTIVE, cfg.scaling_episodes, i, cfg, db, model, ctx.seed, f"scale_{i}"
+                )
                 for i in range(cfg.scaling_sessions)
             ]
             t0 = time.perf_counter()
@@ -564,6 +612,8 @@ class FineTuneConfig:
         benchmark's ``sessions.sqlite``) instead of running one
     from_episodes : the first this many episodes of that session (0: all; the default 500 is the
         thesis's 500-episode session cut out of the default benchmark's 1000-episode one)
+    space : the search space of the simulation session run here and of the fine-tuning; a session
+        read ``from_db`` brings its own (the one it was stored with), which then wins
     """
 
     sim_episodes: int = 500
@@ -581,6 +631,7 @@ class FineTuneConfig:
     from_db: str = ""
     from_session: str = "active_1000_0"
     from_episodes: int = 500
+    space: SearchSpace = field(default_factory=SearchSpace)
 
 
 def _dnn_session(
@@ -591,10 +642,16 @@ def _dnn_session(
     vehicle: str,
     modes: FlightModesConfig,
     grading: GradingConfig,
+    space: SearchSpace | None = None,
 ) -> SessionResult:
-    ex = ExplorationConfig(episodes=episodes, epsilon=0.5, seed=derive_seed(ctx.seed, name))
+    ex = ExplorationConfig(
+        episodes=episodes,
+        epsilon=0.5,
+        seed=derive_seed(ctx.seed, name),
+        space=space or SearchSpace(),
+    )
     return session_task(
-        SessionSpec(name, str(_db(ctx)), str(model), vehicle, ex, "active", modes, grading)
+        SessionSpec(name, str(_db(ctx)), str(model), vehicle, ex, Method.ACTIVE, modes, grading)
     )
 
 
@@ -605,6 +662,18 @@ def _session_config(db: str, name: str) -> str:
     finally:
         store.close()
     return row[0] if row else "{}"
+
+
+def session_space(cfg: Any) -> SearchSpace:
+    """The search space of ``cfg``'s simulation session: the stored one when read ``from_db``."""
+    if not cfg.from_db:
+        return cfg.space
+    stored = json.loads(_session_config(cfg.from_db, cfg.from_session)).get("space")
+    if not stored:
+        return SearchSpace()
+    return SearchSpace(
+        int(stored["int_low"]), int(stored["int_high"]), tuple(map(float, stored["scales"]))
+    )
 
 
 def _sim_session(cfg: Any, model: Path, ctx: RunContext) -> SessionResult:
@@ -633,7 +702,9 @@ def _sim_session(cfg: Any, model: Path, ctx: RunContext) -> SessionResult:
                 else eps
             )
         return SessionResult(cfg.from_session, eps)
-    return _dnn_session("sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading)
+    return _dnn_session(
+        "sim", cfg.sim_episodes, model, ctx, cfg.vehicle, cfg.modes, cfg.grading, cfg.space
+    )
 
 
 @register
@@ -669,6 +740,7 @@ class FineTune(Experiment):
                 epsilon=cfg.epsilon,
                 lam=cfg.lam,
                 seed=derive_seed(ctx.seed, "fine"),
+                space=session_space(cfg),
             )
             fine = run_session("fine", ex, ev, store, initial_table=regraded)
         finally:
@@ -727,6 +799,7 @@ class EvaluateConfig:
     model, vehicle, modes, grading : as in the benchmark
     from_db, from_session : take the simulation session from this SQLite file instead of running one
     from_episodes : the first this many episodes of that session (0: all)
+    space : the search space of the simulation session when one is run here
     """
 
     sim_episodes: int = 500
@@ -738,6 +811,7 @@ class EvaluateConfig:
     from_db: str = ""
     from_session: str = "active_1000_0"
     from_episodes: int = 500
+    space: SearchSpace = field(default_factory=SearchSpace)
 
 
 def euclidean_mean(state: np.ndarray, ref_pos: np.ndarray) -> float:

@@ -23,10 +23,14 @@ import hashlib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from aerolearn.errors import ConfigError, LogFormatError, ShapeError
+
+if TYPE_CHECKING:
+    from aerolearn.tuning.exploration import SearchSpace
 
 #: state columns of a user log (units: m, m/s in the body frame, rad, rad/s)
 STATE_COLUMNS: tuple[str, ...] = (
@@ -247,13 +251,15 @@ def from_logs(
     return FlightDataset(states, cmds, float(rate_hz)), notes
 
 
-def _random_weights(rng: np.random.Generator):
+def _random_weights(rng: np.random.Generator, space: SearchSpace | None = None):
     """A log-uniform weight set over the search space (6.4), x/y within 10 % of each other."""
     from aerolearn.tuning.episodes import WeightSet
-    from aerolearn.tuning.exploration import INT_HIGH, INT_LOW, SCALES
+    from aerolearn.tuning.exploration import SearchSpace
+
+    sp = space or SearchSpace()
 
     def lu(i: int) -> float:
-        lo, hi = INT_LOW * SCALES[i], (INT_HIGH + 1) * SCALES[i]
+        lo, hi = sp.int_low * sp.scales[i], (sp.int_high + 1) * sp.scales[i]
         return float(np.exp(rng.uniform(np.log(lo), np.log(hi), 1))[0])
 
     wxy, wv, wa = lu(0), lu(3), lu(6)
@@ -293,6 +299,7 @@ def collect_flights(
     excitation: tuple[float, float, float, float] = (0.03, 0.03, 0.0, 0.3),
     random_weight_fraction: float = 0.5,
     progress: bool = False,
+    space: SearchSpace | None = None,
 ) -> FlightDataset:
     """Fly the ch. 6 NMPC on the physics plant over varied trajectories and log them at 50 Hz.
 
@@ -310,6 +317,8 @@ def collect_flights(
     excitation : command noise standard deviations (rad, rad, rad, N)
     random_weight_fraction : share of flights with a random weight set
     progress : progress bar
+    space : the search space the random sets come from
+        (:class:`~aerolearn.tuning.exploration.SearchSpace`; default the micro quadrotor's)
     """
     from tqdm.auto import tqdm
 
@@ -322,7 +331,11 @@ def collect_flights(
     states, cmds = [], []
     for i in tqdm(range(n_flights), desc="flights", disable=not progress):
         rng = np.random.default_rng(derive_seed(seed, "flight", i))
-        w = _random_weights(rng) if rng.uniform() < random_weight_fraction else DEFAULT_WEIGHTS
+        w = (
+            _random_weights(rng, space)
+            if rng.uniform() < random_weight_fraction
+            else DEFAULT_WEIGHTS
+        )
         ctrl = _Excited(tn.apply(w), np.asarray(excitation), derive_seed(seed, "noise", i))
         dwell = float(rng.uniform(1.5, 4.0))
         n_pts = max(2, int(np.ceil(duration / dwell)))

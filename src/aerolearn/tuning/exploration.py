@@ -40,7 +40,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from aerolearn.config import require
+from aerolearn.config import require, require_int, require_vector
 from aerolearn.parallel import derive_seed
 
 #: scale of each integer in [10, 99] (see the module docstring: the thesis's tuned sets)
@@ -48,6 +48,59 @@ SCALES: tuple[float, ...] = (1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 1.0, 1.0, 1.0, 1e-3)
 #: (x index, y index) pairs of the symmetry heuristic
 SYMMETRIC_PAIRS: tuple[tuple[int, int], ...] = ((0, 1), (3, 4), (6, 7))
 INT_LOW, INT_HIGH = 10, 99
+#: the mass of the vehicle the default space was fixed on (``quad-micro``, thesis §6.2), kg
+REFERENCE_MASS_KG = 0.89
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """The search space (6.4): integers ``[int_low, int_high]``, each times its scale.
+
+    Algorithm 1 starts by specifying these bounds; the default is the micro quadrotor's (module
+    docstring). Another vehicle may need other scales: the thrust weight ``W_u[3]`` weighs
+    ``(F_z - 1.2 m g)^2`` in N^2, so a heavier vehicle wants a smaller one for the same balance.
+
+    Attributes
+    ----------
+    int_low, int_high : the integers' range (inclusive, ``1 <= int_low < int_high``)
+    scales : (10,) factor of each integer: ``[W_x (x, y, z, u, v, w), W_u (phi, theta, psi, F_z)]``
+        (the weights' units, :class:`~aerolearn.tuning.episodes.WeightSet`)
+    """
+
+    int_low: int = INT_LOW
+    int_high: int = INT_HIGH
+    scales: tuple[float, ...] = SCALES
+
+    def __post_init__(self) -> None:
+        require_int(self.int_low, "space.int_low", 1)
+        require_int(self.int_high, "space.int_high", self.int_low + 1)
+        require_vector(self.scales, 10, "space.scales")
+        require(all(v > 0 for v in self.scales), "space.scales", "must all be positive")
+
+    def weights(self, ints: np.ndarray) -> np.ndarray:
+        """Scaled weights (10,) of integers (10,)."""
+        return np.asarray(ints, float) * np.asarray(self.scales, float)
+
+    def clip(self, ints: np.ndarray) -> np.ndarray:
+        """``ints`` clipped into ``[int_low, int_high]``."""
+        return np.clip(ints, self.int_low, self.int_high)
+
+    def for_mass(self, mass_kg: float) -> SearchSpace:
+        """This space for a vehicle of ``mass_kg`` (kg): the thrust weight's scale times
+        ``(m_ref / mass)^2``, ``m_ref`` = :data:`REFERENCE_MASS_KG`.
+
+        The thrust term of the cost is ``W_u[3] (F_z - 1.2 m g)^2`` with ``F_z`` in N, so for the
+        same accelerations it grows with the mass squared; this keeps its balance against the
+        position, velocity and attitude terms (whose units do not depend on the mass) as in the
+        micro quadrotor's space. The other scales are unchanged.
+        """
+        require(mass_kg > 0, "mass", "must be positive (kg)")
+        k = (REFERENCE_MASS_KG / float(mass_kg)) ** 2
+        return SearchSpace(self.int_low, self.int_high, (*self.scales[:9], self.scales[9] * k))
+
+    def is_default(self) -> bool:
+        """Whether this is the shipped space (sessions stored before it was configurable)."""
+        return self == SearchSpace()
 
 
 class Budget(enum.StrEnum):
@@ -73,6 +126,7 @@ class ExplorationConfig:
     symmetry : the heuristic's relative radius (thesis 0.1)
     seed : session seed
     budget : what ``episodes`` counts (:class:`Budget`)
+    space : the search space (:class:`SearchSpace`)
     """
 
     episodes: int = 500
@@ -82,6 +136,14 @@ class ExplorationConfig:
     symmetry: float = 0.1
     seed: int = 0
     budget: Budget = Budget.TRIALS
+    space: SearchSpace = field(default_factory=SearchSpace)
+
+    def stored(self) -> dict[str, Any]:
+        """The configuration a store keeps (the default space left out, as before it existed)."""
+        d = asdict(self)
+        if self.space.is_default():
+            del d["space"]
+        return d
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", "must be >= 1")
@@ -90,16 +152,18 @@ class ExplorationConfig:
         require(0 <= self.symmetry < 1, "symmetry", "must be in [0, 1)")
 
 
-def to_weights(ints: np.ndarray) -> np.ndarray:
+def to_weights(ints: np.ndarray, space: SearchSpace | None = None) -> np.ndarray:
     """Scaled weights (10,) of integers (10,) (units of :class:`~aerolearn.tuning.episodes.WeightSet`)."""
-    return np.asarray(ints, float) * np.asarray(SCALES)
+    return (space or SearchSpace()).weights(ints)
 
 
-def _symmetric(n: np.ndarray, rng: np.random.Generator, radius: float) -> np.ndarray:
+def _symmetric(
+    n: np.ndarray, rng: np.random.Generator, radius: float, space: SearchSpace
+) -> np.ndarray:
     n = n.copy()
     for a, b in SYMMETRIC_PAIRS:
         n[b] = round(n[a] * (1.0 + rng.uniform(-radius, radius)))
-    return np.clip(n, INT_LOW, INT_HIGH)
+    return space.clip(n)
 
 
 def propose(
@@ -107,14 +171,15 @@ def propose(
 ) -> tuple[np.ndarray, bool]:
     """The integer set (10,) of ``episode`` and whether it was a random draw."""
     rng = np.random.default_rng(derive_seed(cfg.seed, "episode", episode))
+    sp = cfg.space
     explore = best is None or rng.uniform() < cfg.epsilon
     if explore:
-        n = rng.integers(INT_LOW, INT_HIGH + 1, size=10)
+        n = rng.integers(sp.int_low, sp.int_high + 1, size=10)
     else:
         n = np.round(np.asarray(best, float) * (1.0 + rng.uniform(-cfg.lam, cfg.lam, size=10)))
-        n = np.clip(n, INT_LOW, INT_HIGH).astype(int)
+        n = sp.clip(n).astype(int)
     if cfg.heuristic:
-        n = _symmetric(n, rng, cfg.symmetry)
+        n = _symmetric(n, rng, cfg.symmetry, sp)
     return n.astype(int), bool(explore)
 
 
@@ -310,7 +375,7 @@ def run_session(
     on_episode : called after each committed episode
     """
     done = store.open_session(
-        name, {**asdict(cfg), "initial": [[list(map(int, i)), float(g)] for i, g in initial_table]}
+        name, {**cfg.stored(), "initial": [[list(map(int, i)), float(g)] for i, g in initial_table]}
     )
     table: list[tuple[np.ndarray, float]] = [(np.asarray(i), float(g)) for i, g in initial_table]
     table += [(np.asarray(e.ints), e.grade) for e in done if e.positive]
@@ -321,11 +386,12 @@ def run_session(
         best = max(table, key=lambda t: t[1])[0] if table else None
         ints, rand = propose(cfg, k, best)
         t0 = time.perf_counter()
-        grade, info = evaluate(to_weights(ints), len(table))
+        weights = cfg.space.weights(ints)
+        grade, info = evaluate(weights, len(table))
         ep = Episode(
             k,
             [int(v) for v in ints],
-            [float(v) for v in to_weights(ints)],
+            [float(v) for v in weights],
             float(grade),
             rand,
             info,
@@ -347,6 +413,7 @@ def run_tpe_session(
     evaluate: Evaluator,
     store: SessionStore,
     heuristic: bool = True,
+    space: SearchSpace | None = None,
 ) -> SessionResult:
     """Bayesian-optimization baseline: Optuna's TPE over the same integers, same budget and grade.
 
@@ -358,12 +425,19 @@ def run_tpe_session(
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    done = store.open_session(
-        name, {"tpe": True, "episodes": episodes, "seed": seed, "heuristic": heuristic}
-    )
+    sp = space or SearchSpace()
+    stored: dict[str, Any] = {
+        "tpe": True,
+        "episodes": episodes,
+        "seed": seed,
+        "heuristic": heuristic,
+    }
+    if not sp.is_default():
+        stored["space"] = asdict(sp)
+    done = store.open_session(name, stored)
     sampler = optuna.samplers.TPESampler(seed=seed % 2**32, n_startup_trials=20)
     study = optuna.create_study(direction="maximize", sampler=sampler)
-    idist = optuna.distributions.IntDistribution(INT_LOW, INT_HIGH)
+    idist = optuna.distributions.IntDistribution(sp.int_low, sp.int_high)
     rdist = optuna.distributions.FloatDistribution(1 - 0.1, 1 + 0.1)
     free = [i for i in range(10) if not heuristic or i not in {b for _, b in SYMMETRIC_PAIRS}]
 
@@ -385,19 +459,18 @@ def run_tpe_session(
         trial = study.ask()
         n = np.zeros(10, int)
         for i in free:
-            n[i] = trial.suggest_int(f"n{i}", INT_LOW, INT_HIGH)
+            n[i] = trial.suggest_int(f"n{i}", sp.int_low, sp.int_high)
         if heuristic:
             for a, b in SYMMETRIC_PAIRS:
-                n[b] = int(
-                    np.clip(round(n[a] * trial.suggest_float(f"r{b}", 0.9, 1.1)), INT_LOW, INT_HIGH)
-                )
+                n[b] = int(sp.clip(round(n[a] * trial.suggest_float(f"r{b}", 0.9, 1.1))))
+        weights = sp.weights(n)
         t0 = time.perf_counter()
-        grade, info = evaluate(to_weights(n), n_pos)
+        grade, info = evaluate(weights, n_pos)
         study.tell(trial, float(grade))
         ep = Episode(
             k,
             [int(v) for v in n],
-            [float(v) for v in to_weights(n)],
+            [float(v) for v in weights],
             float(grade),
             False,
             info,

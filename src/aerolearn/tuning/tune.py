@@ -15,7 +15,7 @@ from aerolearn.config import dumps_toml
 from aerolearn.models.params import VehicleParams
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.tuning.episodes import WeightSet, nmpc_config
-from aerolearn.tuning.exploration import ExplorationConfig
+from aerolearn.tuning.exploration import ExplorationConfig, SearchSpace
 from aerolearn.tuning.grading import FlightCharacter, GradingConfig
 from aerolearn.tuning.tuner import SessionSpec, session_task, vehicle_of
 
@@ -35,6 +35,7 @@ def tune(
     address: str | None = None,
     quick: bool = False,
     progress: bool = True,
+    space: SearchSpace | None = None,
 ) -> list[Path]:
     """Tune and write the best weight sets; returns the written TOML paths (best first).
 
@@ -52,6 +53,8 @@ def tune(
     seed : base seed; workers, address : Ray
     quick : small data and training (a smoke test)
     progress : progress bars
+    space : the search space (6.4) (default: the micro quadrotor's, :class:`SearchSpace`, with
+        its thrust-weight scale adapted to the vehicle's mass, :meth:`SearchSpace.for_mass`)
     """
     from aerolearn.experiments.tuning import TrainModel, TrainModelConfig, train_dnn
 
@@ -59,8 +62,9 @@ def tune(
     out.parent.mkdir(parents=True, exist_ok=True)
     work = out.parent / f"{out.stem}-work"
     veh = vehicle_of(vehicle)
+    space = space or SearchSpace().for_mass(veh.mass)
     if not model:
-        cfg = TrainModelConfig(vehicle=vehicle, csv=data or "", logs=tuple(logs or ()))
+        cfg = TrainModelConfig(vehicle=vehicle, csv=data or "", logs=tuple(logs or ()), space=space)
         if quick:
             cfg = TrainModel().quick_config(cfg)
         train_dnn(cfg, work, derive_seed(seed, "data"), progress)
@@ -71,7 +75,7 @@ def tune(
             str(work / "sessions.sqlite"),
             model,
             vehicle,
-            ExplorationConfig(episodes=episodes, seed=derive_seed(seed, "tune", i)),
+            ExplorationConfig(episodes=episodes, seed=derive_seed(seed, "tune", i), space=space),
             grading=GradingConfig(character=character),
         )
         for i in range(sessions)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -9,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.config import require
 from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.tuning.episodes import (
@@ -30,6 +32,33 @@ from aerolearn.tuning.exploration import (
     run_tpe_session,
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
+
+
+class Plant(enum.StrEnum):
+    """The plant a session grades its weight sets on."""
+
+    #: the learned DNN robot model (the thesis's simulation-based tuning)
+    DNN = "dnn"
+    #: the physics plant (it stands in for the robot)
+    PHYSICS = "physics"
+
+
+class Method(enum.StrEnum):
+    """How a session proposes weight sets."""
+
+    #: Algorithm 1 (active exploration; ``epsilon = 1`` is random search)
+    ACTIVE = "active"
+    #: Optuna's TPE, the Bayesian-optimization baseline
+    TPE = "tpe"
+
+
+def as_enum(cls: type[enum.Enum], value: object, field_name: str) -> enum.Enum:
+    """``value`` as a member of ``cls``; an unknown value raises a ConfigError naming the field."""
+    if isinstance(value, cls):
+        return value
+    allowed = ", ".join(repr(m.value) for m in cls)
+    require(value in {m.value for m in cls}, field_name, f"{value!r} is not one of {allowed}")
+    return cls(value)
 
 
 def vehicle_of(name_or_path: str) -> VehicleParams:
@@ -142,9 +171,10 @@ class SessionSpec:
     Attributes
     ----------
     name : session key; db : SQLite file; model_path : DNN checkpoint; vehicle : name or TOML
-    exploration : Algorithm 1 settings (ignored for ``method = "tpe"``); method : "active" or "tpe"
+    exploration : Algorithm 1 settings (for ``method = "tpe"`` only its episodes, seed, heuristic
+        and search space); method : :class:`Method`
     modes, grading : flight modes and grading
-    plant : ``"dnn"`` (the DNN plant, the thesis) or ``"physics"`` (the physics plant stands in)
+    plant : :class:`Plant` (the DNN plant, the thesis, or the physics plant standing in)
     """
 
     name: str
@@ -152,10 +182,14 @@ class SessionSpec:
     model_path: str
     vehicle: str = "quad-micro"
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
-    method: str = "active"
+    method: Method = Method.ACTIVE
     modes: FlightModesConfig = field(default_factory=FlightModesConfig)
     grading: GradingConfig = field(default_factory=GradingConfig)
-    plant: str = "dnn"
+    plant: Plant = Plant.DNN
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "method", as_enum(Method, self.method, "method"))
+        object.__setattr__(self, "plant", as_enum(Plant, self.plant, "plant"))
 
 
 def session_task(spec: SessionSpec) -> SessionResult:
@@ -165,15 +199,15 @@ def session_task(spec: SessionSpec) -> SessionResult:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     veh = vehicle_of(spec.vehicle)
     ev: DnnEvaluator | PhysicsEvaluator
-    if spec.plant == "physics":
+    if spec.plant is Plant.PHYSICS:
         ev = PhysicsEvaluator(veh, (), spec.modes, spec.grading)
     else:
         ev = DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
     store = SessionStore(spec.db)
     try:
-        if spec.method == "tpe":
+        if spec.method is Method.TPE:
             e = spec.exploration
-            return run_tpe_session(spec.name, e.episodes, e.seed, ev, store, e.heuristic)
+            return run_tpe_session(spec.name, e.episodes, e.seed, ev, store, e.heuristic, e.space)
         return run_session(spec.name, spec.exploration, ev, store)
     finally:
         store.close()
