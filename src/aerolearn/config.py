@@ -25,6 +25,7 @@ import tomli_w
 from aerolearn.errors import ConfigError
 
 T = TypeVar("T")
+E = TypeVar("E", bound=enum.Enum)
 
 
 def _convert(value: Any, tp: Any, where: str) -> Any:
@@ -51,13 +52,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected a table for {tp.__name__}, got {value!r}")
         return from_mapping(tp, value, where=where)
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
-        if isinstance(value, tp):
-            return value
-        try:
-            return tp(value)
-        except ValueError:
-            allowed = ", ".join(repr(m.value) for m in tp)
-            raise ConfigError(f"{where}: {value!r} is not one of {allowed}") from None
+        return as_enum(tp, value, where)
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{where}: expected a list, got {value!r}")
@@ -168,6 +163,18 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 def dumps_toml(obj: Any) -> str:
     """Serialise a dataclass or mapping as TOML text."""
     return tomli_w.dumps(to_mapping(obj))
+
+
+def as_enum(cls: type[E], value: Any, field: str) -> E:
+    """``value`` (a member or its value) as a member of the enum ``cls``; anything else raises a
+    :class:`ConfigError` naming ``field`` and the allowed values."""
+    if isinstance(value, cls):
+        return value
+    try:
+        return cls(value)
+    except ValueError:
+        allowed = ", ".join(repr(m.value) for m in cls)
+        raise ConfigError(f"{field}: {value!r} is not one of {allowed}") from None
 
 
 def require(cond: bool, field: str, message: str) -> None:

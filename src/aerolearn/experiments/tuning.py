@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from aerolearn.config import require
+from aerolearn.config import as_enum, from_mapping, require
 from aerolearn.experiments.base import (
     Experiment,
     ExperimentResult,
@@ -61,7 +61,6 @@ from aerolearn.tuning.tuner import (
     PhysicsEvaluator,
     Plant,
     SessionSpec,
-    as_enum,
     session_task,
     vehicle_of,
 )
@@ -669,11 +668,7 @@ def session_space(cfg: Any) -> SearchSpace:
     if not cfg.from_db:
         return cfg.space
     stored = json.loads(_session_config(cfg.from_db, cfg.from_session)).get("space")
-    if not stored:
-        return SearchSpace()
-    return SearchSpace(
-        int(stored["int_low"]), int(stored["int_high"]), tuple(map(float, stored["scales"]))
-    )
+    return from_mapping(SearchSpace, stored or {}, "space")
 
 
 def _sim_session(cfg: Any, model: Path, ctx: RunContext) -> SessionResult:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from aerolearn.config import require
+from aerolearn.config import as_enum
 from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.tuning.episodes import (
@@ -50,15 +50,6 @@ class Method(enum.StrEnum):
     ACTIVE = "active"
     #: Optuna's TPE, the Bayesian-optimization baseline
     TPE = "tpe"
-
-
-def as_enum(cls: type[enum.Enum], value: object, field_name: str) -> enum.Enum:
-    """``value`` as a member of ``cls``; an unknown value raises a ConfigError naming the field."""
-    if isinstance(value, cls):
-        return value
-    allowed = ", ".join(repr(m.value) for m in cls)
-    require(value in {m.value for m in cls}, field_name, f"{value!r} is not one of {allowed}")
-    return cls(value)
 
 
 def vehicle_of(name_or_path: str) -> VehicleParams:
