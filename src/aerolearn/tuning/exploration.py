@@ -98,9 +98,10 @@ class SearchSpace:
         k = (REFERENCE_MASS_KG / float(mass_kg)) ** 2
         return SearchSpace(self.int_low, self.int_high, (*self.scales[:9], self.scales[9] * k))
 
-    def is_default(self) -> bool:
-        """Whether this is the shipped space (sessions stored before it was configurable)."""
-        return self == SearchSpace()
+    def stored(self) -> dict[str, Any]:
+        """The entries a session's stored configuration gets for this space: none for the shipped
+        space (so stores written before it was configurable still match), else ``{"space": ...}``."""
+        return {} if self == SearchSpace() else {"space": asdict(self)}
 
 
 class Budget(enum.StrEnum):
@@ -141,9 +142,8 @@ class ExplorationConfig:
     def stored(self) -> dict[str, Any]:
         """The configuration a store keeps (the default space left out, as before it existed)."""
         d = asdict(self)
-        if self.space.is_default():
-            del d["space"]
-        return d
+        del d["space"]
+        return {**d, **self.space.stored()}
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", "must be >= 1")
@@ -426,15 +426,8 @@ def run_tpe_session(
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sp = space or SearchSpace()
-    stored: dict[str, Any] = {
-        "tpe": True,
-        "episodes": episodes,
-        "seed": seed,
-        "heuristic": heuristic,
-    }
-    if not sp.is_default():
-        stored["space"] = asdict(sp)
-    done = store.open_session(name, stored)
+    stored = {"tpe": True, "episodes": episodes, "seed": seed, "heuristic": heuristic}
+    done = store.open_session(name, {**stored, **sp.stored()})
     sampler = optuna.samplers.TPESampler(seed=seed % 2**32, n_startup_trials=20)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     idist = optuna.distributions.IntDistribution(sp.int_low, sp.int_high)
