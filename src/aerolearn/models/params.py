@@ -166,6 +166,15 @@ class VehicleParams:
         """Total thrust at hover, N."""
         return self.mass * GRAVITY
 
+    @property
+    def max_thrust(self) -> float:
+        """Largest total thrust the rotors deliver, N: ``n_rotors * KF * omega_max**2``.
+
+        For the tricopter this is the thrust with the back rotor upright (any tilt lowers the
+        vertical part). A controller's upper thrust bound above it cannot be flown.
+        """
+        return self.n_rotors * self.KF * self.omega_max**2
+
     def hover_omega(self) -> float:
         """Rotor speed at hover with equal rotor thrusts, rad/s."""
         return math.sqrt(self.hover_thrust / (self.n_rotors * self.KF))
