@@ -78,8 +78,11 @@ def small_model(tmp_path_factory):
     veh = load_vehicle("quad-micro")
     ds = collect_flights(veh, n_flights=14, duration=12.0, seed=4)
     held = collect_flights(veh, n_flights=1, duration=10.0, seed=99)
+    # trained until early stopping (patience 15): a 60-epoch cap stopped it while the validation
+    # loss still fell, and the held-out check below then hung on the CPU's rounding (seed 0 gave
+    # 0.24 m on an AVX2 EPYC, against 0.16-0.20 m for seeds 1-3; to convergence 0.15-0.18 m)
     model = train_model(
-        ds, TrainConfig(max_epochs=60, patience=10, batch_size=128, lr=2e-3), progress=False
+        ds, TrainConfig(max_epochs=150, patience=15, batch_size=128, lr=2e-3), progress=False
     )
     path = tmp_path_factory.mktemp("m") / "model.pt"
     model.save(path)
