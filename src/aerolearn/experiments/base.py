@@ -10,6 +10,7 @@ figures and ``report.md``.
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -97,9 +98,36 @@ class Experiment(abc.ABC):
         """A shortened variant of ``cfg`` for tests (default: unchanged)."""
         return cfg
 
+    def describe(self, cfg: Any) -> str:
+        """The report's opening sentence for a run with ``cfg``.
+
+        Generated from the configuration that flew, so that a changed value (another fan level,
+        other drops, another vehicle) is what the report says. ``description`` stays the fixed
+        catalogue line of ``aerolearn list``; experiments whose description states a scenario or
+        controller value override this method.
+        """
+        return self.description
+
     @abc.abstractmethod
     def run(self, cfg: Any, ctx: RunContext) -> ExperimentResult:
         """Fly the experiment's runs and return their results."""
+
+
+def versus(labels: Sequence[str]) -> str:
+    """The run labels of a report's opening sentence: ``"nmpc vs nmpc-nmhe"``."""
+    return " vs ".join(labels) if labels else "no run label"
+
+
+def grams(masses_kg: Sequence[float]) -> str:
+    """Masses in kg as ``"86 -> 114 g"`` for a report sentence (``"none"`` for no mass)."""
+    return " -> ".join(f"{1000 * m:.0f}" for m in masses_kg) + " g" if masses_kg else "none"
+
+
+def drop_count(drops: Sequence[float]) -> str:
+    """``"one payload drop"``, ``"four payload drops"``, ``"12 payload drops"``."""
+    words = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+    n = len(drops)
+    return f"{words[n] if n < len(words) else n} payload drop{'' if n == 1 else 's'}"
 
 
 _REGISTRY: dict[str, type[Experiment]] = {}

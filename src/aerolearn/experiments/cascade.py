@@ -26,7 +26,14 @@ from aerolearn.config import require
 from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
 from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
 from aerolearn.experiments import metrics
-from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
+from aerolearn.experiments.base import (
+    Experiment,
+    ExperimentResult,
+    RunContext,
+    ThesisRow,
+    register,
+    versus,
+)
 from aerolearn.experiments.flight import check_labels
 from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
@@ -336,6 +343,15 @@ class CascadeSquareExperiment(Experiment):
 
     def quick_config(self, cfg: CascadeSquareConfig) -> CascadeSquareConfig:
         return replace(cfg, laps=1, speed=1.0, t_start=1.5)
+
+    def describe(self, cfg: CascadeSquareConfig) -> str:
+        """The flown labels, vehicle, square and drift (the thesis's beside them)."""
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.vehicle}, a {cfg.side:g} m square at "
+            f"{cfg.speed:g} m/s, z = {cfg.z:g} m, {cfg.laps} lap{'' if cfg.laps == 1 else 's'}, "
+            f"with ±{100 * cfg.drift_amplitude:g} % K_F/K_tau square waves of "
+            f"{cfg.drift_period:g} s (thesis §3.4.2, Fig. 3.13: the Talon, 1.5 m, ±20 %)."
+        )
 
     def run(self, cfg: CascadeSquareConfig, ctx: RunContext) -> ExperimentResult:
         seed = derive_seed(ctx.seed, "flight")

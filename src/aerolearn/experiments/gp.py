@@ -29,7 +29,14 @@ from matplotlib.figure import Figure
 from aerolearn.config import require
 from aerolearn.control.nmpc import InputReference
 from aerolearn.experiments import metrics, plots
-from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
+from aerolearn.experiments.base import (
+    Experiment,
+    ExperimentResult,
+    RunContext,
+    ThesisRow,
+    register,
+    versus,
+)
 from aerolearn.experiments.flight import FlightConfig, check_labels, fly
 from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
@@ -492,6 +499,16 @@ class WindWallExperiment(Experiment):
             disturbances=(cfg.wind.disturbance(),),
         )
 
+    def describe(self, cfg: WindWallConfig) -> str:
+        """The flown labels, vehicle, path and wind (the thesis's M100 and wind beside them)."""
+        w = cfg.wind
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle} surveying a wall "
+            f"({cfg.path.width:g} m passes at {cfg.path.speed:g} m/s) in the outdoor wind (5.22) "
+            f"with f_m = {w.f_m:g} N, T = {w.period:g} s, sigma_w = {w.sigma_w:g} N (thesis "
+            "§5.5.1, Fig. 5.4: the M100, f_m = 3 N, T = 10 s)."
+        )
+
     def quick_config(self, cfg: WindWallConfig) -> WindWallConfig:
         return replace(
             cfg,
@@ -518,8 +535,8 @@ class WindWallExperiment(Experiment):
             f"{cfg.path.wall_distance} m from the wall); yaw = the constant wall-facing heading "
             "(the two distance sensors are not modelled).",
             f"All NMPC variants fly the same weights ({cfg.learning.nmpc_weights}); GP-NMPC "
-            "uses bounds (5.21), NMPC/NMPC-NMHE (3.6)'s bounds scaled to the vehicle (neither "
-            "is active in this wind).",
+            "uses bounds (5.21), NMPC/NMPC-NMHE (3.6)'s bounds scaled to the vehicle.",
+            metrics.tilt_bound_sentence(logs),
             "GP-NMPC flies the nominal model until sub-GP1 is built (learning.gp_long_s s); the "
             "error means cover the whole flight.",
             "(5.18a)'s ||p_k||_Wp term is not used: p_k are data, the term is a constant. The GP "
@@ -567,6 +584,15 @@ class QuarrySwitchExperiment(Experiment):
         "Fig. 5.5), against NMPC throughout."
     )
     config_cls = QuarrySwitchConfig
+
+    def describe(self, cfg: QuarrySwitchConfig) -> str:
+        """The switch time, vehicle and wind (the thesis's 42 s beside them)."""
+        w = cfg.wind
+        return (
+            f"NMPC on the {cfg.flight.vehicle} collects data for {cfg.switch_s:g} s, then GP-NMPC "
+            f"takes over in the same wind (f_m = {w.f_m:g} N, T = {w.period:g} s), against NMPC "
+            "throughout (thesis §5.5.2, Fig. 5.5: 42 s)."
+        )
 
     def quick_config(self, cfg: QuarrySwitchConfig) -> QuarrySwitchConfig:
         return replace(

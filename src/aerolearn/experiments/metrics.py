@@ -664,3 +664,61 @@ def aggregate(summaries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                 counts[str(v)] = counts.get(str(v), 0) + 1
             metrics[k] = {"values": vals, "counts": counts}
     return {"n_repeats": len(flat), "metrics": metrics}
+
+
+def command_at_bound(log: Log, from_s: float = 0.0, rel_tol: float = 1e-3) -> dict[str, float]:
+    """Per command channel with finite bounds: the fraction of the rows from ``from_s`` (s) on
+    where the command sits within ``rel_tol`` of the bound range at a bound (or beyond it).
+
+    Channels are named ``phi``, ``theta``, ``psi``, ``F_z`` for an attitude-thrust command, else
+    ``u1`` to ``u4``.
+    """
+    lo = np.array([v if v is not None else -np.inf for v in log.meta.get("command_lower") or []])
+    hi = np.array([v if v is not None else np.inf for v in log.meta.get("command_upper") or []])
+    u = np.asarray(log.command, dtype=float)
+    rows = np.asarray(log.t) >= from_s
+    if lo.shape != (u.shape[1],) or hi.shape != lo.shape or not np.any(rows):
+        return {}
+    names = (
+        ("phi", "theta", "psi", "F_z")
+        if log.meta.get("command_kind") == "attitude-thrust"
+        else tuple(f"u{i + 1}" for i in range(u.shape[1]))
+    )
+    out: dict[str, float] = {}
+    for i, name in enumerate(names):
+        if not (math.isfinite(lo[i]) and math.isfinite(hi[i])):
+            continue
+        tol = rel_tol * (hi[i] - lo[i])
+        c = u[rows, i]
+        out[name] = float(np.mean((c <= lo[i] + tol) | (c >= hi[i] - tol)))
+    return out
+
+
+def tilt_bound_sentence(logs: Mapping[str, Log]) -> str:
+    """One sentence on the tilt bounds of attitude-thrust runs, measured from their logs.
+
+    Per label: the largest commanded tilt (max of |phi|, |theta|), its limit (the log's command
+    bounds) and the share of the flight with a tilt command at the bound. Runs of another command
+    kind, or without finite tilt bounds, are left out.
+    """
+    parts = []
+    for label, log in logs.items():
+        if log.meta.get("command_kind") != "attitude-thrust" or len(log) == 0:
+            continue
+        hi = log.meta.get("command_upper") or []
+        if len(hi) < 2 or hi[0] is None or not math.isfinite(float(hi[0])):
+            continue
+        u = np.asarray(log.command, dtype=float)[:, :2]
+        u = u[np.all(np.isfinite(u), axis=1)]
+        if not len(u):
+            continue
+        at = command_at_bound(log)
+        share = max(at.get("phi", 0.0), at.get("theta", 0.0))
+        parts.append(
+            f"{label} commands at most {math.degrees(float(np.max(np.abs(u)))):.1f}° of tilt "
+            f"(limit {math.degrees(float(hi[0])):.1f}°), at the bound {100 * share:.1f} % of the "
+            "flight"
+        )
+    if not parts:
+        return "No run flies an attitude-thrust command with finite tilt bounds."
+    return "Tilt bounds, as flown: " + "; ".join(parts) + "."

@@ -21,7 +21,16 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.experiments import plots
-from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
+from aerolearn.experiments.base import (
+    Experiment,
+    ExperimentResult,
+    RunContext,
+    ThesisRow,
+    drop_count,
+    grams,
+    register,
+    versus,
+)
 from aerolearn.experiments.flight import (
     FlightConfig,
     check_labels,
@@ -191,6 +200,15 @@ class PayloadDropExperiment(Experiment):
     def quick_config(self, cfg: PayloadDropConfig) -> PayloadDropConfig:
         return replace(cfg, drops=cfg.drops[:1], first_drop_laps=0.5, laps_after=0.5)
 
+    def describe(self, cfg: PayloadDropConfig) -> str:
+        """The flown labels, vehicle, circle and drops (the thesis's four drops beside them)."""
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle}, circle r = {cfg.radius:g} m "
+            f"at {cfg.speed:g} m/s, z = {cfg.z:g} m, with {drop_count(cfg.drops)} of "
+            f"{grams(cfg.drops)} (thesis §3.4.1.3 case 1, Fig. 3.8, Table 3.2: four drops of "
+            f"{grams(PAYLOAD_DROPS)})."
+        )
+
     def scenario(self, cfg: PayloadDropConfig) -> Scenario:
         """The circle with its drop schedule (shipped as ``scenarios/payload-drop-circle.toml``)."""
         duration, times = cfg.schedule()
@@ -204,7 +222,7 @@ class PayloadDropExperiment(Experiment):
             ramp=start_ramp_s(cfg.speed),
         )
         return Scenario(
-            name="circle with four payload drops (thesis §3.4.1.3 case 1)",
+            name=f"circle with {drop_count(cfg.drops)} (thesis §3.4.1.3 case 1)",
             flight=cfg.flight,
             reference=ref,
             disturbances=(PayloadDrop(times=times, drops=cfg.drops),),
@@ -310,6 +328,14 @@ class GroundEffectExperiment(Experiment):
     def quick_config(self, cfg: GroundEffectConfig) -> GroundEffectConfig:
         return replace(cfg, n_low=1, speed=1.0, transition=1.0)
 
+    def describe(self, cfg: GroundEffectConfig) -> str:
+        """The flown labels, vehicle and the two heights (the thesis's beside them)."""
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle}, circle r = {cfg.radius:g} m "
+            f"at {cfg.speed:.2f} m/s between z = {cfg.z_high:g} m and {cfg.z_low:g} m in ground "
+            f"effect, {cfg.n_low} low section{'' if cfg.n_low == 1 else 's'} (thesis case 2, Fig. 3.9: 0.7 m and 0.15 m)."
+        )
+
     def scenario(self, cfg: GroundEffectConfig) -> Scenario:
         """The two-height circle over the ground (``scenarios/ground-effect-ch3.toml``)."""
         ref = TwoHeightCircle(
@@ -392,8 +418,22 @@ class _WindBase(Experiment):
     config_cls = WindConfig
     case = "3a"
 
+    #: what the reference does, for the opening sentence
+    path_phrase = "a slanted circle"
+    #: the thesis's figure of this case
+    figure = "Fig. 3.10"
+
     def quick_config(self, cfg: WindConfig) -> WindConfig:
         return replace(cfg, duration=min(cfg.duration, 8.0))
+
+    def describe(self, cfg: WindConfig) -> str:
+        """The flown labels, vehicle and fan level (the thesis case flew level 2)."""
+        lo, hi = cfg.level.speed_range
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle}, {self.path_phrase} for "
+            f"{cfg.duration:g} s with two fans at level {cfg.level.value} ({lo:g}-{hi:g} m/s) "
+            f"(thesis case {self.case}, {self.figure}: level 2)."
+        )
 
     def reference(self, cfg: WindConfig) -> Any:
         """The reference trajectory of this case (overridden per case)."""
@@ -402,7 +442,10 @@ class _WindBase(Experiment):
     def scenario(self, cfg: WindConfig) -> Scenario:
         """The case's reference in the wind of the two ch.-3 fans."""
         return Scenario(
-            name=f"{self.description.split(' (')[0]} (thesis case {self.case})",
+            name=(
+                f"{self.path_phrase} with two fans at level {cfg.level.value} "
+                f"(thesis case {self.case})"
+            ),
             flight=cfg.flight,
             reference=self.reference(cfg),
             disturbances=(FanGust(fans=thesis_fans(2.5, chapter=3), level=cfg.level),),
@@ -455,6 +498,8 @@ class WindHoverExperiment(_WindBase):
     description = "NMPC vs NMPC-NMHE hovering with sinusoidal z, two fans at level 2 (thesis case 3b, Fig. 3.11)."
     case = "3b"
     scenario_file = "fans-hover-ch3"
+    path_phrase = "hovering with sinusoidal z"
+    figure = "Fig. 3.11"
 
     def reference(self, cfg: WindConfig) -> Any:
         return SinusoidalHover(

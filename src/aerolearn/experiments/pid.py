@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from aerolearn.config import require
-from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register
+from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register, versus
 from aerolearn.experiments.flight import FlightConfig, check_labels, fly_labels
 from aerolearn.parallel import derive_seed
 from aerolearn.references import Circle
@@ -54,6 +54,13 @@ class PidCircle(Experiment):
 
     def quick_config(self, cfg: PidCircleConfig) -> PidCircleConfig:
         return replace(cfg, laps=min(cfg.laps, 0.5))
+
+    def describe(self, cfg: PidCircleConfig) -> str:
+        """The flown labels, vehicle and circle."""
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle} tracking a {cfg.radius:g} m "
+            f"circle at {cfg.speed:g} m/s, z = {cfg.z:g} m, {cfg.laps:g} laps (no disturbance)."
+        )
 
     def scenario(self, cfg: PidCircleConfig) -> Scenario:
         """The undisturbed circle (``scenarios/circle.toml``)."""

@@ -144,7 +144,7 @@ def run_experiment(
             )
         result = replace(result, runs=agg)
     write_report(
-        name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats
+        name, exp.describe(cfg), cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats
     )
     shutil.rmtree(ckpt, ignore_errors=True)
     return out_dir / "report.md"

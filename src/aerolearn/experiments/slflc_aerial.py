@@ -38,7 +38,10 @@ from aerolearn.experiments.base import (
     ExperimentResult,
     RunContext,
     ThesisRow,
+    drop_count,
+    grams,
     register,
+    versus,
 )
 from aerolearn.experiments.flight import (
     FlightConfig,
@@ -295,6 +298,15 @@ class MassVariationExperiment(Experiment):
         """Three 8-s laps with two drops."""
         return replace(cfg, period=8.0, laps=3, drops=cfg.drops[:2])
 
+    def describe(self, cfg: MassVariationConfig) -> str:
+        """The flown labels, vehicle, figure-8 and drops (the thesis's beside them)."""
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle}, figure-8 {cfg.length:g} x "
+            f"{cfg.width:g} m at z = {cfg.z:g} m, {cfg.laps} laps of {cfg.period:g} s, "
+            f"{drop_count(cfg.drops)} of {grams(cfg.drops)} (thesis §4.5.3 case I, Fig. 4.5: "
+            f"{grams(MassVariationConfig.drops)})."
+        )
+
     def scenario(self, cfg: MassVariationConfig) -> Scenario:
         """The figure-8 with a drop after every lap (``scenarios/mass-variation-figure8.toml``)."""
         peak_speed = 2 * math.pi / cfg.period * math.hypot(cfg.length / 2, cfg.width)
@@ -390,6 +402,16 @@ class GroundEffectExperiment(Experiment):
     def quick_config(self, cfg: GroundEffectConfig) -> GroundEffectConfig:
         """One low section at 1 m/s."""
         return replace(cfg, speed=1.0, n_low=1, transition=1.5)
+
+    def describe(self, cfg: GroundEffectConfig) -> str:
+        """The flown labels, vehicle and the two heights (the thesis's beside them)."""
+        mass = "" if cfg.flight.mass is None else f" at {cfg.flight.mass:g} kg"
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle}{mass}, circle r = "
+            f"{cfg.radius:g} m at {cfg.speed:.2f} m/s between z = {cfg.z_high:g} m and "
+            f"{cfg.z_low:g} m in ground effect (thesis §4.5.3 case II, Fig. 4.7: 0.8 m and "
+            "0.125 m, 1.41 kg)."
+        )
 
     def scenario(self, cfg: GroundEffectConfig) -> Scenario:
         """The two-height circle 0.8 m <-> 0.125 m (``scenarios/ground-effect-ch4.toml``)."""
@@ -586,6 +608,16 @@ class WindHoverExperiment(Experiment):
     def quick_config(self, cfg: WindHoverConfig) -> WindHoverConfig:
         """10 s instead of 30 s."""
         return replace(cfg, duration=10.0)
+
+    def describe(self, cfg: WindHoverConfig) -> str:
+        """The flown labels, vehicle and fan wind (the thesis's beside them)."""
+        lo, hi = cfg.speed_range
+        return (
+            f"{versus(cfg.controllers)} on the {cfg.flight.vehicle} hovering at "
+            f"z = {cfg.point[2]:g} m with a {cfg.amplitude:g} m sinusoid in z for {cfg.duration:g} s "
+            f"in the wind of two fans {cfg.fan_distance:g} m away (-x, +y; {lo:g}-{hi:g} m/s) "
+            "(thesis §4.5.3 case III, Fig. 4.8: 4.2-4.8 m/s)."
+        )
 
     def scenario(self, cfg: WindHoverConfig) -> Scenario:
         """Hover with sinusoidal z in the ch.-4 fans' wind (``scenarios/wind-hover-ch4.toml``)."""
