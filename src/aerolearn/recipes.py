@@ -36,7 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from aerolearn.config import require, require_positive
+from aerolearn.config import require, require_positive, require_vector
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
 from aerolearn.control.nmpc import InputReference
 from aerolearn.errors import ConfigError
@@ -187,37 +187,46 @@ class LearningOptions:
     solve_budget_ms: float | None = None
 
     def __post_init__(self) -> None:
-        require(
-            isinstance(self.input_reference, InputReference),
-            "learning.input_reference",
-            "an InputReference ('feedforward' or 'constant')",
-        )
-        if self.solve_budget_ms is not None:
-            require_positive(self.solve_budget_ms, "learning.solve_budget_ms", "ms")
+        # every field is checked here, before anything is built or flown; the keys carry the
+        # ``learning.`` prefix of the TOML table these options are read from
         require(
             self.backend is None or isinstance(self.backend, Backend),
             "learning.backend",
-            "an OCP Backend",
+            "an OCP Backend ('casadi-rti', 'acados' or 'ipopt')",
         )
+        require_positive(self.nmpc_rate_hz, "learning.nmpc_rate_hz", "Hz")
+        require_positive(self.nmhe_rate_hz, "learning.nmhe_rate_hz", "Hz")
+        require(
+            isinstance(self.nmhe_params, NmheParams), "learning.nmhe_params", "'m,Fx,Fy' or 'm'"
+        )
+        if self.mass_bounds is not None:
+            require_vector(self.mass_bounds, 2, "learning.mass_bounds")
+            lo, hi = self.mass_bounds
+            require(
+                0 < lo < hi,
+                "learning.mass_bounds",
+                f"need 0 < lo < hi (kg), got [{lo:g}, {hi:g}]",
+            )
+        if self.force_bound is not None:
+            require_positive(self.force_bound, "learning.force_bound", "N")
+        require(
+            isinstance(self.input_reference, InputReference),
+            "learning.input_reference",
+            "an InputReference ('feedforward', 'constant' or 'thesis-nmhe')",
+        )
+        require(
+            self.nmpc_weights is None or isinstance(self.nmpc_weights, NmpcWeights),
+            "learning.nmpc_weights",
+            "'thesis-3.6' or 'thesis-5'",
+        )
+        if self.solve_budget_ms is not None:
+            require_positive(self.solve_budget_ms, "learning.solve_budget_ms", "ms")
 
     def resolved_backend(self) -> tuple[Backend, str | None]:
         """The backend to fly and, when acados was wanted but could not load, why not."""
         if self.backend is not None:
             return self.backend, None
         return default_backend()
-        require(
-            isinstance(self.nmhe_params, NmheParams), "learning.nmhe_params", "'m,Fx,Fy' or 'm'"
-        )
-        require(
-            self.mass_bounds is None or 0 < self.mass_bounds[0] < self.mass_bounds[1],
-            "learning.mass_bounds",
-            "0 < lo < hi (kg)",
-        )
-        require(
-            self.force_bound is None or self.force_bound > 0,
-            "learning.force_bound",
-            "must be positive (N)",
-        )
 
     def nmhe_mass_bounds(self, setting: FlightSetting) -> tuple[tuple[float, float], str | None]:
         """The NMHE's mass bounds (kg) for ``setting`` and a warning when they miss its range."""
@@ -240,11 +249,6 @@ class LearningOptions:
         if self.force_bound is not None:
             return float(self.force_bound)
         return THESIS_NMHE_FORCE * mass_scale(setting.vehicle)
-        require(
-            self.nmpc_rate_hz > 0 and self.nmhe_rate_hz > 0,
-            "learning.nmpc_rate_hz",
-            "rates must be positive",
-        )
 
 
 @dataclass(frozen=True)
