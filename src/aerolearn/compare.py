@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from aerolearn.atomic import write_text
 from aerolearn.errors import ConfigError
 
 #: at most this many metrics are drawn in the figure (the table has them all)
@@ -176,7 +177,7 @@ def compare(dirs: list[str | Path], out: str | Path | None = None) -> tuple[str,
         return text, None
     o = Path(out)
     o.mkdir(parents=True, exist_ok=True)
-    (o / "compare.md").write_text("# Runs compared\n\n" + text)
+    write_text(o / "compare.md", "# Runs compared\n\n" + text)
     fig = figure(cols)
     if fig is None:
         return text, None

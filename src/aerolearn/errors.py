@@ -42,3 +42,19 @@ class UnknownExperimentError(AerolearnError, KeyError):
 class LogFormatError(AerolearnError, ValueError):
     """A log cannot be read: a damaged run log (:meth:`aerolearn.sim.log.Log.save`), or a flight
     log that is truncated, misses a topic or column, or has bad timestamps."""
+
+
+class OutputError(AerolearnError):
+    """An artefact cannot be written: the disk is full, or another run holds the output directory.
+
+    What was there before stays intact (artefacts are replaced atomically); ``aerolearn`` exits
+    with status 4.
+    """
+
+
+class DiskFullError(OutputError):
+    """The file system ran out of space (``ENOSPC``/``EDQUOT``) while an artefact was written."""
+
+
+class OutputBusyError(OutputError):
+    """Another process holds the lock of the output directory (one run per ``--out`` at a time)."""

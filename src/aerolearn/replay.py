@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import write_text
 from aerolearn.config import from_mapping, load_toml, require, to_mapping
 from aerolearn.errors import ConfigError, LogFormatError
 from aerolearn.models.params import GRAVITY
@@ -476,7 +477,7 @@ def write_replay_report(
     doc["log"] = str(log_path)
     doc["hover_thrust"] = result.metrics["hover_thrust"]
     doc["px4_hover_thrust"] = result.metrics["px4_hover_thrust"]
-    (out / "metrics.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    write_text(out / "metrics.json", json.dumps(doc, indent=2, sort_keys=True) + "\n")
     report = out / "report.md"
     text = report.read_text()
     px4 = result.metrics["px4_hover_thrust"]
@@ -492,7 +493,7 @@ def write_replay_report(
     )
     text = text.replace("## Results\n", "## Results\n" + summary, 1)
     text += "\n![commands](commands.png)\n"
-    report.write_text(text)
+    write_text(report, text)
     return report
 
 

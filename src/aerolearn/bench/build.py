@@ -21,6 +21,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from aerolearn.atomic import write_text
 from aerolearn.errors import BackendUnavailableError
 from aerolearn.ocp import Backend, OcpDescription
 
@@ -199,7 +200,7 @@ def run_build_benchmark(
     for name in ocps:
         result["ocps"][name] = {b.value: measure(name, b) for b in backends}
     if out is not None:
-        Path(out).write_text(json.dumps(result, indent=2))
+        write_text(out, json.dumps(result, indent=2))
     return result
 
 

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerolearn.atomic import write_text
 from aerolearn.errors import BackendUnavailableError
 
 MASS_M100 = 3.8
@@ -175,7 +176,7 @@ def run_gp_benchmark(quick: bool = False, out: Path | None = None) -> dict:
         except BackendUnavailableError as exc:
             result["gp_nmpc"][backend] = {"skipped": str(exc)}
     if out is not None:
-        Path(out).write_text(json.dumps(result, indent=2))
+        write_text(out, json.dumps(result, indent=2))
     return result
 
 

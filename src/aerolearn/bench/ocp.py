@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerolearn.atomic import write_text
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import BackendUnavailableError
 from aerolearn.models import GRAVITY, rk4, rotation_zyx, translational_ode
@@ -273,7 +274,7 @@ def run_ocp_benchmark(quick: bool = False, out: Path | None = None) -> dict:
             b["do-mpc"]["step_median_ms"] / b["acados"]["step_median_ms"]
         )
     if out is not None:
-        Path(out).write_text(json.dumps(result, indent=2))
+        write_text(out, json.dumps(result, indent=2))
     return result
 
 

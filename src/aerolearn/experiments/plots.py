@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from aerolearn.atomic import atomic_open
 from aerolearn.errors import ConfigError
 from aerolearn.experiments.metrics import euclidean_error
 from aerolearn.sim.log import Log
@@ -284,8 +285,8 @@ def save(fig: Figure, path: str | Path, dpi: int = DPI) -> Path:
         p = p.with_suffix(".png")
     elif p.suffix.lower() != ".png":
         raise ConfigError(f"path: plots are saved as PNG, got {p.name!r}")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi, format="png")
+    with atomic_open(p, "wb") as fh:
+        fig.savefig(fh, dpi=dpi, format="png")
     pyplot = sys.modules.get("matplotlib.pyplot")
     if pyplot is not None:  # only a pyplot-managed figure needs closing there
         pyplot.close(fig)

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import write_text
 from aerolearn.config import as_enum, from_mapping, require
 from aerolearn.experiments.base import (
     Experiment,
@@ -128,7 +129,7 @@ def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -
             chunk_s=cfg.log_chunk_s,
             min_s=(cfg.train.window + 2) / 50,
         )
-        (out_dir / "dataset-notes.txt").write_text("\n".join(notes) + "\n")
+        write_text(out_dir / "dataset-notes.txt", "\n".join(notes) + "\n")
     else:
         ds = collect_flights(
             vehicle_of(cfg.vehicle),

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerolearn.atomic import atomic_open
 from aerolearn.errors import LogFormatError
 from aerolearn.io.timebase import assemble_log, check_timestamps, gap_mask
 from aerolearn.sim.log import Log
@@ -231,7 +232,7 @@ def write_table(log: Log, path: str | Path, max_thrust_N: float | None = None) -
             ) from exc
         pq.write_table(pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()}), p)
         return p
-    with p.open("w", newline="") as fh:
+    with atomic_open(p, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(list(cols))
         for row in np.column_stack(list(cols.values())):

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import atomic_open
 from aerolearn.config import require
 from aerolearn.errors import ConfigError, LogFormatError
 from aerolearn.learning.gp import (
@@ -160,7 +161,7 @@ class GpPrior:
             "source": self.source,
             "format": "aerolearn-gp-prior-1",
         }
-        with p.open("wb") as fh:
+        with atomic_open(p, "wb") as fh:
             np.savez_compressed(fh, A=self.A, Y=self.Y, T=self.T, meta=np.array(json.dumps(meta)))
         return p
 

@@ -17,6 +17,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from aerolearn.atomic import atomic_open
 from aerolearn.errors import ConfigError
 from aerolearn.progress import progress_bar
 
@@ -88,11 +89,8 @@ class _Checkpoints:
     def store(self, item: Any, result: Any) -> None:
         if self.root is None:
             return
-        p = self._path(item)
-        tmp = p.with_suffix(f".{os.getpid()}.tmp")
-        with tmp.open("wb") as fh:
+        with atomic_open(self._path(item), "wb") as fh:
             pickle.dump(result, fh, protocol=4)
-        os.replace(tmp, p)
 
 
 def pmap(

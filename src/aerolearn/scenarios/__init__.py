@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import write_text
 from aerolearn.config import dumps_toml, from_mapping, load_toml, require, to_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
@@ -265,9 +266,7 @@ class Scenario:
 
     def save(self, path: str | Path) -> Path:
         """Write the scenario to ``path`` (TOML); returns the path."""
-        p = Path(path)
-        p.write_text(self.dumps())
-        return p
+        return write_text(path, self.dumps())
 
 
 _ARRAY = re.compile(r"\[\n((?:[ \t]+[^\[\]\n{}]+,\n)+)\]")

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import atomic_open
 from aerolearn.errors import AerolearnError, LogFormatError, ShapeError
 
 TRUTH_NAMES = ("m", "Fx", "Fy", "Fz", "KF", "Ktau")
@@ -146,12 +147,11 @@ class Log:
     def save(self, path: str | Path) -> Path:
         """Save as a compressed ``.npz`` (arrays + JSON meta); :meth:`load` restores it exactly."""
         p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: getattr(self, k) for k in _CORE}
         arrays.update({f"ctrl/{k}": v for k, v in self.ctrl.items()})
         arrays.update({f"est/{k}": v for k, v in self.est.items()})
         arrays["__meta__"] = np.array(json.dumps(self.meta, sort_keys=True))
-        with p.open("wb") as fh:
+        with atomic_open(p, "wb") as fh:
             np.savez_compressed(fh, **arrays)
         return p
 

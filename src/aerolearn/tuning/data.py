@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from aerolearn.atomic import atomic_open
 from aerolearn.errors import ConfigError, LogFormatError, ShapeError
 
 if TYPE_CHECKING:
@@ -96,7 +97,8 @@ class FlightDataset:
         for i, (s, c) in enumerate(zip(self.states, self.commands, strict=True)):
             arrays[f"state_{i}"] = s
             arrays[f"command_{i}"] = c
-        np.savez_compressed(Path(path), **arrays)
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> FlightDataset:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import atomic_open
 from aerolearn.config import require
 from aerolearn.tuning.data import FlightDataset
 from aerolearn.tuning.grading import world_velocity_row
@@ -238,19 +239,22 @@ class DnnModel:
         """Write a checkpoint (torch file with the weights, normalization, hash, history)."""
         import torch
 
-        torch.save(
-            {
-                "state_dict": {k: torch.as_tensor(np.asarray(v)) for k, v in self.numpy.p.items()},
-                "norm": {k: [float(a) for a in v] for k, v in asdict(self.norm).items()},
-                "window": self.window,
-                "rate_hz": self.rate_hz,
-                "dataset_hash": self.dataset_hash,
-                "history": {k: [float(a) for a in v] for k, v in self.history.items()},
-                "metrics": {k: float(v) for k, v in self.metrics.items()},
-                "kinematic_position": self.kinematic_position,
-            },
-            Path(path),
-        )
+        with atomic_open(path, "wb") as fh:
+            torch.save(
+                {
+                    "state_dict": {
+                        k: torch.as_tensor(np.asarray(v)) for k, v in self.numpy.p.items()
+                    },
+                    "norm": {k: [float(a) for a in v] for k, v in asdict(self.norm).items()},
+                    "window": self.window,
+                    "rate_hz": self.rate_hz,
+                    "dataset_hash": self.dataset_hash,
+                    "history": {k: [float(a) for a in v] for k, v in self.history.items()},
+                    "metrics": {k: float(v) for k, v in self.metrics.items()},
+                    "kinematic_position": self.kinematic_position,
+                },
+                fh,
+            )
 
     @classmethod
     def load(cls, path: str | Path) -> DnnModel:

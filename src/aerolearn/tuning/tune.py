@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from aerolearn.atomic import write_text
 from aerolearn.config import dumps_toml
 from aerolearn.models.params import VehicleParams
 from aerolearn.parallel import derive_seed, pmap
@@ -101,6 +102,6 @@ def write_sets(
         p = out if k == 0 else out.with_name(f"{out.stem}-{k + 1}{out.suffix}")
         cfg_n = nmpc_config(vehicle, WeightSet.from_vector(w))
         head = f"# aerolearn tune: {vehicle.name}, {label}, grade {g:.3f}\n"
-        p.write_text(head + dumps_toml(cfg_n))
+        write_text(p, head + dumps_toml(cfg_n))
         paths.append(p)
     return paths
