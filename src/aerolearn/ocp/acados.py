@@ -40,7 +40,8 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from aerolearn.cbuild import compile_shared
+from aerolearn.atomic import write_text
+from aerolearn.cbuild import cache_lock, compile_shared
 from aerolearn.errors import BackendUnavailableError, ConfigError, SolverError
 from aerolearn.ocp.cache import cache_dir
 from aerolearn.ocp.info import SolveStatus
@@ -197,6 +198,15 @@ def private_libraries(lib_dir: Path) -> Path:
     done = directory / ".complete"
     if done.exists():
         return directory
+    with cache_lock(directory):  # another process may be writing the same copy
+        if not done.exists():
+            _copy_private_libraries(lib_dir, directory)
+            write_text(done, "ok\n")
+    return directory
+
+
+def _copy_private_libraries(lib_dir: Path, directory: Path) -> None:
+    """The copies and renames of :func:`private_libraries` (under its lock)."""
     for entry in lib_dir.iterdir():
         if entry.name.startswith("libqpOASES_e.so") or entry.name == "libblasfeo.so":
             tmp = directory / f".{entry.name}.{os.getpid()}"
@@ -214,8 +224,6 @@ def private_libraries(lib_dir: Path) -> Path:
         tmp = directory / f".libhpipm.so.{os.getpid()}"
         tmp.symlink_to(PRIVATE_HPIPM)
         os.replace(tmp, link)
-    done.write_text("ok\n")
-    return directory
 
 
 def hpipm_owner() -> str | None:
@@ -471,9 +479,7 @@ def _shim() -> ctypes.CDLL:
         directory = cache_dir("acados-shim", key)
         src = directory / "aerolearn_acados_shim.c"
         if not src.exists():
-            tmp = directory / f".shim.{os.getpid()}.c"
-            tmp.write_text(_SHIM_SOURCE)
-            os.replace(tmp, src)
+            write_text(src, _SHIM_SOURCE)
         try:
             so = compile_shared([src], directory / "aerolearn_acados_shim.so")
         except SolverError as exc:
@@ -605,26 +611,32 @@ class AcadosSolver(OcpSolver):
         model_name = f"{desc.name}_{key[:8]}"
         json_file = code_dir / "ocp.json"
         lib_file = code_dir / f"libacados_ocp_solver_{model_name}.so"
-        ocp = _build_ocp(desc, self.options, code_dir, model_name)
-        cached = lib_file.exists() and json_file.exists()
-        self.rebuilt = not cached
+        built = code_dir / ".complete"  # written once the generated solver is compiled
         sink = io.StringIO()
         cwd = os.getcwd()
-        try:
-            with contextlib.redirect_stdout(sink):
-                self._s = lib.AcadosOcpSolver(
-                    ocp,
-                    json_file=str(json_file),
-                    build=not cached,
-                    generate=not cached,
-                    verbose=False,
-                )
-        except Exception as exc:
-            raise BackendUnavailableError(
-                f"acados backend: building {desc.name} failed: {exc}"
-            ) from exc
-        finally:
-            os.chdir(cwd)
+        # acados generates and makes in place: the entry's lock keeps a second process from
+        # cleaning or rebuilding the library while the first compiles or loads it
+        with cache_lock(code_dir):
+            ocp = _build_ocp(desc, self.options, code_dir, model_name)
+            cached = built.exists() and lib_file.exists() and json_file.exists()
+            self.rebuilt = not cached
+            try:
+                with contextlib.redirect_stdout(sink):
+                    self._s = lib.AcadosOcpSolver(
+                        ocp,
+                        json_file=str(json_file),
+                        build=not cached,
+                        generate=not cached,
+                        verbose=False,
+                    )
+            except Exception as exc:
+                raise BackendUnavailableError(
+                    f"acados backend: building {desc.name} failed: {exc}"
+                ) from exc
+            finally:
+                os.chdir(cwd)
+            if not cached:
+                write_text(built, "ok\n")
         self._f = _Fast(self._s, model_name)
         self._t_tot_prep = self._t_tot_fb = 0.0
         self._x0buf = np.zeros(desc.nx)

@@ -1,19 +1,20 @@
 """Cache of generated and compiled solver code, keyed by a hash of the problem.
 
-The directories and the compiler call are :mod:`aerolearn.cbuild`'s; this module adds the CasADi
-code generation.
+The directories, the compiler call and the per-entry inter-process lock are
+:mod:`aerolearn.cbuild`'s; this module adds the CasADi code generation (under the entry's lock, so
+two processes never write one entry's C file at once).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import casadi as ca
 
-from aerolearn.cbuild import cache_dir, cache_root, compile_shared
+from aerolearn.atomic import write_text
+from aerolearn.cbuild import cache_dir, cache_lock, cache_root, compile_shared
 
-__all__ = ["cache_dir", "cache_root", "compiled_function", "compiled_library"]
+__all__ = ["cache_dir", "cache_lock", "cache_root", "compiled_function", "compiled_library"]
 
 
 def compiled_library(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2",)) -> Path:
@@ -27,12 +28,15 @@ def compiled_library(fun: ca.Function, key: str, flags: tuple[str, ...] = ("-O2"
     """
     directory = cache_dir("casadi", key)
     lib = directory / f"{fun.name()}.so"
-    if not lib.exists():
-        src = f"{fun.name()}.c"
-        gen = ca.CodeGenerator(src, {"with_header": False})
-        gen.add(fun)
-        gen.generate(str(directory) + os.sep)
-        compile_shared([directory / src], lib, flags)
+    if lib.exists():
+        return lib
+    with cache_lock(directory):  # one process generates and compiles; the others wait and reuse
+        if not lib.exists():
+            src = f"{fun.name()}.c"
+            gen = ca.CodeGenerator(src, {"with_header": False})
+            gen.add(fun)
+            write_text(directory / src, gen.dump())
+            compile_shared([directory / src], lib, flags)
     return lib
 
 
