@@ -1,14 +1,26 @@
-"""The ``aerolearn`` command line: list, show, run and benchmark experiments."""
+"""The ``aerolearn`` command line: list, show, run and benchmark experiments.
+
+Exit statuses: 0 success; 1 ``tune`` found no positively graded weight set; 2 an error in the
+request (configuration, usage, an unknown name), printed as one line before anything flies;
+3 ``run`` finished and wrote its report, but some runs did not pass (the last line names them;
+``--allow-failures`` keeps 0); 4 an artefact could not be written (disk full, or another run holds
+the output directory).
+"""
 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import sys
 from pathlib import Path
 
-from aerolearn.errors import AerolearnError, ConfigError
+from aerolearn.atomic import write_text
+from aerolearn.errors import AerolearnError, ConfigError, OutputError
+
+#: ``aerolearn`` exit statuses (see the module docstring)
+EXIT_OK, EXIT_NOTHING_FOUND, EXIT_ERROR, EXIT_RUNS_FAILED, EXIT_OUTPUT = 0, 1, 2, 3, 4
 
 DEMO_EXPERIMENT_CANDIDATES = ("nmhe/payload-drop", "pid/circle")
 
@@ -82,12 +94,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if config is not None and config != args.config:
             os.unlink(config)  # the temporary overlay written for --controllers
     print(f"report: {report.resolve()}")
-    _print_headline(report.parent / "metrics.json")
-    return 0
+    doc = json.loads((report.parent / "metrics.json").read_text())
+    _print_headline(doc)
+    failed = doc.get("failed_runs") or {}
+    if not failed:
+        return EXIT_OK
+    line = f"{len(failed)} of {len(doc['runs'])} runs did not pass: " + "; ".join(
+        f"{label} ({why})" for label, why in failed.items()
+    )
+    if getattr(args, "allow_failures", False):
+        print(f"{line} (--allow-failures: exit status 0)")
+        return EXIT_OK
+    print(line)
+    return EXIT_RUNS_FAILED
 
 
-def _print_headline(metrics_path: Path) -> None:
-    doc = json.loads(metrics_path.read_text())
+def _print_headline(doc: dict) -> None:
     if any(
         run.get("metrics", run).get("euclidean_error_mean_m") is None
         for run in doc["runs"].values()
@@ -122,6 +144,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     args.name = name
     args.config, args.seed, args.repeats, args.workers, args.address = None, 0, 1, 1, None
     args.controllers, args.no_progress, args.resume = None, False, False
+    args.allow_failures = False
     args.scenario = None
     args.quick = bool(getattr(args, "quick", False))
     print(f"aerolearn demo: running {name}")
@@ -155,8 +178,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         result = run_flc_benchmark(quick=args.quick)
     print(format_table(result))
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=2, default=float) + "\n")
+        write_text(args.out, json.dumps(result, indent=2, default=float) + "\n")
         print(f"written: {args.out}")
     return 0
 
@@ -295,6 +317,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--resume", action="store_true", help="resume an interrupted study from DIR/checkpoints"
     )
+    r.add_argument(
+        "--allow-failures",
+        action="store_true",
+        help="exit 0 even when runs did not end ok (default: exit status 3)",
+    )
     r.set_defaults(fn=_cmd_run)
     d = sub.add_parser("demo", help="run the main experiment and print where the report is")
     d.add_argument("--out")
@@ -372,9 +399,22 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.fn(args) or 0)
-    except AerolearnError as exc:
+    except OutputError as exc:
         print(f"aerolearn: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_OUTPUT
+    except AerolearnError as exc:
+        print(f"aerolearn: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        print(f"aerolearn: error: {exc.strerror} ({exc.filename or 'output'})", file=sys.stderr)
+        return EXIT_OUTPUT
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error message on one line (a compiler's quoted output may span several)."""
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

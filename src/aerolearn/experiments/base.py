@@ -10,6 +10,8 @@ figures and ``report.md``.
 from __future__ import annotations
 
 import abc
+import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -79,8 +81,74 @@ class ExperimentResult:
     notes: list[str] = field(default_factory=list)
 
 
+class FailurePolicy(enum.Enum):
+    """Which runs make ``aerolearn run`` exit with status 3 (see :func:`failed_runs`)."""
+
+    #: every run must end ``ok`` (the default): a diverged, crashed or raising run fails
+    EVERY_RUN_OK = "every-run-ok"
+    #: failures are what the study measures (the fault campaign): only a run that raised or
+    #: commanded a non-finite value fails
+    NO_EXCEPTION_NO_NON_FINITE = "no-exception-no-non-finite"
+
+
+def _count(v: Any) -> float:
+    """A count metric, plain or aggregated over repeats (the sum of the repeats' values)."""
+    if isinstance(v, Mapping):
+        return float(sum(x for x in v.get("values") or [] if isinstance(x, int | float)))
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else 0.0
+
+
+def _not_ok(status: Any) -> str | None:
+    """Why an ``exit_status`` (a string, or the ``counts`` of repeats) is not all ``ok``."""
+    if isinstance(status, str):
+        return None if status == "ok" else status
+    if isinstance(status, Mapping):
+        counts = status.get("counts") or {}
+        bad = {k: n for k, n in counts.items() if k not in ("ok", "None") and n}
+        if bad:
+            total = sum(counts.values())
+            return ", ".join(f"{k} in {n} of {total} repeats" for k, n in sorted(bad.items()))
+    return None
+
+
+def failed_runs(
+    runs: Mapping[str, Mapping[str, Any]], policy: FailurePolicy = FailurePolicy.EVERY_RUN_OK
+) -> dict[str, str]:
+    """Run label -> why it failed, for the runs of an :class:`ExperimentResult` (plain or
+    aggregated over repeats) under ``policy``; empty when every run passes.
+
+    A run raised when it has an ``error`` (:func:`aerolearn.experiments.flight.error_run`) or
+    counts ``exceptions``; it commanded non-finite values when it counts ``non_finite_commands``;
+    under :attr:`FailurePolicy.EVERY_RUN_OK` it also fails when its ``exit_status`` is not ``ok``.
+    A run without any of these keys (a non-flight experiment) passes.
+    """
+    out: dict[str, str] = {}
+    for label, run in runs.items():
+        m = run["metrics"] if isinstance(run.get("metrics"), Mapping) else run
+        why: list[str] = []
+        err = m.get("error")
+        if isinstance(err, Mapping):
+            err = next((e for e in err.get("values") or [] if e), None)
+        if err:
+            why.append(f"error: {err}")
+        if _count(m.get("exceptions")):
+            why.append(f"raised in {_count(m.get('exceptions')):g} runs")
+        if _count(m.get("non_finite_commands")):
+            why.append(f"{_count(m.get('non_finite_commands')):g} non-finite commands")
+        if policy is FailurePolicy.EVERY_RUN_OK and not err:
+            status = _not_ok(m.get("exit_status"))
+            if status:
+                why.append(status)
+        if why:
+            out[label] = "; ".join(why)
+    return out
+
+
 class Experiment(abc.ABC):
     """Base class of every named experiment."""
+
+    #: which runs count as failures for the exit status of ``aerolearn run``
+    failure_policy: ClassVar[FailurePolicy] = FailurePolicy.EVERY_RUN_OK
 
     #: registry name, e.g. ``"pid/circle"``
     name: ClassVar[str]

@@ -39,9 +39,16 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from aerolearn.atomic import write_text
 from aerolearn.config import require
 from aerolearn.experiments import metrics, plots
-from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register
+from aerolearn.experiments.base import (
+    Experiment,
+    ExperimentResult,
+    FailurePolicy,
+    RunContext,
+    register,
+)
 from aerolearn.experiments.flight import fly_built
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import (
@@ -577,6 +584,8 @@ class FaultCampaign(Experiment):
     """``faults/campaign``."""
 
     name = "faults/campaign"
+    # losses are what the campaign measures; only a raise or a non-finite command fails it
+    failure_policy = FailurePolicy.NO_EXCEPTION_NO_NON_FINITE
     description = (
         "Fault campaign: randomized sensor, solver, actuator, plant, reference and model faults "
         "on every run label; runs survived, excursion, fallbacks and non-finite commands."
@@ -696,7 +705,7 @@ class FaultCampaign(Experiment):
 
         from aerolearn.experiments.report import _jsonable
 
-        (out_dir / "fault_runs.json").write_text(json.dumps(_jsonable(per_run), indent=1) + "\n")
+        write_text(out_dir / "fault_runs.json", json.dumps(_jsonable(per_run), indent=1) + "\n")
         figures = {"survival": survival_figure(table, labels)}
         if per_run:
             figures["excursion"] = excursion_figure(per_run)

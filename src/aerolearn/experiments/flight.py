@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.errors import ConfigError
 from aerolearn.models.params import VehicleParams
 from aerolearn.recipes import (
     KNOWN_LABELS,
@@ -148,6 +149,22 @@ def learning_metrics(log: Log, transient_s: float = 3.0) -> dict[str, Any]:
     return out
 
 
+#: the ``exit_status`` of a run label whose controller, estimator or recipe raised
+ERROR_STATUS = "error"
+
+
+def error_run(exc: BaseException) -> dict[str, Any]:
+    """The metrics row of a label that raised: ``exit_status`` ``error``, the exception's type and
+    message under ``error``, and None for the tracking errors (m) it never flew to the end."""
+    return {
+        "exit_status": ERROR_STATUS,
+        "error": f"{type(exc).__name__}: {exc}"[:300],
+        "euclidean_error_mean_m": None,
+        "path_error_mean_m": None,
+        "z_error_mean_m": None,
+    }
+
+
 def fly_labels(
     experiment: str,
     scenario: Scenario,
@@ -174,7 +191,9 @@ def fly_labels(
     Returns
     -------
     logs, runs : label -> log, and label -> :func:`aerolearn.experiments.metrics.summary` plus
-        the estimation summary and ``z_error_max_m`` (m)
+        the estimation summary and ``z_error_max_m`` (m). A label whose flight raised (a user's
+        controller, say) has no log and the row of :func:`error_run`; the others still fly. A
+        :class:`~aerolearn.errors.ConfigError` is raised as it is.
     """
     from aerolearn.experiments import metrics
 
@@ -182,9 +201,15 @@ def fly_labels(
     runs: dict[str, dict[str, Any]] = {}
     for label in labels:
         opts = settings(label) if callable(settings) else settings
-        log = fly_scenario(
-            label, scenario, seed, opts, meta={"experiment": experiment}, progress=progress
-        )
+        try:
+            log = fly_scenario(
+                label, scenario, seed, opts, meta={"experiment": experiment}, progress=progress
+            )
+        except ConfigError:
+            raise  # a configuration mistake is the user's to fix: one line, exit status 2
+        except Exception as exc:  # a controller, estimator or recipe that raises ends its label
+            runs[label] = error_run(exc)
+            continue
         logs[label] = log
         run = metrics.summary(log, window=window, reference=scenario.reference)
         run |= learning_metrics(log, transient_s)
@@ -206,6 +231,8 @@ def improvement(
     """
     if base not in runs or learned not in runs or not runs[base].get(key):
         return None
+    if runs[learned].get(key) is None:  # the learned label raised (see error_run)
+        return None
     a, b = float(runs[base][key]), float(runs[learned][key])
     return a - b, 100.0 * (a - b) / a
 
@@ -223,10 +250,12 @@ def section_errors(log: Log, sections: Sequence[tuple[float, float]]) -> dict[st
 
 
 __all__ = [
+    "ERROR_STATUS",
     "KNOWN_LABELS",
     "Built",
     "FlightConfig",
     "check_labels",
+    "error_run",
     "fly",
     "fly_built",
     "fly_labels",

@@ -86,8 +86,9 @@ class PidCircle(Experiment):
             logs=logs,
             extra={
                 "reference_duration_s": ref.duration,
-                "max_speed_m_s": float(
-                    np.max(np.linalg.norm(logs[cfg.controllers[0]].ref_vel, axis=1))
+                "max_speed_m_s": max(
+                    (float(np.max(np.linalg.norm(lg.ref_vel, axis=1))) for lg in logs.values()),
+                    default=None,
                 ),
             },
             notes=["No thesis counterpart: a baseline for the simulator and the report."],

@@ -3,12 +3,19 @@
 ``metrics.json`` has ``experiment``, ``seed``, ``quick``, ``repeats``, ``config`` (the full
 configuration used), ``runs`` (run label -> metrics; with repeats, label -> aggregated metrics with
 per-repeat values, mean and spread), ``extra`` (experiment-specific), ``thesis`` (the thesis's
-numbers beside ours), ``reliability`` (run label -> :func:`~aerolearn.experiments.metrics.reliability`
+numbers beside ours), ``failed_runs`` (run label -> why it failed under the experiment's
+:class:`~aerolearn.experiments.base.FailurePolicy`; empty when every run passed: the exit status of
+``aerolearn run`` is read from it), ``reliability`` (run label ->
+:func:`~aerolearn.experiments.metrics.reliability`
 of its log: each estimate's fraction of time at a bound, each solver's fallbacks and failures per
 1,000 steps and p99 solve time against its period) and ``notes``. The notes say in plain words
 when an estimate sat at a bound for more than 5 % of the flight, when a solver fell back, failed
 or overran its period, when a run did not end ``ok`` or its reference was infeasible, and that a
 ``--quick`` run is not the thesis's flight.
+
+Every file is written atomically (:mod:`aerolearn.atomic`), ``report.md`` last; a run holds the
+lock file ``.aerolearn.lock`` of its output directory for its whole length, so a second run on the
+same directory is refused (naming the first one's process id) before it touches anything there.
 """
 
 from __future__ import annotations
@@ -24,10 +31,17 @@ from typing import Any
 
 import numpy as np
 
+from aerolearn.atomic import file_lock, write_text
 from aerolearn.config import from_mapping, load_toml, merge, to_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import metrics, plots, sensitivity
-from aerolearn.experiments.base import ExperimentResult, RunContext, get
+from aerolearn.experiments.base import (
+    ExperimentResult,
+    FailurePolicy,
+    RunContext,
+    failed_runs,
+    get,
+)
 from aerolearn.parallel import derive_seed, pmap
 
 #: metric keys shown in the report's main table
@@ -90,6 +104,11 @@ def run_experiment(
     Repeats and sweeps store each finished run under ``out/checkpoints`` as it arrives; with
     ``resume`` an interrupted run picks up from there (without, the directory is cleared first).
     It is removed once the report is written.
+
+    The configuration is validated before anything flies. The run holds ``out/.aerolearn.lock``
+    throughout: a second run on the same ``out`` raises
+    :class:`~aerolearn.errors.OutputBusyError` (naming the holder's pid) and leaves the first
+    run's checkpoints alone. Which runs failed is in ``metrics.json``'s ``failed_runs``.
     """
     if repeats < 1:
         raise ConfigError(f"repeats must be >= 1, got {repeats}")
@@ -97,6 +116,28 @@ def run_experiment(
     cfg = resolve_config(name, config_file, quick)
     out_dir = Path(out) if out else Path("runs") / name.replace("/", "-")
     out_dir.mkdir(parents=True, exist_ok=True)
+    with file_lock(
+        out_dir / ".aerolearn.lock", blocking=False, holder=f"the output directory {out_dir}"
+    ):
+        return _run_locked(
+            exp, name, cfg, out_dir, seed, quick, repeats, workers, address, progress, resume
+        )
+
+
+def _run_locked(
+    exp: Any,
+    name: str,
+    cfg: Any,
+    out_dir: Path,
+    seed: int,
+    quick: bool,
+    repeats: int,
+    workers: int,
+    address: str | None,
+    progress: bool,
+    resume: bool,
+) -> Path:
+    """:func:`run_experiment` once it holds the output directory's lock."""
     ckpt = out_dir / "checkpoints"
     if ckpt.exists() and not resume:
         shutil.rmtree(ckpt)
@@ -127,12 +168,15 @@ def run_experiment(
             checkpoint_dir=ckpt,
         )
         labels = list(result.runs)
-        agg = {lab: metrics.aggregate([r.runs[lab] for r in per_repeat]) for lab in labels}
+        agg = {
+            lab: metrics.aggregate([r.runs[lab] for r in per_repeat if lab in r.runs])
+            for lab in labels
+        }
         values = {
             lab: [r.runs[lab]["euclidean_error_mean_m"] for r in per_repeat]
             for lab in labels
             if all(
-                isinstance(r.runs[lab].get("euclidean_error_mean_m"), int | float)
+                isinstance(r.runs.get(lab, {}).get("euclidean_error_mean_m"), int | float)
                 for r in per_repeat
             )
         }
@@ -144,7 +188,15 @@ def run_experiment(
             )
         result = replace(result, runs=agg)
     write_report(
-        name, exp.description, cfg, result, out_dir, seed=seed, quick=quick, repeats=repeats
+        name,
+        exp.description,
+        cfg,
+        result,
+        out_dir,
+        seed=seed,
+        quick=quick,
+        repeats=repeats,
+        policy=exp.failure_policy,
     )
     shutil.rmtree(ckpt, ignore_errors=True)
     return out_dir / "report.md"
@@ -175,6 +227,24 @@ def _fmt(v: Any, scale: float = 1.0) -> str:
     return "–" if v is None else str(v)
 
 
+def _is_tracking(runs: dict[str, dict[str, Any]]) -> bool:
+    """A tracking experiment: every run has a Euclidean error, or raised (its row says error)."""
+    flown = [r for r in runs.values() if _metric(r, "error") is None]
+    return bool(flown) and all(_metric(r, "euclidean_error_mean_m") is not None for r in flown)
+
+
+def _error_notes(runs: dict[str, dict[str, Any]]) -> list[str]:
+    """A note per run label that raised (its metrics are missing)."""
+    notes = []
+    for label, run in runs.items():
+        err = _metric(run, "error")
+        if isinstance(err, dict):
+            err = next((e for e in err.get("values") or [] if e), None)
+        if err:
+            notes.append(f"{label}: the run raised {err}; it has no metrics and no log.")
+    return notes
+
+
 def _metric(run: dict[str, Any], key: str) -> Any:
     if "metrics" in run:  # aggregated over repeats
         return run["metrics"].get(key)
@@ -196,9 +266,15 @@ def _tracking_table(runs: dict[str, dict[str, Any]]) -> list[str]:
     for label, run in runs.items():
         row = [label, *[_fmt(_metric(run, k), s) for k, _, s in _TABLE]]
         status = _metric(run, "exit_status")
-        row.append(
-            status if isinstance(status, str) else json.dumps((status or {}).get("counts", status))
-        )
+        err = _metric(run, "error")
+        if isinstance(status, str) and isinstance(err, str):
+            row.append(_cell(f"{status}: {err}"))
+        else:
+            row.append(
+                status
+                if isinstance(status, str)
+                else json.dumps((status or {}).get("counts", status))
+            )
         st = run.get("solve_time_ms") if "metrics" not in run else None
         if st:
             row += [f"{st['median']:.3f}", f"{st['p99']:.3f}"]
@@ -362,11 +438,17 @@ def write_report(
     seed: int,
     quick: bool,
     repeats: int = 1,
+    policy: FailurePolicy = FailurePolicy.EVERY_RUN_OK,
 ) -> None:
-    """Write ``metrics.json``, figures, logs and ``report.md`` for ``result`` into ``out_dir``."""
+    """Write ``metrics.json``, figures, logs and ``report.md`` for ``result`` into ``out_dir``.
+
+    ``policy`` decides which runs are listed in ``failed_runs`` (see
+    :func:`~aerolearn.experiments.base.failed_runs`). Each file is replaced atomically.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     rel = _reliability(result)
-    notes = [*result.notes, *_run_notes(result, rel, quick)]
+    failed = failed_runs(result.runs, policy)
+    notes = [*result.notes, *_run_notes(result, rel, quick), *_error_notes(result.runs)]
     figures = {**_standard_figures(result), **result.figures}
     fig_files = []
     for stem, fig in figures.items():
@@ -380,6 +462,7 @@ def write_report(
         "repeats": repeats,
         "config": to_mapping(cfg),
         "runs": result.runs,
+        "failed_runs": failed,
         "extra": result.extra,
         "thesis": [
             {"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours} for r in result.thesis
@@ -390,8 +473,8 @@ def write_report(
         },
         "notes": notes,
     }
-    (out_dir / "metrics.json").write_text(
-        json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n"
+    write_text(
+        out_dir / "metrics.json", json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n"
     )
 
     lines = [f"# {name}", "", description, ""]
@@ -404,10 +487,17 @@ def write_report(
         lines += [f"Command: `{cmd}`", ""]
     lines += [f"Seed {seed}, quick mode {'on' if quick else 'off'}, repeats {repeats}.", ""]
     lines += ["## Results", ""]
-    if any(_metric(run, "euclidean_error_mean_m") is None for run in result.runs.values()):
-        lines += _scalar_table(result.runs)
-    else:
+    if _is_tracking(result.runs):
         lines += _tracking_table(result.runs)
+    else:
+        lines += _scalar_table(result.runs)
+    if failed:
+        lines += [
+            f"**{len(failed)} of {len(result.runs)} runs did not pass** "
+            f"({policy.value}): "
+            + "; ".join(f"{_cell(lab)} ({_cell(why)})" for lab, why in failed.items()),
+            "",
+        ]
     rel_lines = _reliability_table(rel)
     if rel_lines:
         lines += ["## Saturation and solvers", "", *rel_lines]
@@ -443,4 +533,4 @@ def write_report(
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     if fig_files:
         lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in fig_files] + [""]
-    (out_dir / "report.md").write_text("\n".join(lines))
+    write_text(out_dir / "report.md", "\n".join(lines))
