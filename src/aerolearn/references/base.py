@@ -7,6 +7,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+#: no multirotor flies at the speed of sound (its rotor tips would be supersonic long before), m/s;
+#: a reference asking for it is refused before any flight
+MAX_REFERENCE_SPEED_M_S = 343.0
+
 
 @dataclass(frozen=True)
 class RefSample:

@@ -46,6 +46,7 @@ from aerolearn.references._common import (
     set_field,
     smoothstep,
 )
+from aerolearn.references.base import MAX_REFERENCE_SPEED_M_S
 
 TWO_PI = 2.0 * math.pi
 
@@ -344,9 +345,31 @@ def _circle_phase(
     )
 
 
+def _check_reachable_speed(speed: float, field: str) -> None:
+    """Refuse a reference speed (m/s) that no multirotor can reach."""
+    if speed >= MAX_REFERENCE_SPEED_M_S:
+        raise ConfigError(
+            f"{field}: {speed:g} m/s is a speed no multirotor can reach (the speed of sound is "
+            f"{MAX_REFERENCE_SPEED_M_S:g} m/s)"
+        )
+
+
+def _check_ramps_fit(ref: object, motion: str) -> None:
+    """Refuse a motion shorter than its ramps, naming what makes it short (``motion``)."""
+    ramp = ref.ramp  # type: ignore[attr-defined]
+    moving = ref.duration - ref.t_start  # type: ignore[attr-defined]
+    if moving < 2.0 * ramp:
+        raise ConfigError(
+            f"ramp: the motion ({motion}) takes {moving - ramp:.3g} s, less than the ramp of "
+            f"{ramp:g} s (ramping up and down needs {2 * ramp:g} s of the {moving:.3g} s in "
+            "motion): fly more laps or a longer duration, lower the speed, or shorten the ramp"
+        )
+
+
 def _check_circle_common(ref: Circle | SlantedCircle) -> None:
     set_field(ref, "radius", check_positive(ref.radius, "radius"))
     set_field(ref, "speed", check_positive(ref.speed, "speed"))
+    _check_reachable_speed(ref.speed, "speed")
     set_field(ref, "start_angle", check_finite(ref.start_angle, "start_angle"))
     set_field(ref, "ramp", check_nonneg(ref.ramp, "ramp"))
     if not isinstance(ref.clockwise, bool):
@@ -354,8 +377,11 @@ def _check_circle_common(ref: Circle | SlantedCircle) -> None:
     _check_start(ref)
     lap_time = TWO_PI * ref.radius / ref.speed
     _resolve_duration(ref, ref.laps, ref.duration, lap_time, ref.ramp)
-    if ref.duration - ref.t_start < 2.0 * ref.ramp:
-        raise ConfigError(f"ramp: 2 × {ref.ramp} s exceeds the motion time")
+    _check_ramps_fit(
+        ref,
+        f"{ref.laps:g} laps of {TWO_PI * ref.radius:.3g} m at {ref.speed:g} m/s, "
+        f"{lap_time:.3g} s a lap",
+    )
 
 
 @dataclass(frozen=True)
@@ -640,8 +666,7 @@ class FigureEight(_TimedReference):
         set_field(self, "ramp", check_nonneg(self.ramp, "ramp"))
         _check_start(self)
         _resolve_duration(self, self.laps, self.duration, self.period, self.ramp)
-        if self.duration - self.t_start < 2.0 * self.ramp:
-            raise ConfigError(f"ramp: 2 × {self.ramp} s exceeds the motion time")
+        _check_ramps_fit(self, f"{self.laps:g} laps of {self.period:g} s")
 
     def _kinematics(self, t: np.ndarray) -> Kinematics:
         w = TWO_PI / self.period

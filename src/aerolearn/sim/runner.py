@@ -37,7 +37,7 @@ from aerolearn.config import require
 from aerolearn.errors import ConfigError, ShapeError
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.progress import progress_bar
-from aerolearn.references.base import Reference, RefSample
+from aerolearn.references.base import MAX_REFERENCE_SPEED_M_S, Reference, RefSample
 from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect, merge_static
 from aerolearn.sim.interfaces import (
     CommandKind,
@@ -647,6 +647,17 @@ def start_flight(
         duration > 0 and math.isfinite(duration), "duration", "must be a positive number of seconds"
     )
     require(controller.rate_hz > 0, "controller.rate_hz", "must be positive")
+    require(
+        duration >= 1.0 / controller.rate_hz,
+        "duration",
+        f"{duration:.3g} s is shorter than one period of the controller {controller.name!r} "
+        f"({1e3 / controller.rate_hz:.3g} ms): nothing would be flown"
+        + (
+            f" (the reference lasts {reference.duration:.3g} s)"
+            if math.isfinite(getattr(reference, "duration", math.nan))
+            else ""
+        ),
+    )
     disturbances = tuple(disturbances)
     for d in disturbances:
         if not isinstance(d, Disturbance):
@@ -731,6 +742,12 @@ def simulate(
         initial_command=initial_command,
     )
     feas, problems = reference_feasibility(vehicle, reference, duration, cfg)
+    if not feas["max_speed_m_s"] < MAX_REFERENCE_SPEED_M_S:
+        raise ConfigError(
+            f"reference: its speed reaches {feas['max_speed_m_s']:.3g} m/s, which no multirotor "
+            f"can fly (the speed of sound is {MAX_REFERENCE_SPEED_M_S:g} m/s); refused before "
+            "the flight"
+        )
     if problems:
         warnings.warn(
             f"reference infeasible for {vehicle.name}: " + "; ".join(problems),
