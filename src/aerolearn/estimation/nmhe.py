@@ -238,9 +238,9 @@ class Nmhe(ClosesSolvers):
         Z = np.array(self._z)
         nx, ne = 3, len(self.names)
         if not self._primed:
-            X = np.column_stack([Z[:, :3], np.tile(self._pbar, (len(Z), 1))])
-            U = np.column_stack([Z[:-1, 3:], np.zeros((len(Z) - 1, nx + ne))])
-            self.solver.set_initial_guess(X, U)
+            X0 = np.column_stack([Z[:, :3], np.tile(self._pbar, (len(Z), 1))])
+            U0 = np.column_stack([Z[:-1, 3:], np.zeros((len(Z) - 1, nx + ne))])
+            self.solver.set_initial_guess(X0, U0)
             self._primed = True
         n = len(Z) - 1
         yref = np.column_stack([Z[:n], np.zeros((n, nx + ne))])
