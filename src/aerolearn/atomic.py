@@ -33,7 +33,7 @@ _FULL = {errno.ENOSPC, errno.EDQUOT}
 def _disk_full(exc: BaseException, path: Path) -> DiskFullError | None:
     if isinstance(exc, OSError) and exc.errno in _FULL:
         return DiskFullError(
-            f"cannot write {path}: {os.strerror(exc.errno)} (no space left on the device); "
+            f"cannot write {path}: no space left on the device ({errno.errorcode[exc.errno]}); "
             "the previous file, if any, is unchanged"
         )
     return None
