@@ -110,10 +110,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _print_headline(doc: dict) -> None:
-    if any(
-        run.get("metrics", run).get("euclidean_error_mean_m") is None
-        for run in doc["runs"].values()
-    ):
+    flown = [r.get("metrics", r) for r in doc["runs"].values()]
+    flown = [m for m in flown if m.get("error") is None]  # a label that raised has no errors
+    if not flown or any(m.get("euclidean_error_mean_m") is None for m in flown):
         print(
             "runs: " + ", ".join(doc["runs"]) + " (per-run metrics in report.md and metrics.json)"
         )
