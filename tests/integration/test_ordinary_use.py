@@ -222,12 +222,12 @@ def test_a_user_controller_that_raises_ends_only_its_own_label(tmp_path, capsys)
     out = tmp_path / "o"
     code = main(["run", "pid/circle", "--quick", "--config", cfg, "--out", str(out)])
     assert code == EXIT_RUNS_FAILED
-    assert (
-        capsys.readouterr()
-        .out.strip()
-        .splitlines()[-1]
-        .startswith("1 of 2 runs did not pass: test-raiser (error: RuntimeError: planted failure)")
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed[-1] == (
+        "1 of 2 runs did not pass: test-raiser (error: RuntimeError: planted failure)"
     )
+    assert "Euclidean [cm]" in printed[1]  # the headline table, with pid's errors in it
+    assert any(line.startswith("pid ") and line.rstrip().endswith(" ok") for line in printed)
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["runs"]["test-raiser"]["exit_status"] == "error"
     assert doc["runs"]["test-raiser"]["error"] == "RuntimeError: planted failure"
