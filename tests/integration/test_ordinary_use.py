@@ -191,6 +191,9 @@ def test_a_campaign_that_expects_failures_fails_only_on_a_raise_or_a_non_finite_
     )
     assert bad == {"a": "raised in 2 runs", "b": "5 non-finite commands"}
     assert failed_runs({"a": {"exit_status": "crash"}}) == {"a": "crash"}
+    # the declared policy is what lets the campaign's losses pass: by default they fail
+    lost = {"frozen/pid": {**cell, "non_finite_commands": 0}}
+    assert failed_runs(lost) == {"frozen/pid": "crash in 7 of 10 runs"}
 
 
 # ------------------------------------------------------------------- a controller that raises

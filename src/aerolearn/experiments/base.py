@@ -98,8 +98,9 @@ def _count(v: Any) -> float:
     return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else 0.0
 
 
-def _not_ok(status: Any) -> str | None:
-    """Why an ``exit_status`` (a string, or the ``counts`` of repeats) is not all ``ok``."""
+def _not_ok(status: Any, what: str = "repeats") -> str | None:
+    """Why an ``exit_status`` (a string, or the ``counts`` of repeats or of a cell's ``what``) is
+    not all ``ok``."""
     if isinstance(status, str):
         return None if status == "ok" else status
     if isinstance(status, Mapping):
@@ -107,7 +108,7 @@ def _not_ok(status: Any) -> str | None:
         bad = {k: n for k, n in counts.items() if k not in ("ok", "None") and n}
         if bad:
             total = sum(counts.values())
-            return ", ".join(f"{k} in {n} of {total} repeats" for k, n in sorted(bad.items()))
+            return ", ".join(f"{k} in {n} of {total} {what}" for k, n in sorted(bad.items()))
     return None
 
 
@@ -119,7 +120,9 @@ def failed_runs(
 
     A run raised when it has an ``error`` (:func:`aerolearn.experiments.flight.error_run`) or
     counts ``exceptions``; it commanded non-finite values when it counts ``non_finite_commands``;
-    under :attr:`FailurePolicy.EVERY_RUN_OK` it also fails when its ``exit_status`` is not ``ok``.
+    under :attr:`FailurePolicy.EVERY_RUN_OK` it also fails when its ``exit_status`` (or, for a
+    cell of several runs such as the fault campaign's, any of its ``statuses`` counts) is not
+    ``ok``.
     A run without any of these keys (a non-flight experiment) passes.
     """
     out: dict[str, str] = {}
@@ -139,6 +142,9 @@ def failed_runs(
             status = _not_ok(m.get("exit_status"))
             if status:
                 why.append(status)
+            lost = _not_ok({"counts": m.get("statuses")}, "runs")  # a cell of several runs
+            if isinstance(m.get("statuses"), Mapping) and lost:
+                why.append(lost)
         if why:
             out[label] = "; ".join(why)
     return out
