@@ -29,14 +29,17 @@ same way; ``a_dist = F / T_h`` is reported in m/s²).
 PX4's own estimate (``hover_thrust_estimate``, a Kalman filter on the vertical acceleration) is
 reported as ``px4_hover_thrust``: the median of its valid samples inside the airborne part.
 
-Airborne part: the longest run of samples with ``ctrl["landed"] == 0`` (when logged) and a height
-``z`` more than ``min_height_m`` above the median ``z`` of the first second of the log.
+Airborne part: the longest run of samples with ``ctrl["landed"] == 0`` and ``ctrl["armed"] == 1``
+(each when logged) and a height ``z`` more than ``min_height_m`` above the median ``z`` of the first
+second of the log. A log without one is refused with one message: ``no airborne segment: never
+armed ...`` or ``no airborne segment: airborne 0.0 s ...``, with what the log shows instead.
 """
 
 from __future__ import annotations
 
 import enum
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -142,19 +145,41 @@ def resample_log(log: Log, rate_hz: float, hold_command: bool = False) -> Log:
 def airborne_span(log: Log, min_height_m: float = 0.15) -> tuple[int, int]:
     """Index range ``[i0, i1)`` of the longest airborne run of ``log`` (see the module docstring).
 
-    Raises :class:`~aerolearn.errors.LogFormatError` when no sample is airborne.
+    A sample is airborne when it is ``min_height_m`` above the start, not landed
+    (``ctrl["landed"]``, when logged) and armed (``ctrl["armed"]``, when logged). Raises
+    :class:`~aerolearn.errors.LogFormatError` when no sample is: ``"no airborne segment: never
+    armed ..."`` for a log whose vehicle never armed, else ``"no airborne segment: airborne
+    0.0 s ..."`` with the height, land-detector and arming figures that were found.
     """
     z = log.state[:, 2]
     first = log.t < log.t[0] + 1.0
     z0 = float(np.median(z[first]))
-    air = z - z0 > min_height_m
+    span_s = float(log.t[-1] - log.t[0]) if len(log.t) else 0.0
+    high = z - z0 > min_height_m
+    air = high.copy()
     if "landed" in log.ctrl:
         air &= log.ctrl["landed"] < 0.5
+    if "armed" in log.ctrl:
+        air &= log.ctrl["armed"] > 0.5
     if not air.any():
+        dt = float(np.median(np.diff(log.t))) if len(log.t) > 1 else 0.0
+        found = [
+            f"the height rises at most {float(np.max(z) - z0):.2f} m above the start "
+            f"(z0 = {z0:.2f} m; airborne needs {min_height_m:g} m)"
+        ]
+        if "landed" in log.ctrl:
+            found.append(
+                f"land detector: airborne {dt * float(np.sum(log.ctrl['landed'] < 0.5)):.1f} s"
+            )
+        if "armed" in log.ctrl and not np.any(log.ctrl["armed"] > 0.5):
+            raise LogFormatError(
+                f"no airborne segment: never armed (vehicle_status) in {span_s:.1f} s of log; "
+                f"airborne 0.0 s; " + "; ".join(found)
+            )
+        if "armed" in log.ctrl:
+            found.append(f"armed {dt * float(np.sum(log.ctrl['armed'] > 0.5)):.1f} s")
         raise LogFormatError(
-            f"no airborne part: the height never exceeds {min_height_m} m above the start "
-            f"(z0 = {z0:.2f} m)"
-            + (" while the land detector says airborne" if "landed" in log.ctrl else "")
+            f"no airborne segment: airborne 0.0 s of {span_s:.1f} s of log; " + "; ".join(found)
         )
     edges = np.diff(np.r_[0, air.astype(int), 0])
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
@@ -267,10 +292,16 @@ def replay(
     from aerolearn.io import load_flight_log
 
     cfg = config or ReplayConfig()
-    log = resample_log(load_flight_log(path, rate_hz=cfg.rate_hz), cfg.rate_hz)
-    if "thrust" not in log.ctrl:
-        raise LogFormatError(f"{path}: the log has no thrust command (ctrl['thrust'])")
-    i0, i1 = airborne_span(log, cfg.min_height_m)
+    # the loader's warnings are held until the log is known to hold a flight: a log that cannot
+    # be replayed gets its one error message alone
+    with warnings.catch_warnings(record=True) as held:
+        warnings.simplefilter("always")
+        log = resample_log(load_flight_log(path, rate_hz=cfg.rate_hz), cfg.rate_hz)
+        if "thrust" not in log.ctrl:
+            raise LogFormatError(f"{path}: the log has no thrust command (ctrl['thrust'])")
+        i0, i1 = airborne_span(log, cfg.min_height_m)
+    for w in held:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     air = log.window(log.t[i0], log.t[i1 - 1] + 0.5 / cfg.rate_hz)
     if len(air) < cfg.M + 1:
         raise LogFormatError(

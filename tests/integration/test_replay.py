@@ -26,7 +26,7 @@ def test_replay_nmhe_recovers_px4_hover_thrust(tmp_path):
     doc = json.loads((out / "metrics.json").read_text())
     h, px4 = doc["hover_thrust"], doc["px4_hover_thrust"]
     assert 0.47 < px4 < 0.51  # PX4 logged about 0.49
-    assert abs(h - px4) / px4 < 0.05
+    assert abs(h - px4) / px4 < 0.01
     run = doc["runs"]["replay-nmhe"]
     # the airborne part: take-off at ~19 s, descent below 0.15 m before ~26 s
     assert 18.8 < run["airborne_from_s"] < 19.8 and 25.0 < run["airborne_to_s"] < 27.0
@@ -73,9 +73,23 @@ def test_replay_of_a_grounded_log_is_a_clear_error(tmp_path):
         )
         + "\n"
     )
-    with pytest.raises(LogFormatError, match="no airborne part"):
+    with pytest.raises(LogFormatError, match=r"no airborne segment: airborne 0\.0 s of 4\.0 s"):
         replay(p)
     assert main(["replay", str(p), "--out", str(tmp_path / "o")]) == 2
+
+
+HARDWARE = DATA / "px4-hardware-ground.ulg"
+
+
+@pytest.mark.skipif(not HARDWARE.is_file(), reason=f"the PX4 hardware log is not at {HARDWARE}")
+def test_replay_of_an_old_log_that_never_arms_is_one_line(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["replay", str(HARDWARE), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1  # one line: the loader's warnings are not printed before it
+    assert "no airborne segment: never armed" in err and "airborne 0.0 s" in err
+    assert "the height rises at most 0.0" in err  # what was found instead
+    assert not out.exists()  # nothing written for a log that cannot be replayed
 
 
 def test_airborne_span_takes_the_longest_run():

@@ -183,12 +183,38 @@ def _rewrite(tmp_path, edit):
 
 
 @needs_log
-def test_missing_topic_is_an_error_naming_it(tmp_path):
+def test_missing_quantities_are_one_error_naming_each_and_what_was_found(tmp_path):
+    gone = ("vehicle_angular_velocity", "vehicle_acceleration", "sensor_combined")
+
+    def drop(u):
+        u._data_list = [d for d in u.data_list if d.name not in gone]
+
+    with pytest.raises(LogFormatError) as err:
+        load_flight_log(_rewrite(tmp_path, drop))
+    msg = str(err.value)
+    assert msg.count("the log lacks") == 1 and "\n" not in msg
+    # body rates: neither the new topic nor the old fields of vehicle_attitude
+    assert "body rates from vehicle_angular_velocity.xyz[0..2] (no such topic)" in msg
+    assert "vehicle_attitude.rollspeed/pitchspeed/yawspeed (the topic lacks rollspeed" in msg
+    assert "specific force from vehicle_acceleration.xyz[0..2] (no such topic) or " in msg
+    assert "sensor_combined.accelerometer_m_s2[0..2] (no such topic)" in msg
+    # the quantities the log does have are not named; the topics it has are listed
+    assert "thrust command" not in msg and "position and velocity" not in msg
+    assert "topics instead: " in msg and "vehicle_attitude_setpoint" in msg
+
+
+@needs_log
+def test_the_new_thrust_topic_missing_falls_back_to_the_attitude_setpoint(tmp_path):
     def drop(u):
         u._data_list = [d for d in u.data_list if d.name != "vehicle_thrust_setpoint"]
 
-    with pytest.raises(LogFormatError, match="required topic vehicle_thrust_setpoint"):
-        load_flight_log(_rewrite(tmp_path, drop))
+    log = load_flight_log(_rewrite(tmp_path, drop))
+    src = log.meta["source"]["quantities"]["thrust command"]
+    assert src == "vehicle_attitude_setpoint.thrust_body[2]"
+    ref = load_flight_log(ULG)
+    air = ref.state[:, 2] > 1.0  # hovering: the attitude setpoint's thrust is the collective one
+    assert np.max(np.abs(log.ctrl["thrust"][air] - ref.ctrl["thrust"][air])) < 0.05
+    assert np.median(log.ctrl["thrust"][air]) > 0.3  # up is positive, as from the new topic
 
 
 @needs_log
@@ -237,3 +263,66 @@ def test_log_columns_match_the_documented_layout(tmp_path):
     cols = log_columns(log)
     assert set(REQUIRED_COLUMNS) <= set(cols)
     assert set(cols) - set(REQUIRED_COLUMNS) <= {*OPTIONAL_COLUMNS, "motor_1"}
+
+
+# ---------------------------------------------------------------------------- pre-1.13 topics
+HARDWARE = DATA / "px4-hardware-ground.ulg"
+needs_hardware = pytest.mark.skipif(
+    not HARDWARE.is_file(), reason=f"the PX4 hardware log is not at {HARDWARE}"
+)
+
+
+@pytest.fixture(scope="module")
+def hardware():
+    with pytest.warns(LogWarning, match="vehicle_land_detected is absent"):
+        return load_flight_log(HARDWARE, rate_hz=50.0)
+
+
+@needs_hardware
+def test_an_old_px4_log_reads_from_the_pre_113_topics(hardware):
+    src = hardware.meta["source"]["quantities"]
+    assert src["body rates"] == "vehicle_attitude.rollspeed/pitchspeed/yawspeed"
+    assert src["specific force"] == "sensor_combined.accelerometer_m_s2[0..2]"
+    assert src["thrust command"] == "vehicle_attitude_setpoint.thrust"
+    assert src["motor commands"] == "actuator_outputs.output[0]"
+    assert hardware.t[-1] - hardware.t[0] > 60.0  # s
+    assert hardware.actuators.shape[1] == 4  # AUAV X2.1 quad: channels 4..7 unused (0)
+    assert "PWM_MIN 1075" in hardware.meta["actuator_units"]
+    # disarmed PWM (900 us) is below PWM_MIN: every motor at 0
+    assert np.all(hardware.actuators == 0.0)
+    assert np.all(hardware.ctrl["armed"] == 0.0) and hardware.meta["source"]["armed_s"] == 0.0
+
+
+@needs_hardware
+def test_the_old_logs_rates_and_accelerations_are_those_of_a_vehicle_at_rest(hardware):
+    from pyulog import ULog
+
+    u = ULog(str(HARDWARE))
+    att = u.get_dataset("vehicle_attitude").data
+    # body rates: FRD -> FLU flips q and r; the grid resamples the 94 Hz topic at 50 Hz
+    raw = np.array([np.median(att[f]) for f in ("rollspeed", "pitchspeed", "yawspeed")])
+    got = np.median(hardware.state[:, 9:12], axis=0)
+    np.testing.assert_allclose(got, raw * [1, -1, -1], atol=2e-3)
+    # the body specific force of a vehicle at rest is g up; tilted by the attitude
+    acc = np.column_stack([hardware.ctrl[f"acc_{a}"] for a in "xyz"])
+    assert np.median(np.linalg.norm(acc, axis=1)) == pytest.approx(9.81, abs=0.3)
+    # rotated into the world frame and less gravity: no acceleration at all
+    world = np.column_stack([hardware.ctrl[f"acc_world_{a}"] for a in "xyz"])
+    assert np.all(np.abs(np.median(world, axis=0)) < 0.15)  # m/s^2
+    # ... which only holds with the attitude applied: the body x reads ~1 m/s^2 (a 6 deg tilt)
+    assert abs(np.median(acc[:, 0])) > 0.5
+    assert abs(np.median(hardware.state[:, 7])) > 0.05  # rad: the log's pitch
+    # it sits on the ground the whole log
+    assert np.ptp(hardware.state[:, 2]) < 0.05 and np.all(hardware.ctrl["thrust"] == 0.0)
+
+
+@needs_log
+def test_the_new_logs_world_acceleration_is_the_climb(px4):
+    # vertical acceleration from the accelerometer agrees with the differentiated velocity
+    vz = (np.einsum("ijn,nj->ni", rotation_zyx(*px4.state[:, 6:9].T), px4.state[:, 3:6]))[:, 2]
+    dv = np.gradient(vz, px4.t)
+    air = (px4.t > 19.0) & (px4.t < 26.0)
+    k = np.ones(25) / 25  # 0.5 s mean: the accelerometer is noisy, the velocity smooth
+    a = np.convolve(px4.ctrl["acc_world_z"], k, "same")[air]
+    d = np.convolve(dv, k, "same")[air]
+    assert np.sqrt(np.mean((a - d) ** 2)) < 0.25 and np.ptp(d) > 0.5

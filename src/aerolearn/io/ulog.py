@@ -1,19 +1,39 @@
 """Read a PX4 ULog flight log (with pyulog) into an aerolearn :class:`~aerolearn.sim.log.Log`.
 
-The state topics (``vehicle_local_position``, ``vehicle_attitude``, ``vehicle_angular_velocity``,
-``vehicle_acceleration``) and the command topics (``vehicle_thrust_setpoint``,
-``vehicle_attitude_setpoint``, ``actuator_motors``) are required; each is checked
+A replay needs seven quantities; each has a source in PX4 >= 1.13 and older ones
+(:data:`QUANTITIES`, the first source the log has wins):
+
+==================  =====================================  =========================================
+quantity            PX4 >= 1.13                            older PX4
+==================  =====================================  =========================================
+position, velocity  ``vehicle_local_position``             ``vehicle_local_position``
+attitude            ``vehicle_attitude.q``                 ``vehicle_attitude.q``
+body rates          ``vehicle_angular_velocity.xyz``       ``vehicle_attitude.rollspeed`` ...
+specific force      ``vehicle_acceleration.xyz``           ``sensor_combined.accelerometer_m_s2``
+thrust command      ``vehicle_thrust_setpoint.xyz[2]``,    ``vehicle_attitude_setpoint.thrust``,
+                    ``vehicle_attitude_setpoint``          ``actuator_controls_0.control[3]``
+                    ``.thrust_body[2]``
+attitude setpoint   ``vehicle_attitude_setpoint.q_d``,     ``vehicle_attitude_setpoint.q_d``,
+                    ``.thrust_body[2]``                    ``.thrust``
+motor commands      ``actuator_motors.control``            ``actuator_outputs.output`` (PWM, scaled
+                                                           with ``PWM_MIN``/``PWM_MAX``)
+==================  =====================================  =========================================
+
+A log that has no source for one or more of them is rejected with one
+:class:`~aerolearn.errors.LogFormatError` naming every missing quantity, the topics (and fields)
+that would give it, and the topics the log has instead. Each topic is checked
 (:func:`aerolearn.io.timebase.check_timestamps`), converted from NED/FRD to aerolearn's frames
 (:mod:`aerolearn.io.frames`) and resampled onto one uniform time base over the span all of them
-cover. ``vehicle_land_detected`` and ``hover_thrust_estimate`` are read when present. Times are
-seconds since the log's start (the ULog header's timestamp), taken from each message's
-``timestamp`` field. See ``docs/logs.md`` for the field-by-field mapping.
+cover. ``vehicle_land_detected``, ``vehicle_status`` (arming) and ``hover_thrust_estimate`` are
+read when present. Times are seconds since the log's start (the ULog header's timestamp), taken
+from each message's ``timestamp`` field. See ``docs/logs.md`` for the field-by-field mapping.
 """
 
 from __future__ import annotations
 
 import struct
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,23 +57,74 @@ from aerolearn.io.timebase import (
     gap_mask,
     resample,
 )
+from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.params import GRAVITY
 from aerolearn.sim.log import Log
 
-#: topics carrying the state, with the fields read from each
+
+@dataclass(frozen=True)
+class Source:
+    """Where a quantity is logged: ``topic`` and the ``fields`` read from it."""
+
+    topic: str
+    fields: tuple[str, ...]
+
+    def describe(self) -> str:
+        """``topic.field`` text for messages (array fields shortened, e.g. ``xyz[0..2]``)."""
+        names = list(self.fields)
+        stems = {f.split("[")[0] for f in names}
+        if len(stems) == 1 and all("[" in f for f in names) and len(names) > 1:
+            return f"{self.topic}.{names[0].split('[')[0]}[0..{len(names) - 1}]"
+        return f"{self.topic}." + "/".join(names)
+
+
+_XYZ = ("xyz[0]", "xyz[1]", "xyz[2]")
+_Q = ("q[0]", "q[1]", "q[2]", "q[3]")
+_QD = ("q_d[0]", "q_d[1]", "q_d[2]", "q_d[3]")
+#: what a replay needs, and where each PX4 generation logs it (the first source present wins)
+QUANTITIES: dict[str, tuple[Source, ...]] = {
+    "position and velocity": (Source("vehicle_local_position", ("x", "y", "z", "vx", "vy", "vz")),),
+    "attitude": (Source("vehicle_attitude", _Q),),
+    "body rates": (
+        Source("vehicle_angular_velocity", _XYZ),
+        Source("vehicle_attitude", ("rollspeed", "pitchspeed", "yawspeed")),
+    ),
+    "specific force": (
+        Source("vehicle_acceleration", _XYZ),
+        Source("sensor_combined", tuple(f"accelerometer_m_s2[{i}]" for i in range(3))),
+    ),
+    "thrust command": (
+        Source("vehicle_thrust_setpoint", ("xyz[2]",)),
+        Source("vehicle_attitude_setpoint", ("thrust_body[2]",)),
+        Source("vehicle_attitude_setpoint", ("thrust",)),
+        Source("actuator_controls_0", ("control[3]",)),
+    ),
+    "attitude setpoint": (
+        Source("vehicle_attitude_setpoint", (*_QD, "thrust_body[2]")),
+        Source("vehicle_attitude_setpoint", (*_QD, "thrust")),
+    ),
+    "motor commands": (
+        Source("actuator_motors", ("control[0]",)),
+        Source("actuator_outputs", ("output[0]",)),
+    ),
+}
+#: the PX4 >= 1.13 sources of the state (kept for reference; see :data:`QUANTITIES`)
 STATE_TOPICS: dict[str, tuple[str, ...]] = {
     "vehicle_local_position": ("x", "y", "z", "vx", "vy", "vz"),
-    "vehicle_attitude": ("q[0]", "q[1]", "q[2]", "q[3]"),
-    "vehicle_angular_velocity": ("xyz[0]", "xyz[1]", "xyz[2]"),
-    "vehicle_acceleration": ("xyz[0]", "xyz[1]", "xyz[2]"),
+    "vehicle_attitude": _Q,
+    "vehicle_angular_velocity": _XYZ,
+    "vehicle_acceleration": _XYZ,
 }
-#: topics carrying the commands, with the fields read from each (motors: see :func:`read_ulog`)
+#: the PX4 >= 1.13 sources of the commands (kept for reference; see :data:`QUANTITIES`)
 COMMAND_TOPICS: dict[str, tuple[str, ...]] = {
-    "vehicle_thrust_setpoint": ("xyz[0]", "xyz[1]", "xyz[2]"),
-    "vehicle_attitude_setpoint": ("q_d[0]", "q_d[1]", "q_d[2]", "q_d[3]", "thrust_body[2]"),
+    "vehicle_thrust_setpoint": _XYZ,
+    "vehicle_attitude_setpoint": (*_QD, "thrust_body[2]"),
     "actuator_motors": ("control[0]",),
 }
 #: topics read when present
-OPTIONAL_TOPICS = ("vehicle_land_detected", "hover_thrust_estimate")
+OPTIONAL_TOPICS = ("vehicle_land_detected", "vehicle_status", "hover_thrust_estimate")
+#: ``vehicle_status.arming_state`` of an armed vehicle (the same value in old and new PX4)
+ARMED_STATE = 2
 
 _HEADER = 16  # magic (7 bytes), version (1), start timestamp (8)
 
@@ -98,15 +169,21 @@ def _ulog(path: str | Path) -> Any:
     return ulog
 
 
-def _topic(ulog: Any, name: str, fields: tuple[str, ...], required: bool = True) -> Topic | None:
+def _dataset(ulog: Any, name: str) -> Any | None:
     try:
-        ds = ulog.get_dataset(name, 0)
+        return ulog.get_dataset(name, 0)
     except (KeyError, IndexError, ValueError):
+        return None
+
+
+def _topic(ulog: Any, name: str, fields: tuple[str, ...], required: bool = True) -> Topic | None:
+    ds = _dataset(ulog, name)
+    if ds is None:
         if required:
             have = sorted({d.name for d in ulog.data_list})
             raise LogFormatError(
                 f"the log lacks the required topic {name} (it has {len(have)} topics)"
-            ) from None
+            )
         return None
     t = (ds.data["timestamp"].astype(np.int64) - np.int64(ulog.start_timestamp)) / 1e6
     missing = [f for f in fields if f not in ds.data]
@@ -116,16 +193,65 @@ def _topic(ulog: Any, name: str, fields: tuple[str, ...], required: bool = True)
     return Topic(name, t, values)
 
 
-def _motor_fields(ulog: Any) -> tuple[str, ...]:
-    data = ulog.get_dataset("actuator_motors", 0).data
+def _usable(ulog: Any, src: Source) -> bool:
+    """Whether the log has ``src``'s topic with all its fields and a finite sample."""
+    ds = _dataset(ulog, src.topic)
+    if ds is None or any(f not in ds.data for f in src.fields):
+        return False
+    return bool(np.any(np.isfinite(ds.data[src.fields[0]].astype(float))))
+
+
+def find_sources(ulog: Any) -> dict[str, Source]:
+    """The source of each of :data:`QUANTITIES` in ``ulog`` (a pyulog ``ULog``).
+
+    Raises
+    ------
+    LogFormatError
+        one message naming every quantity the log has no source for, with the topics and fields
+        that would give it, what the log has of those topics, and the topics it has instead.
+    """
+    found: dict[str, Source] = {}
+    missing: list[str] = []
+    for quantity, sources in QUANTITIES.items():
+        src = next((s for s in sources if _usable(ulog, s)), None)
+        if src is not None:
+            found[quantity] = src
+            continue
+        parts = []
+        for s in sources:
+            ds = _dataset(ulog, s.topic)
+            if ds is None:
+                parts.append(f"{s.describe()} (no such topic)")
+            else:
+                lacking = [f for f in s.fields if f not in ds.data]
+                parts.append(
+                    f"{s.describe()} (the topic lacks {', '.join(lacking)})"
+                    if lacking
+                    else f"{s.describe()} (no finite sample)"
+                )
+        missing.append(f"{quantity} from " + " or ".join(parts))
+    if missing:
+        have = sorted({d.name for d in ulog.data_list})
+        raise LogFormatError(
+            f"the log lacks what a replay needs: {'; '.join(missing)}. "
+            f"It has {len(have)} topics instead: {', '.join(have)}"
+        )
+    return found
+
+
+def _motor_fields(ulog: Any, src: Source) -> tuple[str, ...]:
+    data = ulog.get_dataset(src.topic, 0).data
+    stem = src.fields[0].split("[")[0]
     fields = []
     for i in range(16):
-        f = f"control[{i}]"
+        f = f"{stem}[{i}]"
         if f not in data or np.all(np.isnan(data[f])):
             break
+        if src.topic == "actuator_outputs" and np.all(data[f] == 0):
+            break  # an unused PWM channel
         fields.append(f)
     if not fields:
-        raise LogFormatError("topic actuator_motors: no motor has a finite command")
+        raise LogFormatError(f"topic {src.topic}: no motor has a finite command")
     return tuple(fields)
 
 
@@ -147,53 +273,86 @@ def read_ulog(
     Log
         ``t`` (s since the log's start), ``state``/``meas`` (PX4's state estimate in aerolearn's
         frames), ``command`` ``[phi_sp, theta_sp, psi_sp, thrust_sp]`` (rad, normalized) from
-        ``vehicle_attitude_setpoint``, ``actuators`` (normalized motor commands of
-        ``actuator_motors``, PX4's motor order) and ``ctrl`` columns ``thrust`` (normalized
-        collective thrust of ``vehicle_thrust_setpoint``), ``acc_x``, ``acc_y``, ``acc_z``
-        (body specific force, m/s²), ``gap`` and, when logged, ``landed`` (0/1). PX4's
-        hover-thrust estimate, when logged, is in ``meta["px4_hover_thrust"]``.
+        ``vehicle_attitude_setpoint``, ``actuators`` (normalized motor commands, PX4's motor
+        order) and ``ctrl`` columns ``thrust`` (normalized collective thrust command), ``acc_x``,
+        ``acc_y``, ``acc_z`` (body specific force, m/s²), ``acc_world_x``, ``acc_world_y``,
+        ``acc_world_z`` (the acceleration in the world frame, z up: the specific force rotated
+        by the attitude, minus gravity, m/s²), ``gap`` and, when logged, ``landed`` (0/1) and
+        ``armed`` (0/1). PX4's hover-thrust estimate, when logged, is in
+        ``meta["px4_hover_thrust"]``; ``meta["source"]["quantities"]`` names the source of each
+        quantity (see the module docstring).
 
     Raises
     ------
     LogFormatError
-        a truncated or corrupt file, a missing topic or field, bad timestamps.
+        a truncated or corrupt file, missing quantities (all named in one message), bad
+        timestamps.
     """
     ulog = _ulog(path)
-    wanted = {**STATE_TOPICS, **COMMAND_TOPICS}
+    sources = find_sources(ulog)
     topics: dict[str, Topic] = {}
-    for name, fields in wanted.items():
-        if name == "actuator_motors":
-            _topic(ulog, name, fields)  # raises if missing
-            fields = _motor_fields(ulog)
-        tp = _topic(ulog, name, fields)
+    for quantity, src in sources.items():
+        fields = src.fields
+        if quantity == "motor commands":
+            fields = _motor_fields(ulog, src)
+        tp = _topic(ulog, src.topic, fields)
         assert tp is not None
-        topics[name] = drop_nan(tp, fields)
+        tp = drop_nan(tp, fields)
+        if src.topic in topics:  # two quantities of one topic: one topic with both's fields
+            tp = Topic(tp.name, tp.t, {**topics[src.topic].values, **tp.values})
+            if len(tp.t) != len(topics[src.topic].t):
+                raise LogFormatError(f"topic {src.topic}: fields with NaN at different samples")
+        topics[src.topic] = tp
     gaps: list[tuple[float, float]] = []
     for tp in topics.values():
         gaps += check_timestamps(tp.name, tp.t, gap_factor, min_gap_s)
     grid = common_grid(list(topics.values()), rate_hz)
 
-    lp = topics["vehicle_local_position"]
-    pos = flip_vector(np.column_stack([resample(lp, f, grid) for f in ("x", "y", "z")]))
-    vel = flip_vector(np.column_stack([resample(lp, f, grid) for f in ("vx", "vy", "vz")]))
-    euler = _attitude(topics["vehicle_attitude"], ("q[0]", "q[1]", "q[2]", "q[3]"), grid)
-    av = topics["vehicle_angular_velocity"]
-    rates = flip_vector(np.column_stack([resample(av, f"xyz[{i}]", grid) for i in range(3)]))
-    va = topics["vehicle_acceleration"]
-    acc = flip_vector(np.column_stack([resample(va, f"xyz[{i}]", grid) for i in range(3)]))
-    ts = topics["vehicle_thrust_setpoint"]
-    thrust = -resample(ts, "xyz[2]", grid, hold=True)
-    sp = topics["vehicle_attitude_setpoint"]
-    sp_euler = _attitude(sp, ("q_d[0]", "q_d[1]", "q_d[2]", "q_d[3]"), grid, hold=True)
-    sp_thrust = -resample(sp, "thrust_body[2]", grid, hold=True)
-    am = topics["actuator_motors"]
-    motors = np.column_stack([resample(am, f, grid, hold=True) for f in am.values])
+    def columns(quantity: str, hold: bool = False) -> np.ndarray:
+        src = sources[quantity]
+        tp = topics[src.topic]
+        return np.column_stack([resample(tp, f, grid, hold=hold) for f in src.fields])
+
+    lp = columns("position and velocity")
+    pos, vel = flip_vector(lp[:, 0:3]), flip_vector(lp[:, 3:6])
+    att = sources["attitude"]
+    euler = _attitude(topics[att.topic], att.fields, grid)
+    rates = flip_vector(columns("body rates"))
+    acc = flip_vector(columns("specific force"))
+    thrust_src = sources["thrust command"]
+    thrust = columns("thrust command", hold=True)[:, 0]
+    if thrust_src.fields[0] != "thrust":  # FRD body z: up is -z (the old scalar is up)
+        thrust = -thrust
+    sp = sources["attitude setpoint"]
+    sp_euler = _attitude(topics[sp.topic], sp.fields[0:4], grid, hold=True)
+    sp_thrust = columns("attitude setpoint", hold=True)[:, 4]
+    if sp.fields[4] == "thrust_body[2]":
+        sp_thrust = -sp_thrust
+    ms = sources["motor commands"]
+    am = topics[ms.topic]
+    motor_fields = tuple(f for f in am.values if f.startswith(ms.fields[0].split("[")[0] + "["))
+    motors = np.column_stack([resample(am, f, grid, hold=True) for f in motor_fields])
+    params = ulog.initial_parameters
+    units = "normalized 0..1, PX4 motor order"
+    if ms.topic == "actuator_outputs":
+        lo, hi = params.get("PWM_MIN"), params.get("PWM_MAX")
+        if lo is not None and hi is not None and hi > lo:
+            motors = np.clip((motors - lo) / (hi - lo), 0.0, 1.0)
+            units = f"normalized 0..1 from actuator_outputs PWM (PWM_MIN {lo:g}, PWM_MAX {hi:g})"
+        else:
+            units = "actuator_outputs PWM, us (no PWM_MIN/PWM_MAX to normalize it)"
+    r_eb = np.moveaxis(rotation_zyx(euler[:, 0], euler[:, 1], euler[:, 2]), -1, 0)
+    acc_world = (r_eb @ acc[:, :, None])[:, :, 0]
+    acc_world[:, 2] -= GRAVITY
 
     ctrl = {
         "thrust": thrust,
         "acc_x": acc[:, 0],
         "acc_y": acc[:, 1],
         "acc_z": acc[:, 2],
+        "acc_world_x": acc_world[:, 0],
+        "acc_world_y": acc_world[:, 1],
+        "acc_world_z": acc_world[:, 2],
         "gap": gap_mask(grid, gaps),
     }
     meta: dict[str, Any] = {
@@ -201,8 +360,11 @@ def read_ulog(
         "label": Path(path).stem,
         "vehicle": "px4",
         "rates": {"log_hz": float(rate_hz)},
-        "source": _source_meta(ulog, path, topics),
-        "actuator_units": "normalized 0..1, PX4 motor order",
+        "source": {
+            **_source_meta(ulog, path, topics),
+            "quantities": {q: s.describe() for q, s in sources.items()},
+        },
+        "actuator_units": units,
     }
     land = _topic(ulog, "vehicle_land_detected", ("landed",), required=False)
     if land is None:
@@ -215,6 +377,15 @@ def read_ulog(
     else:
         land = drop_nan(land, ("landed",))
         ctrl["landed"] = resample(land, "landed", grid, hold=True)
+    status = _topic(ulog, "vehicle_status", ("arming_state",), required=False)
+    if status is not None:
+        status = drop_nan(status, ("arming_state",))
+        armed = (status.values["arming_state"] == ARMED_STATE).astype(float)
+        tp = Topic(status.name, status.t, {"armed": armed})
+        ctrl["armed"] = resample(tp, "armed", grid, hold=True)
+        meta["source"]["armed_s"] = _armed_seconds(
+            status.t, armed, float(ulog.last_timestamp - ulog.start_timestamp) / 1e6
+        )
     hte = _topic(
         ulog, "hover_thrust_estimate", ("hover_thrust", "hover_thrust_var", "valid"), False
     )
@@ -224,6 +395,15 @@ def read_ulog(
         meta["px4_hover_thrust"]["t"] = hte.t[ok].tolist()
     command = np.column_stack([sp_euler, sp_thrust])
     return assemble_log(grid, pos, vel, euler, rates, command, motors, ctrl, meta)
+
+
+def _armed_seconds(t: np.ndarray, armed: np.ndarray, end_s: float) -> float:
+    """Seconds of the log with ``armed`` (held from each sample to the next, the last to
+    ``end_s``)."""
+    if len(t) == 0:
+        return 0.0
+    edges = np.r_[t, max(end_s, float(t[-1]))]
+    return float(np.sum(np.diff(edges) * (armed > 0.5)))
 
 
 def _attitude(tp: Topic, fields: tuple[str, ...], grid: np.ndarray, hold: bool = False):
