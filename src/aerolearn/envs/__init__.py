@@ -21,6 +21,8 @@ Registered IDs (:data:`ENV_IDS`; every keyword of :class:`FlightEnv` can be pass
 
 from __future__ import annotations
 
+import math
+
 try:
     import gymnasium as gym
 except ImportError as exc:  # pragma: no cover - depends on the installation
@@ -30,13 +32,20 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
 
 from aerolearn.envs.flight import (
     ACTION_NAMES,
+    DEFAULT_VEHICLE,
     OBSERVATION_NAMES,
+    OBSERVATION_SCALES,
+    EpisodeEnd,
     FlightEnv,
     RewardConfig,
+    SpaceKind,
+    StartSpread,
     as_scenario,
     experiment_scenario,
     hover_scenario,
+    with_vehicle,
 )
+from aerolearn.scenarios import load_shipped
 
 #: the registered IDs and the scenario each defaults to (None: :func:`hover_scenario`)
 ENV_IDS: dict[str, str | None] = {
@@ -45,6 +54,17 @@ ENV_IDS: dict[str, str | None] = {
     "aerolearn/PayloadDrop-v0": "payload-drop-circle",
     "aerolearn/Wind-v0": "wind-wall-m100",
 }
+#: Hover-v0's random start: within 0.2 m of the point, up to 0.2 m/s, up to 5 deg of tilt
+HOVER_START = StartSpread(position_m=0.2, velocity_mps=0.2, tilt_deg=5.0)
+#: the agent's default decision rate, Hz (:class:`FlightEnv`'s ``control_rate_hz``)
+_RATE_HZ = 50.0
+
+
+def default_steps(env_id: str) -> int:
+    """``max_episode_steps`` of a registered ID: its default episode at 50 Hz."""
+    name = ENV_IDS[env_id]
+    duration = hover_scenario().flight_time if name is None else load_shipped(name).flight_time
+    return max(1, math.ceil(duration * _RATE_HZ - 1e-9))
 
 
 def register_envs() -> None:
@@ -52,10 +72,14 @@ def register_envs() -> None:
     for env_id, scenario in ENV_IDS.items():
         if env_id in gym.registry:
             continue
+        kwargs: dict[str, object] = {"scenario": scenario}
+        if scenario is None:
+            kwargs["start"] = HOVER_START
         gym.register(
             id=env_id,
             entry_point="aerolearn.envs.flight:FlightEnv",
-            kwargs={"scenario": scenario},
+            kwargs=kwargs,
+            max_episode_steps=default_steps(env_id),
         )
 
 
@@ -63,12 +87,20 @@ register_envs()
 
 __all__ = [
     "ACTION_NAMES",
+    "DEFAULT_VEHICLE",
     "ENV_IDS",
+    "HOVER_START",
     "OBSERVATION_NAMES",
+    "OBSERVATION_SCALES",
+    "EpisodeEnd",
     "FlightEnv",
     "RewardConfig",
+    "SpaceKind",
+    "StartSpread",
     "as_scenario",
+    "default_steps",
     "experiment_scenario",
     "hover_scenario",
     "register_envs",
+    "with_vehicle",
 ]

@@ -8,7 +8,26 @@ turns into rotor commands. Plant, disturbances, sensors and exit checks are thos
 (:meth:`aerolearn.sim.runner._Flight.events`), so an episode flown with a controller's commands is
 the flight ``simulate`` gives for that controller, scenario and seed.
 
-Observation (22 float64 entries, world frame z up)::
+Vehicle
+    :data:`DEFAULT_VEHICLE` (the shipped ``quad-micro``, a 0.89 kg quadrotor) in every scenario, so
+    that a policy carries across the environments; ``vehicle=`` names another (a shipped name or a
+    vehicle TOML), ``vehicle=None`` flies the scenario's own vehicle.
+
+Action (``spaces="normalized"``, the default: float32 in [-1, 1]^4, centred on the hover trim)::
+
+    phi   = phi_trim   + a[0] * tilt              tilt = max_tilt_deg, rad
+    theta = theta_trim + a[1] * tilt
+    psi   = psi_ref(t) + a[2] * yaw_range         yaw_range = max_yaw_offset_deg, rad
+    F_z   = m g        + a[3] * dF                dF = min(m g, F_max - m g), N
+
+``a = 0`` is the vehicle's open-loop hover trim (:func:`aerolearn.models.hover_trim`); ``dF`` is
+the thrust authority about hover that the rotors deliver both ways (``F_max`` =
+:attr:`~aerolearn.models.params.VehicleParams.max_thrust`). With ``spaces="physical"`` the action
+is the command itself, float64 in ``[-tilt, tilt] x [-tilt, tilt] x [-pi, pi] x [0, F_max]``.
+Actions outside the box are clipped. :meth:`FlightEnv.command_of` and :meth:`FlightEnv.action_of`
+convert between the two.
+
+Observation (23 entries, world frame z up; :data:`OBSERVATION_NAMES`, :data:`OBSERVATION_SCALES`)::
 
     [0:3]   x, y, z              measured position, m
     [3:6]   u, v, w              measured body velocity, m/s
@@ -18,11 +37,23 @@ Observation (22 float64 entries, world frame z up)::
     [15:18] v_ref - v            velocity error in the world frame (v = R_EB [u, v, w]), m/s
     [18:21] a_ref                reference acceleration (feed-forward), m/s^2
     [21]    psi_ref - psi        yaw error wrapped to [-pi, pi), rad
+    [22]    time remaining       duration - t, s
+
+``"physical"`` gives these values (float64, unbounded but the time). ``"normalized"`` divides each
+by its :data:`OBSERVATION_SCALES` entry (the time by the episode's duration, so it runs from 1 to
+0) and clips to ``[-10, 10]`` (float32): order one in flight.
 
 Reward per step (true state, not the measurement; weights in :class:`RewardConfig`)::
 
-    r = alive - w_p |p - p_ref| - w_v |v - v_ref| - w_da |(a - a_prev) / (high - low)|^2
-        - termination  (only on the step that crashes, flies away or goes non-finite)
+    r = exp(-(w_p |p - p_ref| + w_v |v - v_ref| + w_da |da|^2))      in (0, 1]
+    r = -termination * N                                  on the step that ends the episode early
+
+with ``da`` the change of the action, each entry divided by its range, and ``N`` the number of
+steps of a full episode (:attr:`FlightEnv.n_steps`). An episode ends early (``terminated``) on the
+ground (true height below ``floor_m`` while the reference is above it), out of bounds (more than
+``max_error_m`` from the reference), and on the runner's crash, fly-away and non-finite exits.
+A surviving episode earns between 0 and ``N``; one that ends early earns less than
+``k - termination N < 0`` after ``k < N`` steps: neither landing nor flying away pays.
 """
 
 from __future__ import annotations
@@ -30,6 +61,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import enum
 import math
 import warnings
 from collections.abc import Mapping
@@ -39,12 +71,13 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
+from gymnasium import spaces as gym_spaces
 
-from aerolearn.config import from_mapping, require
+from aerolearn.config import as_enum, from_mapping, require
 from aerolearn.errors import ConfigError
 from aerolearn.models.dynamics import STATE_NAMES, rotation_zyx
-from aerolearn.models.params import VehicleParams
+from aerolearn.models.params import GRAVITY, VehicleParams
+from aerolearn.models.trim import hover_trim
 from aerolearn.references import Hover
 from aerolearn.references.base import RefSample
 from aerolearn.scenarios import FlightConfig, Scenario, resolve, scenario_from_mapping
@@ -55,12 +88,14 @@ from aerolearn.sim.runner import (
     ExitStatus,
     FeasibilityWarning,
     _meta,
-    max_total_thrust,
     reference_feasibility,
     start_flight,
     tracking_figures,
     tracking_status,
 )
+
+#: the vehicle every environment flies unless ``vehicle=`` names another (a 0.89 kg quadrotor)
+DEFAULT_VEHICLE = "quad-micro"
 
 #: names of the observation's entries (see the module docstring for units)
 OBSERVATION_NAMES: tuple[str, ...] = (
@@ -75,11 +110,44 @@ OBSERVATION_NAMES: tuple[str, ...] = (
     "ay_ref",
     "az_ref",
     "epsi",
+    "t_left",
 )
+#: the normalized observation's divisors, in the entries' units (the time's is the duration)
+OBSERVATION_SCALES: tuple[float, ...] = (
+    *(5.0,) * 3,  # position, m
+    *(2.0,) * 3,  # body velocity, m/s
+    *(math.pi,) * 3,  # Euler angles, rad
+    *(5.0,) * 3,  # body rates, rad/s
+    *(1.0,) * 3,  # position error, m
+    *(1.0,) * 3,  # velocity error, m/s
+    *(GRAVITY,) * 3,  # reference acceleration, m/s^2
+    math.pi,  # yaw error, rad
+    float("nan"),  # time remaining: divided by the episode's duration
+)
+#: bound of the normalized observation's entries
+OBSERVATION_CLIP = 10.0
 #: names of the action's entries: ``[phi, theta, psi, F_z]`` (rad, rad, rad, N)
 ACTION_NAMES: tuple[str, ...] = ("phi", "theta", "psi", "Fz")
-#: exit statuses that end an episode as ``terminated``
+#: exit statuses of the runner that end an episode as ``terminated``
 TERMINAL = (ExitStatus.CRASH, ExitStatus.FLY_AWAY, ExitStatus.NON_FINITE)
+
+
+class SpaceKind(enum.Enum):
+    """The action and observation spaces of :class:`FlightEnv`."""
+
+    #: float32, action in [-1, 1]^4 about the hover trim, observation scaled to order one
+    NORMALIZED = "normalized"
+    #: float64, the physical command and the observation in SI units
+    PHYSICAL = "physical"
+
+
+class EpisodeEnd(enum.Enum):
+    """Early ends of an episode that the environment adds to the runner's exit statuses."""
+
+    #: true height below ``floor_m`` while the reference is above it
+    GROUND = "ground"
+    #: more than ``max_error_m`` from the reference
+    OUT_OF_BOUNDS = "out-of-bounds"
 
 
 @dataclass(frozen=True)
@@ -88,18 +156,17 @@ class RewardConfig:
 
     Attributes
     ----------
-    alive : bonus of every step, 1 (a perfect hover earns ``alive`` per step)
     position : weight of the true position error ``|p - p_ref|``, 1/m
     velocity : weight of the true world velocity error ``|v - v_ref|``, 1/(m/s)
     action_rate : weight of the squared change of the action, each entry divided by its range
-    termination : penalty of the step that crashes, flies away or goes non-finite, 1
+    termination : penalty of an early end in full episodes' worth of steps (``termination * N``),
+        at least 1 so that an early end always costs more than any surviving episode earns
     """
 
-    alive: float = 1.0
     position: float = 1.0
     velocity: float = 0.1
     action_rate: float = 0.1
-    termination: float = 100.0
+    termination: float = 1.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -109,19 +176,73 @@ class RewardConfig:
                 f"reward.{f.name}",
                 "must be a finite number",
             )
-        for f in ("position", "velocity", "action_rate", "termination"):
+        for f in ("position", "velocity", "action_rate"):
             require(getattr(self, f) >= 0, f"reward.{f}", "must be >= 0")
+        require(
+            self.termination >= 1,
+            "reward.termination",
+            "must be >= 1 (an early end must cost more than a surviving episode earns)",
+        )
 
 
-def hover_scenario(height: float = 1.0, duration: float = 10.0) -> Scenario:
-    """Hover at ``(0, 0, height)`` (m) for ``duration`` s with the default vehicle and sensors.
+@dataclass(frozen=True)
+class StartSpread:
+    """Random start of each episode about the scenario's start (drawn from the episode seed).
+
+    Attributes
+    ----------
+    position_m : radius of the ball of start-position offsets, m (uniform in the ball)
+    velocity_mps : radius of the ball of start velocities, m/s
+    tilt_deg : bound of the start roll and pitch, deg (uniform in [-tilt, tilt])
+    """
+
+    position_m: float = 0.0
+    velocity_mps: float = 0.0
+    tilt_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            require(
+                isinstance(v, int | float) and math.isfinite(v) and v >= 0,
+                f"start.{f.name}",
+                "must be a finite number >= 0",
+            )
+        require(self.tilt_deg < 45, "start.tilt_deg", "must be below 45 deg")
+
+    @property
+    def random(self) -> bool:
+        """Whether any spread is set (False: every episode starts at the scenario's start)."""
+        return self.position_m > 0 or self.velocity_mps > 0 or self.tilt_deg > 0
+
+    def draw(self, x0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """``x0`` (12-state, at rest) with a drawn offset, velocity and tilt."""
+        x = np.array(x0, dtype=float)
+        x[0:3] += _in_ball(rng, self.position_m)
+        tilt = math.radians(self.tilt_deg)
+        x[6:8] += rng.uniform(-tilt, tilt, 2)
+        v_world = _in_ball(rng, self.velocity_mps)
+        x[3:6] = rotation_zyx(x[6], x[7], x[8]).T @ v_world  # body velocity
+        return x
+
+
+def _in_ball(rng: np.random.Generator, radius: float) -> np.ndarray:
+    d = rng.normal(size=3)
+    d /= max(float(np.linalg.norm(d)), 1e-12)
+    return d * radius * float(rng.uniform()) ** (1.0 / 3.0)
+
+
+def hover_scenario(
+    height: float = 1.0, duration: float = 10.0, vehicle: str = DEFAULT_VEHICLE
+) -> Scenario:
+    """Hover at ``(0, 0, height)`` (m) for ``duration`` s with ``vehicle`` and the default sensors.
 
     The default of ``aerolearn/Hover-v0``: :class:`~aerolearn.scenarios.FlightConfig`'s defaults
-    (the 3D-printed tricopter, the default measurement noise), no disturbance, start at the point.
+    (the default measurement noise) with ``vehicle``, no disturbance, start at the point.
     """
     return Scenario(
         name=f"hover at {height:g} m",
-        flight=FlightConfig(),
+        flight=FlightConfig(vehicle=vehicle),
         reference=Hover(point=(0.0, 0.0, float(height)), duration=float(duration)),
     )
 
@@ -154,6 +275,17 @@ def as_scenario(spec: Scenario | str | Path | Mapping[str, Any]) -> Scenario:
     )
 
 
+def with_vehicle(scenario: Scenario, vehicle: str | Path | None) -> Scenario:
+    """``scenario`` flown by ``vehicle`` (a shipped name or a vehicle TOML; None: its own).
+
+    The scenario's mass override belongs to its own vehicle and is dropped with it.
+    """
+    if vehicle is None or str(vehicle) == scenario.flight.vehicle:
+        return scenario
+    flight = dataclasses.replace(scenario.flight, vehicle=str(vehicle), mass=None)
+    return dataclasses.replace(scenario, flight=flight)
+
+
 class _Agent:
     """The controller slot of the flight: gives the rate; the commands come from ``step``."""
 
@@ -180,25 +312,32 @@ class FlightEnv(gym.Env):
     ----------
     scenario : a :class:`~aerolearn.scenarios.Scenario`, a scenario TOML path, a shipped scenario
         name (:func:`aerolearn.scenarios.shipped_scenarios`) or a parsed scenario table; None: hover
-        at 1 m (:func:`hover_scenario`). The vehicle, sensors, disturbances, reference, start and
-        duration are the scenario's.
+        at 1 m (:func:`hover_scenario`). The sensors, disturbances, reference, start and duration
+        are the scenario's.
     experiment, config : instead of ``scenario``, the scenario of an aerial experiment (e.g.
         ``"nmhe/payload-drop"``) with an optional configuration TOML (:func:`experiment_scenario`)
+    vehicle : the vehicle flown, a shipped name or a vehicle TOML path (default
+        :data:`DEFAULT_VEHICLE`); None: the scenario's own vehicle
+    spaces : :class:`SpaceKind` (or its value): ``"normalized"`` (default) or ``"physical"``
     duration : episode length override, s (None: the scenario's flight time)
     control_rate_hz : rate of the agent's decisions, Hz (rounded to whole low-level ticks)
-    max_tilt_deg : bound of the roll and pitch commands, deg (the action space's tilt limit)
+    max_tilt_deg : bound of the roll and pitch commands about the trim, deg
+    max_yaw_offset_deg : bound of the normalized yaw command about the reference's yaw, deg
+    max_error_m : distance from the reference beyond which the episode ends out of bounds, m
+    floor_m : true height below which the episode ends on the ground (while the reference is
+        above it), m
+    start : :class:`StartSpread` (or a table of its fields): the random start about the
+        scenario's start; None: no spread
     reward : :class:`RewardConfig` or a table of its fields
     render_mode : None or ``"rgb_array"`` (a top view: reference, path flown, vehicle)
 
     Notes
     -----
-    The action space is ``[-tilt, tilt] x [-tilt, tilt] x [-pi, pi] x [0, F_max]`` with
-    ``F_max`` the rotors' maximum total thrust (:func:`aerolearn.sim.runner.max_total_thrust`);
-    actions outside it are clipped. An episode terminates on the runner's exit statuses crash
-    (tilt beyond ``max_tilt_deg`` of the runner, 80 deg, or ground impact faster than 2.5 m/s),
-    fly-away (more than 8 m from the reference) and non-finite state; it is truncated at the end
-    of the scenario. ``info["exit_status"]`` is the runner's status; at the end of a truncated
-    episode it is ``"ok"`` or ``"diverged"`` from the runner's tracking thresholds.
+    An episode is truncated at the end of the scenario (``info["exit_status"]`` is then the
+    runner's tracking verdict, ``"ok"`` or ``"diverged"``) and terminated early as the module
+    docstring says (``info["exit_status"]``: ``"ground"``, ``"out-of-bounds"``, or the runner's
+    ``"crash"``, ``"fly-away"``, ``"non-finite"``). The registered IDs give ``max_episode_steps``
+    for their default duration; pass ``max_episode_steps=`` to ``gym.make`` with a longer one.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -209,9 +348,15 @@ class FlightEnv(gym.Env):
         *,
         experiment: str | None = None,
         config: str | Path | None = None,
+        vehicle: str | Path | None = DEFAULT_VEHICLE,
+        spaces: SpaceKind | str = SpaceKind.NORMALIZED,
         duration: float | None = None,
         control_rate_hz: float = 50.0,
         max_tilt_deg: float = 35.0,
+        max_yaw_offset_deg: float = 30.0,
+        max_error_m: float = 2.0,
+        floor_m: float = 0.1,
+        start: StartSpread | Mapping[str, Any] | None = None,
         reward: RewardConfig | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
     ):
@@ -220,6 +365,8 @@ class FlightEnv(gym.Env):
         else:
             require(config is None, "config", "is an experiment's configuration: name experiment=")
             sc = hover_scenario() if scenario is None else as_scenario(scenario)
+        sc = with_vehicle(sc, vehicle)
+        self.spaces = as_enum(SpaceKind, spaces, "spaces")
         require(
             render_mode is None or render_mode in self.metadata["render_modes"],
             "render_mode",
@@ -233,16 +380,26 @@ class FlightEnv(gym.Env):
             f"must be a rate in (0, {ll_rate:g}] Hz (the low-level loop's rate)",
         )
         require(0 < max_tilt_deg < 90, "max_tilt_deg", "must be in (0, 90) deg")
+        require(0 < max_yaw_offset_deg <= 180, "max_yaw_offset_deg", "must be in (0, 180] deg")
+        require(
+            math.isfinite(max_error_m) and max_error_m > 0, "max_error_m", "must be positive (m)"
+        )
+        require(math.isfinite(floor_m), "floor_m", "must be a finite height (m)")
         if duration is not None:
             require(math.isfinite(duration) and duration > 0, "duration", "must be positive (s)")
         if isinstance(reward, Mapping):
             reward = from_mapping(RewardConfig, reward, where="reward")
+        if isinstance(start, Mapping):
+            start = from_mapping(StartSpread, start, where="start")
         self.scenario = sc
         self.reward_config = reward or RewardConfig()
+        self.start = start or StartSpread()
         self.render_mode = render_mode
         self.vehicle: VehicleParams = sc.flight.load_vehicle()
         self.runner_config = runner_config
         self.duration = float(duration if duration is not None else sc.flight_time)
+        self.max_error_m = float(max_error_m)
+        self.floor_m = float(floor_m)
         # the disturbances keep their per-run realisation: this environment's own copies
         self._disturbances = copy.deepcopy(tuple(sc.disturbances))
         self._agent = _Agent(float(control_rate_hz))
@@ -258,21 +415,39 @@ class FlightEnv(gym.Env):
                 stacklevel=2,
             )
         tilt = math.radians(max_tilt_deg)
-        self.action_space = spaces.Box(
-            low=np.array([-tilt, -tilt, -math.pi, 0.0]),
-            high=np.array([tilt, tilt, math.pi, max_total_thrust(self.vehicle)]),
-            dtype=np.float64,
+        trim = hover_trim(self.vehicle)
+        f_hover, f_max = self.vehicle.hover_thrust, self.vehicle.max_thrust
+        #: the command of ``a = 0`` without the reference's yaw, and the half-range of each entry
+        self.trim = np.array([trim.phi, trim.theta, 0.0, f_hover])
+        self.authority = np.array(
+            [tilt, tilt, math.radians(max_yaw_offset_deg), min(f_hover, f_max - f_hover)]
         )
+        self.command_low = np.array([-tilt, -tilt, -math.pi, 0.0])
+        self.command_high = np.array([tilt, tilt, math.pi, f_max])
         n = len(OBSERVATION_NAMES)
-        self.observation_space = spaces.Box(
-            low=np.full(n, -np.inf), high=np.full(n, np.inf), dtype=np.float64
-        )
-        self._range = self.action_space.high - self.action_space.low
+        if self.spaces is SpaceKind.NORMALIZED:
+            self.action_space = gym_spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+            self.observation_space = gym_spaces.Box(
+                -OBSERVATION_CLIP, OBSERVATION_CLIP, shape=(n,), dtype=np.float32
+            )
+        else:
+            self.action_space = gym_spaces.Box(
+                low=self.command_low, high=self.command_high, dtype=np.float64
+            )
+            low = np.full(n, -np.inf)
+            high = np.full(n, np.inf)
+            low[-1], high[-1] = 0.0, self.duration
+            self.observation_space = gym_spaces.Box(low=low, high=high, dtype=np.float64)
+        self._scales = np.array(OBSERVATION_SCALES)
+        self._scales[-1] = self.duration
+        self._range = (self.action_space.high - self.action_space.low).astype(float)
         self._flight: Any = None
         self._loop: Any = None
         self._event: ControllerEvent | None = None
-        self._obs = np.zeros(n)
+        self._obs = np.zeros(n, dtype=self.observation_space.dtype)
+        self._meas = np.zeros(12)
         self._prev_action = np.zeros(4)
+        self._command = self.trim.copy()
         self.episode_seed: int | None = None
         self._done = True
         self._ref_xy: np.ndarray | None = None
@@ -284,27 +459,57 @@ class FlightEnv(gym.Env):
         tick = self.runner_config.plant.tick
         return round(1.0 / (self._agent.rate_hz * tick)) * tick
 
+    @property
+    def n_steps(self) -> int:
+        """Steps of a full episode (``duration / dt``, rounded up)."""
+        return max(1, math.ceil(self.duration / self.dt - 1e-9))
+
+    def command_of(self, action: Any, t: float | None = None) -> np.ndarray:
+        """The command ``[phi, theta, psi, F_z]`` (rad, rad, rad, N) of ``action`` at time ``t``
+        (s; default: now), clipped to the action box (see the module docstring)."""
+        a = np.asarray(action, dtype=np.float64).reshape(4)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        if self.spaces is SpaceKind.PHYSICAL:
+            return np.clip(a, self.command_low, self.command_high)
+        cmd = self.trim + np.clip(a, -1.0, 1.0) * self.authority
+        cmd[2] = _wrap(cmd[2] + self._ref_yaw(t))
+        return cmd
+
+    def action_of(self, command: Any, t: float | None = None) -> np.ndarray:
+        """The action (of this environment's spaces, clipped to its box) that gives ``command``
+        ``[phi, theta, psi, F_z]`` (rad, rad, rad, N) at time ``t`` (s; default: now)."""
+        c = np.asarray(command, dtype=np.float64).reshape(4)
+        if self.spaces is SpaceKind.PHYSICAL:
+            return np.clip(c, self.command_low, self.command_high)
+        d = c - self.trim
+        d[2] = _wrap(c[2] - self._ref_yaw(t))
+        return np.clip(d / self.authority, -1.0, 1.0).astype(np.float32)
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start a new episode at the scenario's start, at rest.
+        """Start a new episode at the scenario's start (with the :class:`StartSpread`'s draw).
 
         ``seed`` seeds the episode: its sensor noise and disturbance realisations are those of
-        :func:`aerolearn.sim.runner.simulate` with ``seed=seed``. Without a seed the episode seed
-        is drawn from the environment's generator (itself seeded by the last ``reset(seed=...)``),
-        so a seeded reset followed by unseeded ones repeats its sequence of episodes. ``options``
-        is accepted and not used.
+        :func:`aerolearn.sim.runner.simulate` with ``seed=seed``, and the start spread is drawn
+        from it. Without a seed the episode seed is drawn from the environment's generator (itself
+        seeded by the last ``reset(seed=...)``), so a seeded reset followed by unseeded ones
+        repeats its sequence of episodes. ``options`` is accepted and not used.
         """
         super().reset(seed=seed)
         ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63 - 1))
         self.episode_seed = ep_seed
         sc = self.scenario
+        x0 = sc.initial_state()
+        if self.start.random:
+            x0 = self.start.draw(x0, np.random.default_rng([ep_seed, 0x57A27]))
         self._flight = start_flight(
             self.vehicle,
             self._agent,
             sc.reference,
             self.duration,
-            x0=sc.initial_state(),
+            x0=x0,
             disturbances=self._disturbances,
             config=self.runner_config,
             seed=ep_seed,
@@ -317,64 +522,76 @@ class FlightEnv(gym.Env):
             )
         self._event = ev
         self._done = False
-        self._prev_action = np.array([0.0, 0.0, float(ev.ref.yaw[0]), self.vehicle.hover_thrust])
-        self._obs = self._observation(ev.measurement, ev.ref)
-        return self._obs.copy(), self._info(ExitStatus.OK, ev.t)
+        self._command = self.trim.copy()
+        self._command[2] = float(ev.ref.yaw[0])
+        self._prev_action = self.action_of(self._command).astype(float)
+        self._set_observation(ev.measurement, ev.ref, ev.t)
+        return self._obs.copy(), self._info(ExitStatus.OK.value, ev.t)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply ``action`` = ``[phi, theta, psi, F_z]`` (rad, rad, rad, N) for one period ``dt``."""
+        """Apply ``action`` (see the module docstring) for one period ``dt``."""
         if self._done or self._loop is None:
             raise RuntimeError("step() called before reset() or after the episode ended")
+        cmd = self.command_of(action)  # checks the action is finite
         a = np.clip(
             np.asarray(action, dtype=np.float64).reshape(4),
             self.action_space.low,
             self.action_space.high,
         )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {action!r}")
         rc = self.reward_config
         da = (a - self._prev_action) / self._range
         self._prev_action = a
-        out = ControlOutput(a.copy(), CommandKind.ATTITUDE_THRUST, {})
+        self._command = cmd
+        out = ControlOutput(cmd.copy(), CommandKind.ATTITUDE_THRUST, {})
         flight = self._flight
         try:
             ev = self._loop.send(out)
         except StopIteration:
             ev = None
         terminated = truncated = False
+        end: str | None = None
         if ev is not None:
             self._event = ev
-            self._obs = self._observation(ev.measurement, ev.ref)
-            truncated = ev.k >= flight.sch.n_ticks
-            status, t = ExitStatus.OK, ev.t
+            self._set_observation(ev.measurement, ev.ref, ev.t)
+            t, x, ref = ev.t, flight.z[0:12], ev.ref
+            end = self._early_end(x, ref)
+            truncated = end is None and ev.k >= flight.sch.n_ticks
             if truncated:  # log the last row (its command, never applied, repeats the action)
                 with contextlib.suppress(StopIteration):
-                    self._loop.send(ControlOutput(a.copy(), CommandKind.ATTITUDE_THRUST, {}))
-                status = flight.status
-            x, ref = flight.z[0:12], ev.ref
+                    self._loop.send(ControlOutput(cmd.copy(), CommandKind.ATTITUDE_THRUST, {}))
         else:
             status, t = flight.status, flight.exit_time
-            terminated = status in TERMINAL
-            truncated = not terminated
             x = flight.z[0:12]
             ref = flight.reference.evaluate(flight.exit_time)
             if np.all(np.isfinite(x)):
                 meas = flight.sensor.measure(flight.exit_time, x.copy())
                 if np.all(np.isfinite(meas)):
-                    self._obs = self._observation(meas, ref)
+                    self._set_observation(meas, ref, t)
+            if status in TERMINAL:
+                end = status.value
+            else:
+                end = self._early_end(x, ref)
+                truncated = end is None
+        terminated = end is not None
         ep, ev_err = self._errors(x, ref)
         if not (math.isfinite(ep) and math.isfinite(ev_err)):  # non-finite state
-            ep, ev_err = self.runner_config.fly_away_m, 0.0
-        reward = (
-            rc.alive - rc.position * ep - rc.velocity * ev_err - rc.action_rate * float(da @ da)
-        )
+            ep, ev_err = self.max_error_m, 0.0
         if terminated:
-            reward -= rc.termination
+            reward = -rc.termination * self.n_steps
+        else:
+            reward = math.exp(
+                -(rc.position * ep + rc.velocity * ev_err + rc.action_rate * float(da @ da))
+            )
+        status_value = ExitStatus.OK.value
         if terminated or truncated:
             self._done = True
-            if not terminated:
-                status = tracking_status(self._tracking(), self.runner_config)
-        return self._obs.copy(), float(reward), terminated, truncated, self._info(status, t)
+            if terminated:
+                status_value = str(end)
+                if self._loop is not None:
+                    self._loop.close()
+            else:
+                status_value = tracking_status(self._tracking(), self.runner_config).value
+        return self._obs.copy(), float(reward), terminated, truncated, self._info(status_value, t)
 
     def render(self) -> np.ndarray | None:
         """``"rgb_array"``: a top view (x right, y up) of the reference, the path flown and the
@@ -429,7 +646,7 @@ class FlightEnv(gym.Env):
             self.runner_config,
             int(self.episode_seed or 0),
             self.duration,
-            (self.action_space.low, self.action_space.high),
+            (self.command_low, self.command_high),
             None,
             {"scenario": self.scenario.name, "source": "aerolearn.envs"},
         )
@@ -437,7 +654,24 @@ class FlightEnv(gym.Env):
         meta["feasibility"] = dict(self.feasibility)
         return f.rec.to_log(meta)
 
-    def _observation(self, meas: np.ndarray, ref: RefSample) -> np.ndarray:
+    def _ref_yaw(self, t: float | None) -> float:
+        if t is None:
+            ev = self._event
+            return float(ev.ref.yaw[0]) if ev is not None else 0.0
+        return float(self.scenario.reference.evaluate(t).yaw[0])
+
+    def _early_end(self, x: np.ndarray, ref: RefSample) -> str | None:
+        """The environment's own early end at true state ``x``, or None."""
+        if not np.all(np.isfinite(x)):
+            return ExitStatus.NON_FINITE.value
+        if x[2] < self.floor_m < float(ref.pos[0][2]):
+            return EpisodeEnd.GROUND.value
+        if float(np.linalg.norm(x[0:3] - ref.pos[0])) > self.max_error_m:
+            return EpisodeEnd.OUT_OF_BOUNDS.value
+        return None
+
+    def _set_observation(self, meas: np.ndarray, ref: RefSample, t: float) -> None:
+        self._meas = np.array(meas, dtype=float)
         obs = np.empty(len(OBSERVATION_NAMES))
         obs[0:12] = meas
         obs[12:15] = ref.pos[0] - meas[0:3]
@@ -445,7 +679,10 @@ class FlightEnv(gym.Env):
         obs[15:18] = ref.vel[0] - v_world
         obs[18:21] = ref.acc[0]
         obs[21] = _wrap(float(ref.yaw[0]) - float(meas[8]))
-        return obs
+        obs[22] = max(self.duration - float(t), 0.0)
+        if self.spaces is SpaceKind.NORMALIZED:
+            obs = np.clip(obs / self._scales, -OBSERVATION_CLIP, OBSERVATION_CLIP)
+        self._obs = obs.astype(self.observation_space.dtype)
 
     @staticmethod
     def _errors(x: np.ndarray, ref: RefSample) -> tuple[float, float]:
@@ -459,14 +696,16 @@ class FlightEnv(gym.Env):
         rec = self._flight.rec
         return tracking_figures(rec.rows["state"][: rec.n, 0:3], rec.rows["ref_pos"][: rec.n])
 
-    def _info(self, status: ExitStatus, t: float) -> dict[str, Any]:
+    def _info(self, status: str, t: float) -> dict[str, Any]:
         f = self._flight
         x = f.z[0:12]
         return {
             "t": float(t),
-            "exit_status": status.value,
+            "exit_status": status,
             "episode_seed": int(self.episode_seed or 0),
             "state": np.array(x, dtype=float),
+            "measurement": self._meas.copy(),
+            "command": np.array(self._command, dtype=float),
             "mass": float(f.effects.eff.mass),
         }
 
