@@ -255,8 +255,9 @@ class FlcOptions:
     ----------
     case : the §4.5.3 scenario whose gains and learning rates are used
         (:class:`aerolearn.control.flc_aerial.ThesisCase` value)
-    d_hat0 : initial (SL-FLC) or fixed (FLC) disturbance estimates per axis, m/s^2 (None: the
-        thesis's)
+    d_hat0 : initial (SL-FLC) or fixed (FLC) disturbance estimates per axis, m/s^2 (None: zero on
+        every vehicle; the thesis's ``(0.15, -0.02, -0.3)`` trimmed the real tricopter's hover and
+        is no value of any other vehicle: configure it to use it)
     mass : controller's nominal mass, kg (None: the flown vehicle's take-off mass)
     config : a full aerial FLC configuration (its mode is replaced by the label's); overrides
         ``case`` and ``d_hat0``
@@ -385,7 +386,7 @@ class FlcRecipe:
         if opt.config is not None:
             cfg = replace(opt.config, mode=mode)
         else:
-            d0 = None if opt.d_hat0 is None else tuple(float(v) for v in opt.d_hat0)
+            d0 = (0.0, 0.0, 0.0) if opt.d_hat0 is None else tuple(float(v) for v in opt.d_hat0)
             cfg = thesis_aerial_config(opt.case, mode=mode, mass=mass, d_hat0=d0)
         if opt.mass is not None:
             cfg = replace(cfg, mass=mass)

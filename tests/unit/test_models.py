@@ -234,3 +234,49 @@ def test_toml_config_errors_name_file(tmp_path):
     p.write_text("a = [")
     with pytest.raises(ConfigError, match=r"bad\.toml"):
         load_toml(p)
+
+
+def test_max_torque_is_derived_from_the_rotors_where_a_file_gives_none(tmp_path):
+    from aerolearn.models.params import derived_max_torque, vehicle_from_toml
+
+    p = tmp_path / "q.toml"
+    p.write_text(
+        'kind = "quadrotor"\nmass = 0.6\nl1 = 0.08\nl2 = 0.1\nIxx = 0.0025\nIyy = 0.0025\n'
+        "Izz = 0.0045\nKF = 7.5e-7\nKtau = 1.2e-8\nrotor_radius = 0.064\nomega_max = 2500.0\n"
+    )
+    v = vehicle_from_toml(p)
+    f_h = 0.6 * 9.81 / 4  # N, each rotor's hover share; 7.5e-7 * 2500^2 = 4.69 N > 2 f_h
+    assert v.max_torque == pytest.approx((f_h * 4 * 0.1, f_h * 4 * 0.08, 4 * f_h * 1.2e-8 / 7.5e-7))
+    assert v.max_torque_note.startswith("derived from the rotors")
+    # derived again for a changed vehicle; a given value stays
+    heavy = v.with_(mass=0.9)
+    assert heavy.max_torque[0] == pytest.approx(v.max_torque[0] * 1.5)
+    given = vehicle_from_toml(p, max_torque=[0.3, 0.3, 0.05])
+    assert given.max_torque_note == "given" and given.with_(mass=0.9).max_torque == (0.3, 0.3, 0.05)
+    # little margin above hover: the authority is the margin, not the hover share
+    weak = vehicle_from_toml(p, KF=4.0e-7)  # 2.5 N a rotor: 1.03 N above the 1.47 N share
+    assert weak.max_torque[0] == pytest.approx((4.0e-7 * 2500**2 - f_h) * 4 * 0.1)
+    # a tricopter's yaw comes from its back rotor's tilt
+    tri = _load("tricopter-3dp")
+    (_, _, tz), note = derived_max_torque(tri)
+    assert tz == pytest.approx(tri.l1 * tri.hover_thrust / 3 * math.sin(tri.mu_max))
+    assert "mu_max = 30.0 deg" in note
+
+
+@pytest.mark.parametrize(
+    "name, given, derived",
+    [
+        # the shipped files keep their explicit values (thesis results are flown with them); the
+        # rotors would give these (N m), 1.2-2.1 times as much
+        ("tricopter-3dp", (1.6, 1.6, 0.4), (1.999, 2.207, 0.670)),
+        ("tricopter-talon", (1.5, 1.5, 0.5), (2.627, 3.024, 0.697)),
+        ("quad-m100", (4.0, 4.0, 0.8), (8.574, 8.574, 0.648)),
+        ("quad-micro", (0.6, 0.5, 0.1), (0.856, 0.637, 0.119)),
+    ],
+)
+def test_shipped_vehicles_keep_their_explicit_max_torque(name, given, derived):
+    from aerolearn.models.params import derived_max_torque
+
+    v = _load(name)
+    assert v.max_torque == given and v.max_torque_note == "given"
+    assert derived_max_torque(v)[0] == pytest.approx(derived, abs=1e-3)

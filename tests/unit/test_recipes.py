@@ -53,3 +53,15 @@ def test_unknown_labels_are_named():
         recipes.check_labels(["flc-x"])
     with pytest.raises(ConfigError, match="unique"):
         recipes.check_labels(["pid", "pid"])
+
+
+def test_sl_flc_starts_from_zero_disturbance_unless_configured():
+    from aerolearn.recipes import FlcOptions
+
+    for name in ("tricopter-3dp", "quad-micro"):
+        cfg = build("sl-flc", FlightSetting(load_vehicle(name))).controller.config
+        assert (cfg.x.d_hat0, cfg.y.d_hat0, cfg.z.d_hat0) == (0.0, 0.0, 0.0)
+        assert cfg.mass == load_vehicle(name).mass
+    thesis = LabelSettings(flc=FlcOptions(d_hat0=(0.15, -0.02, -0.3)))
+    cfg = build("sl-flc", FlightSetting(load_vehicle("tricopter-3dp")), thesis).controller.config
+    assert (cfg.x.d_hat0, cfg.y.d_hat0, cfg.z.d_hat0) == (0.15, -0.02, -0.3)

@@ -61,7 +61,10 @@ class VehicleParams:
     omega_max : maximum rotor speed, rad/s
     mu_max : maximum tilt of the tricopter's back rotor, rad
     rotor_time_constant : first-order rotor lag, s (0 = ideal rotors)
-    max_torque : torque authority used to scale the Pixhawk rate-loop gains, [x, y, z] N m
+    max_torque : torque authority of the low-level attitude loop (its torque clip, and the scale of
+        the Pixhawk rate-loop gains), [x, y, z] N m. Left out (None), it is derived from the rotor
+        geometry, ``KF`` and ``omega_max`` (:func:`derived_max_torque`; :attr:`max_torque_note`
+        says how); the shipped vehicles give it explicitly
     ground_effect_body_factor : K_b of the multirotor ground-effect model (dimensionless), the
         airframe's own contribution to the in-ground-effect thrust; 2 is the published value for a
         quadrotor with a large central body (Sanchez-Cuevas et al. 2017)
@@ -85,7 +88,7 @@ class VehicleParams:
     Jp: float = 0.0
     mu_max: float = math.radians(30.0)
     rotor_time_constant: float = 0.0
-    max_torque: tuple[float, float, float] = (1.0, 1.0, 0.3)
+    max_torque: tuple[float, float, float] | None = None
     ground_effect_body_factor: float = 2.0
     note: str = ""
 
@@ -123,6 +126,12 @@ class VehicleParams:
             )
         if self.kind is VehicleKind.TRICOPTER and self.l3 <= 0:
             raise ParameterError(f"{self.name}: l3 must be > 0 for a tricopter, got {self.l3!r}")
+        if self.max_torque is None:
+            torque, note = derived_max_torque(self)
+            object.__setattr__(self, "max_torque", torque)
+            object.__setattr__(self, "_max_torque_note", note)
+        else:
+            object.__setattr__(self, "_max_torque_note", "given")
         if len(self.max_torque) != 3 or any(
             not (t > 0 and math.isfinite(t)) for t in self.max_torque
         ):
@@ -186,9 +195,47 @@ class VehicleParams:
             return np.array([[l1, -l2], [-l1, l2], [l1, l2], [-l1, -l2]])
         return np.array([[l3, -l2], [l3, l2], [-l1, 0.0]])
 
+    @property
+    def max_torque_note(self) -> str:
+        """``"given"`` (the parameter set gives ``max_torque``) or how it was derived."""
+        return str(getattr(self, "_max_torque_note", "given"))
+
     def with_(self, **changes: Any) -> VehicleParams:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again; a derived ``max_torque`` is derived
+        again for the changed vehicle)."""
+        if self.max_torque_note != "given" and "max_torque" not in changes:
+            changes = {**changes, "max_torque": None}
         return replace(self, **changes)
+
+
+def derived_max_torque(v: VehicleParams) -> tuple[tuple[float, float, float], str]:
+    """Torque authority ``[x, y, z]`` (N m) of ``v`` from its rotor geometry, and how it was found.
+
+    Each rotor can move its thrust ``dF = min(F_h, KF omega_max^2 - F_h)`` either way about the
+    equal hover share ``F_h = m g / n``. Roll and pitch: ``dF`` times the sum of the rotors'
+    ``|y|`` and ``|x|`` arms (:meth:`VehicleParams.rotor_positions`). Yaw: a quadrotor's rotor
+    drag moments, ``n dF Ktau / KF``; a tricopter's back rotor tilted to ``mu_max``,
+    ``l1 F_h sin(mu_max)`` (``mu_max`` defaults to 30 deg where the parameter set gives none).
+    """
+    f_h = v.hover_thrust / v.n_rotors
+    f_max = v.KF * v.omega_max**2
+    d_f = max(min(f_h, f_max - f_h), 0.0)
+    pos = v.rotor_positions()
+    tau_x = d_f * float(np.sum(np.abs(pos[:, 1])))
+    tau_y = d_f * float(np.sum(np.abs(pos[:, 0])))
+    if v.kind is VehicleKind.QUADROTOR:
+        tau_z = v.n_rotors * d_f * v.Ktau / v.KF
+        how = "rotor drag moments n dF Ktau/KF"
+    else:
+        tau_z = v.l1 * f_h * math.sin(v.mu_max)
+        how = f"back-rotor tilt l1 F_h sin(mu_max), mu_max = {math.degrees(v.mu_max):.1f} deg"
+    note = (
+        f"derived from the rotors: dF = {d_f:.3g} N about the hover share {f_h:.3g} N; "
+        f"roll/pitch dF x arms, yaw {how}"
+    )
+    if d_f <= 0:
+        raise ParameterError(f"{v.name}: no thrust margin about hover to derive max_torque from")
+    return (tau_x, tau_y, tau_z), note
 
 
 def available_vehicles() -> list[str]:
