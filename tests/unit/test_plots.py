@@ -105,6 +105,28 @@ def test_contents(logs) -> None:
     assert "mean 0.173 m" in err.axes[0].get_lines()[0].get_label()  # sqrt(3) * 0.1
 
 
+def test_commands_draw_each_runs_own_bounds() -> None:
+    a, b = circle_log(0.1), circle_log(0.05)
+    b.meta["command_upper"] = [0.35, 0.35, 3.14, 12.0]  # another vehicle's thrust bound
+    fig = plots.commands({"pid": a, "sl-flc": b})
+
+    def bounds(ax):
+        lines = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+        return {(ln.get_color(), float(ln.get_ydata()[0])) for ln in lines}
+
+    thrust = bounds(fig.axes[3])
+    # each label's bounds in its colour: 0 and 30 N for pid (C0), 0 and 12 N for sl-flc (C1)
+    cols = {c for c, _ in thrust}
+    assert len(cols) == 2 and "k" not in cols
+    by_colour = {c: sorted(v for cc, v in thrust if cc == c) for c in cols}
+    assert sorted(by_colour.values()) == [[0.0, 12.0], [0.0, 30.0]]
+    labels = [ln.get_label() for ln in fig.axes[3].get_lines()]
+    assert "pid bounds" in labels and "sl-flc bounds" in labels
+    # the yaw channel's bounds are shared: drawn once, in black
+    yaw = bounds(fig.axes[2])
+    assert yaw == {("k", -3.14), ("k", 3.14)}
+
+
 def test_missing_data_is_handled(tmp_path) -> None:
     bare = {"flc": circle_log(0.05, with_solver=False, with_estimates=False)}
     assert len(plots.estimates(bare).axes) == 1

@@ -105,27 +105,44 @@ def _command_labels(log: Log) -> Sequence[str]:
     return list(labels) if len(labels) == m else [f"$u_{i + 1}$" for i in range(m)]
 
 
+def _bounds_of(log: Log, i: int) -> tuple[float, ...]:
+    """The finite command bounds of channel ``i`` in ``log.meta`` (lower first), command units."""
+    out = []
+    for key in ("command_lower", "command_upper"):
+        b = log.meta.get(key)
+        if b is not None and i < len(b) and b[i] is not None and np.isfinite(float(b[i])):
+            out.append(float(b[i]))
+    return tuple(out)
+
+
 def commands(logs: Mapping[str, Log]) -> Figure:
-    """Each command channel over time with its bounds (dotted, from the first log's meta).
+    """Each command channel over time with each run's own bounds (dotted, from its meta).
 
     One axis per channel of ``log.command``; labels from ``meta["command_names"]`` or
-    ``meta["command_kind"]``.
+    ``meta["command_kind"]``. Bounds that every run shares are drawn once, in black; where the
+    runs' bounds differ each run's are drawn in its colour.
     """
     runs = _check(logs)
     first = runs[0][1]
     m = first.command.shape[1]
     fig = _new(m, height=2.0)
     axes = np.atleast_1d(fig.subplots(m, 1, sharex=True))
-    lo = first.meta.get("command_lower") or [None] * m
-    hi = first.meta.get("command_upper") or [None] * m
     for label, log, c in runs:
         for i, ax in enumerate(axes):
             if i < log.command.shape[1]:
                 ax.plot(log.t, log.command[:, i], color=c, lw=1.0, label=label)
     for i, (ax, name) in enumerate(zip(axes, _command_labels(first), strict=True)):
-        drawn = [float(b) for b in (lo[i], hi[i]) if b is not None and np.isfinite(b)]
-        for k, b in enumerate(drawn):
-            ax.axhline(b, color="k", ls=":", lw=1.0, label="bounds" if k == 0 else None)
+        per_run = [(label, c, _bounds_of(log, i)) for label, log, c in runs]
+        if len({b for _, _, b in per_run}) == 1:
+            for k, b in enumerate(per_run[0][2]):
+                ax.axhline(b, color="k", ls=":", lw=1.0, label="bounds" if k == 0 else None)
+        else:
+            for label, c, bounds in per_run:
+                for k, b in enumerate(bounds):
+                    ax.axhline(
+                        b, color=c, ls=":", lw=1.2, label=f"{label} bounds" if k == 0 else None
+                    )
+            ax.legend(fontsize="x-small", ncol=4)
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize="small", ncol=4)

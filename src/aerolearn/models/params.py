@@ -126,6 +126,11 @@ class VehicleParams:
             )
         if self.kind is VehicleKind.TRICOPTER and self.l3 <= 0:
             raise ParameterError(f"{self.name}: l3 must be > 0 for a tricopter, got {self.l3!r}")
+        if self.hover_omega() > self.omega_max:
+            raise ParameterError(
+                f"{self.name}: omega_max = {self.omega_max} rad/s is below the hover speed "
+                f"{self.hover_omega():.1f} rad/s"
+            )
         if self.max_torque is None:
             torque, note = derived_max_torque(self)
             object.__setattr__(self, "max_torque", torque)
@@ -150,11 +155,6 @@ class VehicleParams:
                 "I1 + I2 >= I3 that every rigid body obeys (kept as given)",
                 InertiaWarning,
                 stacklevel=3,
-            )
-        if self.hover_omega() > self.omega_max:
-            raise ParameterError(
-                f"{self.name}: omega_max = {self.omega_max} rad/s is below the hover speed "
-                f"{self.hover_omega():.1f} rad/s"
             )
 
     @property
