@@ -75,6 +75,41 @@ def test_overruns_are_counted_in_the_reliability_metrics_and_notes():
     assert metrics.reliability(free)["solvers"]["controller"]["budget_overruns"] == 0
 
 
+def test_a_flight_records_how_much_cpu_it_had_and_the_note_says_whose_overrun_it_was():
+    v = load_vehicle("quad-micro")
+    from aerolearn.control.pid import PidController
+
+    log = simulate(v, PidController(vehicle=v), Hover(point=(0.0, 0.0, 1.0), duration=1.0), 1.0)
+    m = log.meta["machine"]
+    assert 0.0 < m["cpu_share"] <= 1.05 and m["cpus"] >= 1  # one thread: at most one CPU
+    assert len(m["load_average"]) == 2
+    loaded = {"machine": {"cpu_share": 0.42, "load_average": [5.1, 6.3], "cpus": 2}}
+    note = metrics.machine_load_note("nmpc", loaded)
+    assert "machine was loaded" in note and "42 %" in note and "6.3 on 2 CPUs" in note
+    idle = {"machine": {"cpu_share": 0.97, "load_average": [0.4, 0.6], "cpus": 2}}
+    assert "not the machine's load" in metrics.machine_load_note("nmpc", idle)
+    assert metrics.machine_load_note("nmpc", {}) is None  # an old log: nothing to say
+
+
+def test_the_report_says_whether_an_overrun_was_the_machines_load(tmp_path):
+    from aerolearn.experiments.base import ExperimentResult
+    from aerolearn.experiments.report import write_report
+
+    v = load_vehicle("tricopter-3dp")
+    ctrl = PositionNmpc(PositionNmpcConfig(mass=v.mass, solve_budget_ms=1e-6))
+    log = simulate(v, ctrl, Hover(point=(0.0, 0.0, 1.0), duration=1.0), 1.0)
+    log.meta["machine"] = {"cpu_share": 0.3, "load_average": [4.0, 4.5], "cpus": 2}
+    log.meta["backend"] = ctrl.config.backend.value  # as a recipe's flight records it
+    res = ExperimentResult(runs={"nmpc": metrics.summary(log)}, logs={"nmpc": log})
+    write_report("deadline", "a planted overrun", {}, res, tmp_path, seed=0, quick=False)
+    text = (tmp_path / "report.md").read_text()
+    assert "overran its solve-time budget" in text
+    assert "nmpc: the machine was loaded during this run (load average 4.5 on 2 CPUs)" in text
+    # the solver figure is explained: this NMPC flew by real-time iteration
+    assert "![solver](solver.png)" in text and "*solver.png*: the upper panel" in text
+    assert "nmpc solved by real-time iteration" in text and log.meta["backend"] == "casadi-rti"
+
+
 def test_ipopt_has_a_native_time_limit():
     c = PositionNmpc(PositionNmpcConfig(backend=Backend.IPOPT, N=10, solve_budget_ms=1e-3))
     assert c.native_time_limit

@@ -79,6 +79,20 @@ def test_progress_bar_is_plain_off_a_terminal_and_silent_when_disabled(monkeypat
     assert not isinstance(progress_bar(5, stream=out, disable=True), PlainProgress)
 
 
+def test_a_flights_progress_ends_on_a_whole_line_at_its_end(monkeypatch, capsys):
+    from aerolearn.control.pid import PidController
+    from aerolearn.models import load_vehicle
+    from aerolearn.references import Hover
+    from aerolearn.sim.runner import simulate
+
+    monkeypatch.setenv("AEROLEARN_PROGRESS", "plain")
+    v = load_vehicle("quad-micro")
+    simulate(v, PidController(vehicle=v), Hover((0.0, 0.0, 1.0), 2.6), 2.6, progress=True)
+    err = capsys.readouterr().err
+    assert err.endswith("\n") and "\r" not in err
+    assert err.splitlines()[-1] == "pid: 3/3 s (100 %)"  # not the last whole second it passed
+
+
 def test_pid_controller_takes_the_vehicle_mass_and_warns_without():
     from aerolearn.control.pid import PidConfig, PidController
     from aerolearn.models import load_vehicle

@@ -542,6 +542,42 @@ def reliability_notes(
     return notes
 
 
+#: CPU share of the flying thread below which a wall-clock overrun is put down to the machine
+LOADED_CPU_SHARE = 0.8
+
+
+def machine_load_note(label: str, meta: dict[str, Any]) -> str | None:
+    """Whether ``label``'s wall-clock overruns were the machine's load, from ``meta["machine"]``.
+
+    The runner records the share of the flight's wall time that the flying thread had a CPU
+    (``cpu_share``), the machine's 1-minute load average at the start and end and the number of
+    CPUs. A share below :data:`LOADED_CPU_SHARE` means the thread waited for a core that other
+    processes held: the overruns are (at least partly) the machine's load, and the same flight on
+    an idle machine would overrun less. None where the log has no such record.
+    """
+    m = meta.get("machine") or {}
+    share = m.get("cpu_share")
+    if not _is_num(share):
+        return None
+    loads = [v for v in m.get("load_average") or [] if _is_num(v)]
+    cpus = m.get("cpus")
+    load = (
+        f"load average {max(loads):.1f} on {cpus} CPUs"
+        if loads and cpus
+        else "no load average recorded"
+    )
+    if share < LOADED_CPU_SHARE:
+        return (
+            f"{label}: the machine was loaded during this run ({load}): the flying thread had a "
+            f"CPU for {100 * share:.0f} % of the wall time, so part of the wall-clock overruns is "
+            "the machine's load, not the solver's own time; rerun on an idle machine to time it."
+        )
+    return (
+        f"{label}: the flying thread had a CPU for {100 * share:.0f} % of the wall time ({load}): "
+        "the wall-clock overruns are the solver's own time, not the machine's load."
+    )
+
+
 # --------------------------------------------------------------------------------------- summary
 def summary(
     log: Log,

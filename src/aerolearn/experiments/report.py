@@ -28,6 +28,7 @@ from aerolearn.config import from_mapping, load_toml, merge, to_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import metrics, plots, sensitivity
 from aerolearn.experiments.base import ExperimentResult, RunContext, get
+from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
 
 #: metric keys shown in the report's main table
@@ -326,7 +327,13 @@ def _run_notes(result: ExperimentResult, rel: dict[str, Any], quick: bool) -> li
     for label, lg in result.logs.items():
         notes += [f"{label}: {n}" for n in lg.meta.get("recipe_notes") or []]
     for label, r in rel.items():
-        notes += metrics.reliability_notes(label, r)
+        own = metrics.reliability_notes(label, r)
+        notes += own
+        timing = any("overran" in n or "deadline" in n for n in own)
+        if timing and label in result.logs:
+            load = metrics.machine_load_note(label, result.logs[label].meta)
+            if load is not None:
+                notes.append(load)
         if label in result.logs:
             lg = result.logs[label]
             names = list(lg.meta.get("estimate_names") or [])
@@ -338,6 +345,32 @@ def _run_notes(result: ExperimentResult, rel: dict[str, Any], quick: bool) -> li
                     "their time at a bound cannot be shown."
                 )
     return notes
+
+
+#: OCP backends that take one SQP iteration per control step (real-time iteration)
+RTI_BACKENDS = (Backend.ACADOS.value, Backend.CASADI_RTI.value)
+
+
+def _solver_caption(logs: dict[str, Any]) -> str:
+    """What the solver figure's panels show, for the backends that flew."""
+    flown = {lab: str(lg.meta.get("backend")) for lab, lg in logs.items() if lg.meta.get("backend")}
+    rti = [lab for lab, b in flown.items() if b in RTI_BACKENDS]
+    text = (
+        "*solver.png*: the upper panel is each step's KKT residual (the largest stationarity, "
+        "equality or inequality residual, log scale), the lower panel each step's wall-clock "
+        "solve time."
+    )
+    if rti:
+        text += (
+            f" {', '.join(rti)} solved by real-time iteration (one SQP iteration per step): "
+            "its residual is that of the linearisation the step started from, i.e. how far the "
+            "previous plan was from optimal for the new state, not the accuracy of the command "
+            "it sent; it rises after every disturbance or reference change and is no failure. "
+            "Failures and fallbacks are counted in the reliability table."
+        )
+    if any(b not in RTI_BACKENDS for b in flown.values()):
+        text += " An iterative solver's (IPOPT's) residual is the one it converged to."
+    return text
 
 
 def _cell(text: str) -> str:
@@ -442,5 +475,10 @@ def write_report(
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     if fig_files:
-        lines += ["## Figures", ""] + [f"![{f[:-4]}]({f})" for f in fig_files] + [""]
+        lines += ["## Figures", ""]
+        for f in fig_files:
+            lines.append(f"![{f[:-4]}]({f})")
+            if f == "solver.png":
+                lines += ["", _solver_caption(result.logs), ""]
+        lines.append("")
     (out_dir / "report.md").write_text("\n".join(lines))

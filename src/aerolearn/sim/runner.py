@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import enum
 import math
+import os
 import time
 import warnings
 from collections import deque
@@ -737,11 +738,13 @@ def simulate(
             FeasibilityWarning,
             stacklevel=2,
         )
-    wall0 = time.perf_counter()
+    wall0, cpu0, load0 = time.perf_counter(), time.thread_time(), _load_average()
     bar = progress_bar(
         total=round(duration), unit="s", desc=controller.name, disable=not progress, leave=False
     )
     flight.run(bar if progress else None)
+    if progress:  # the last line shows where the flight ended (the loop updates whole seconds)
+        bar.update(max(0, round(min(flight.exit_time, duration)) - bar.n))
     bar.close()
     rows = flight.rec.rows
     n = flight.rec.n
@@ -763,5 +766,20 @@ def simulate(
     meta_out["tracking"] = tracking
     meta_out["feasibility"] = {**feas, "problems": problems}
     log = flight.rec.to_log(meta_out)
-    log.meta["wall_time_s"] = time.perf_counter() - wall0
+    log.meta["wall_time_s"] = wall = time.perf_counter() - wall0
+    log.meta["machine"] = {
+        # CPU time of the thread that flew (controller, estimator, plant) over the flight's wall
+        # time: well below 1, the thread waited for a core that other processes held
+        "cpu_share": (time.thread_time() - cpu0) / wall if wall > 0 else None,
+        "load_average": [load0, _load_average()],  # 1-min load average at the start and the end
+        "cpus": os.cpu_count(),
+    }
     return log
+
+
+def _load_average() -> float | None:
+    """The machine's 1-minute load average (None where the platform has none)."""
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
