@@ -98,6 +98,10 @@ def test_every_figure_is_measured_shown_and_captioned():
     assert set(shown) == files, f"figures not shown with a caption: {files - set(shown)}"
     for name, (page, caption) in shown.items():
         rec = records[name]
-        assert rec["quick"] and rec["command"].endswith("--quick --seed 0"), rec
         assert rec["command"] in caption, f"{page}: the caption of {name} names no command"
-        assert "quick run" in caption, f"{page}: the caption of {name} does not say it is quick"
+        if rec["quick"]:
+            assert rec["command"].endswith("--quick --seed 0"), rec
+            assert "quick run" in caption, f"{page}: the caption of {name} does not say it is quick"
+        else:  # a measured full run (e.g. the PPO training): the caption says so
+            assert "full run" in caption, f"{page}: the caption of {name} does not say it is full"
+            assert rec["seed"] == 0 and rec["wall_s"] > 0, rec
