@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("gymnasium")
 pytest.importorskip("stable_baselines3")
 
-from aerolearn.envs.examples import ppo_hover  # noqa: E402
+from aerolearn.envs.examples import ppo_hover
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -28,6 +28,7 @@ def test_a_quick_run_writes_the_metrics_and_the_learning_curve(tmp_path):
     pid, trim = m["episodes"]["pid"], m["episodes"]["trim"]
     assert pid["exit_status"] == ["ok", "ok"] and pid["steps"] == [500, 500]
     assert m["pid_return"] > 450 > m["trim_return"]  # at most 500 (one per step)
+    assert all(t < p for t, p in zip(trim["returns"], pid["returns"], strict=True))
     assert m["pid_max_error_m"] < 0.3 < m["trim_max_error_m"]
     assert (out / "learning_curve.png").read_bytes()[:8] == PNG_MAGIC
     assert (out / "policy.zip").is_file()
