@@ -233,9 +233,10 @@ def test_same_seed_identical_log_and_lossless_save(tmp_path):
     cfg = RunnerConfig(sensors=SensorConfig(noise_std=(0.01,) * 12), fly_away_m=100.0)
     a = fly(dist, cfg=cfg, seed=5)
     b = fly(dist, cfg=cfg, seed=5)
+    # wall time and the machine's load are measurements of the machine, not of the flight
     c = fly(dist, cfg=cfg, seed=6)
-    assert a.equals(b, ignore=("wall_time_s",))
-    assert not a.equals(c, ignore=("wall_time_s",))
+    assert a.equals(b, ignore=("wall_time_s", "machine"))
+    assert not a.equals(c, ignore=("wall_time_s", "machine"))
     path = a.save(tmp_path / "log.npz")
     back = Log.load(path)
     assert back.equals(a) and back.meta == a.meta
