@@ -62,6 +62,10 @@ DEFAULT_STEPS = 200_000
 class PPOSettings:
     """PPO's hyper-parameters here (SB3 names; see the docs page for what was tried).
 
+    SB3's defaults but for the rollout (``n_steps`` per copy on :data:`TRAIN_ENVS` copies: 2048
+    steps per update, as SB3's default on one) and ``batch_size`` (256 instead of 64: a quarter of
+    the gradient steps per update, for the 2-core budget).
+
     Attributes
     ----------
     n_steps : steps per environment between updates
@@ -84,7 +88,7 @@ class PPOSettings:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.0
-    log_std_init: float = -1.0
+    log_std_init: float = 0.0
     net_arch: tuple[int, ...] = (64, 64)
 
 
