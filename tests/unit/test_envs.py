@@ -270,6 +270,7 @@ def test_no_thrust_ends_on_the_ground_with_the_penalty():
     total, term, trunc, info, n = _run(env, [0.0, 0.0, 0.0, -1.0])
     assert term and not trunc and info["exit_status"] == "ground"
     assert 0.3 < info["t"] < 0.5  # a free fall from 1 m to 0.1 m takes 0.43 s
+    assert env.flight_log().meta["exit_status"] == "ground"  # the log says how it ended
     assert total < -env.n_steps + n  # the penalty outweighs every step before it
     with pytest.raises(RuntimeError, match="after the episode ended"):
         env.step([0.0, 0.0, 0.0, 0.0])

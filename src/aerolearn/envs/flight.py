@@ -450,6 +450,7 @@ class FlightEnv(gym.Env):
         self._command = self.trim.copy()
         self.episode_seed: int | None = None
         self._done = True
+        self._end: str | None = None
         self._ref_xy: np.ndarray | None = None
 
     # ---------------------------------------------------------------------- API
@@ -522,6 +523,7 @@ class FlightEnv(gym.Env):
             )
         self._event = ev
         self._done = False
+        self._end = None
         self._command = self.trim.copy()
         self._command[2] = float(ev.ref.yaw[0])
         self._prev_action = self.action_of(self._command).astype(float)
@@ -586,7 +588,7 @@ class FlightEnv(gym.Env):
         if terminated or truncated:
             self._done = True
             if terminated:
-                status_value = str(end)
+                status_value = self._end = str(end)
                 if self._loop is not None:
                     self._loop.close()
             else:
@@ -651,6 +653,8 @@ class FlightEnv(gym.Env):
             {"scenario": self.scenario.name, "source": "aerolearn.envs"},
         )
         meta["tracking"] = self._tracking()
+        if self._end is not None:  # the environment's own early end (ground, out of bounds)
+            meta["exit_status"] = self._end
         meta["feasibility"] = dict(self.feasibility)
         return f.rec.to_log(meta)
 
