@@ -326,3 +326,25 @@ def test_the_new_logs_world_acceleration_is_the_climb(px4):
     a = np.convolve(px4.ctrl["acc_world_z"], k, "same")[air]
     d = np.convolve(dv, k, "same")[air]
     assert np.sqrt(np.mean((a - d) ** 2)) < 0.25 and np.ptp(d) > 0.5
+
+
+@needs_hardware
+def test_thrust_from_actuator_controls_where_the_setpoint_has_none(tmp_path):
+    from pyulog import ULog
+
+    u = ULog(str(HARDWARE))
+    sp = u.get_dataset("vehicle_attitude_setpoint")
+    sp.data["thrust"][:] = np.nan  # a setpoint that logs no thrust of its own
+    ac = u.get_dataset("actuator_controls_0")
+    t_ac = (ac.data["timestamp"] - u.start_timestamp) / 1e6
+    ac.data["control[3]"] = (0.5 + 0.1 * np.sin(t_ac)).astype(np.float32)  # a known thrust
+    p = tmp_path / "no-setpoint-thrust.ulg"
+    u.write_ulog(str(p))
+    with pytest.warns(LogWarning):
+        log = load_flight_log(p)
+    src = log.meta["source"]["quantities"]
+    assert src["thrust command"] == "actuator_controls_0.control[3]"
+    assert src["attitude setpoint"] == "vehicle_attitude_setpoint.q_d[0..3]"
+    expect = 0.5 + 0.1 * np.sin(log.t)
+    assert np.max(np.abs(log.ctrl["thrust"] - expect)) < 0.01  # held between 50 Hz samples
+    np.testing.assert_array_equal(log.command[:, 3], log.ctrl["thrust"])

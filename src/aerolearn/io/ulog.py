@@ -14,7 +14,7 @@ thrust command      ``vehicle_thrust_setpoint.xyz[2]``,    ``vehicle_attitude_se
                     ``vehicle_attitude_setpoint``          ``actuator_controls_0.control[3]``
                     ``.thrust_body[2]``
 attitude setpoint   ``vehicle_attitude_setpoint.q_d``,     ``vehicle_attitude_setpoint.q_d``,
-                    ``.thrust_body[2]``                    ``.thrust``
+                    ``.thrust_body[2]``                    ``.thrust`` (else the thrust command)
 motor commands      ``actuator_motors.control``            ``actuator_outputs.output`` (PWM, scaled
                                                            with ``PWM_MIN``/``PWM_MAX``)
 ==================  =====================================  =========================================
@@ -102,6 +102,7 @@ QUANTITIES: dict[str, tuple[Source, ...]] = {
     "attitude setpoint": (
         Source("vehicle_attitude_setpoint", (*_QD, "thrust_body[2]")),
         Source("vehicle_attitude_setpoint", (*_QD, "thrust")),
+        Source("vehicle_attitude_setpoint", _QD),  # its thrust: the thrust command's
     ),
     "motor commands": (
         Source("actuator_motors", ("control[0]",)),
@@ -194,11 +195,11 @@ def _topic(ulog: Any, name: str, fields: tuple[str, ...], required: bool = True)
 
 
 def _usable(ulog: Any, src: Source) -> bool:
-    """Whether the log has ``src``'s topic with all its fields and a finite sample."""
+    """Whether the log has ``src``'s topic with all its fields, each with a finite sample."""
     ds = _dataset(ulog, src.topic)
     if ds is None or any(f not in ds.data for f in src.fields):
         return False
-    return bool(np.any(np.isfinite(ds.data[src.fields[0]].astype(float))))
+    return all(bool(np.any(np.isfinite(ds.data[f].astype(float)))) for f in src.fields)
 
 
 def find_sources(ulog: Any) -> dict[str, Source]:
@@ -321,13 +322,16 @@ def read_ulog(
     acc = flip_vector(columns("specific force"))
     thrust_src = sources["thrust command"]
     thrust = columns("thrust command", hold=True)[:, 0]
-    if thrust_src.fields[0] != "thrust":  # FRD body z: up is -z (the old scalar is up)
+    if thrust_src.fields[0] in ("xyz[2]", "thrust_body[2]"):  # FRD body z: up is -z
         thrust = -thrust
     sp = sources["attitude setpoint"]
     sp_euler = _attitude(topics[sp.topic], sp.fields[0:4], grid, hold=True)
-    sp_thrust = columns("attitude setpoint", hold=True)[:, 4]
-    if sp.fields[4] == "thrust_body[2]":
-        sp_thrust = -sp_thrust
+    if len(sp.fields) == 5:
+        sp_thrust = columns("attitude setpoint", hold=True)[:, 4]
+        if sp.fields[4] == "thrust_body[2]":
+            sp_thrust = -sp_thrust
+    else:  # a setpoint without its own thrust field
+        sp_thrust = thrust.copy()
     ms = sources["motor commands"]
     am = topics[ms.topic]
     motor_fields = tuple(f for f in am.values if f.startswith(ms.fields[0].split("[")[0] + "["))
