@@ -43,7 +43,7 @@ def test_the_command_line_refuses_a_bad_budget(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_ppo_learns_to_hover_better_than_the_open_loop_trim(tmp_path):
-    m = ppo_hover.run(tmp_path / "ppo")  # the full budget (about 12 min on 2 loaded cores)
+    m = ppo_hover.run(tmp_path / "ppo")  # the full budget: 3 to 21 min on the shared 2 cores
     trained = m["episodes"]["trained"]
     assert m["trained_return"] > m["trim_return"]
     # over full episodes (500 steps, 10 s), never 0.3 m from the point
