@@ -556,9 +556,9 @@ def machine_load_note(label: str, meta: dict[str, Any]) -> str | None:
     an idle machine would overrun less. None where the log has no such record.
     """
     m = meta.get("machine") or {}
-    share = m.get("cpu_share")
-    if not _is_num(share):
+    if not _is_num(m.get("cpu_share")):
         return None
+    share = float(m["cpu_share"])
     loads = [v for v in m.get("load_average") or [] if _is_num(v)]
     cpus = m.get("cpus")
     load = (

@@ -131,15 +131,14 @@ class VehicleParams:
                 f"{self.name}: omega_max = {self.omega_max} rad/s is below the hover speed "
                 f"{self.hover_omega():.1f} rad/s"
             )
-        if self.max_torque is None:
+        torque = self.max_torque
+        if torque is None:
             torque, note = derived_max_torque(self)
             object.__setattr__(self, "max_torque", torque)
             object.__setattr__(self, "_max_torque_note", note)
         else:
             object.__setattr__(self, "_max_torque_note", "given")
-        if len(self.max_torque) != 3 or any(
-            not (t > 0 and math.isfinite(t)) for t in self.max_torque
-        ):
+        if len(torque) != 3 or any(not (t > 0 and math.isfinite(t)) for t in torque):
             raise ParameterError(f"{self.name}: max_torque must be three positive numbers")
         eig = np.linalg.eigvalsh(self.inertia)
         if eig[0] <= 0:

@@ -27,9 +27,8 @@ and writes into ``--out``:
 from __future__ import annotations
 
 import argparse
+import io
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -46,6 +45,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import Monitor
 
 import aerolearn.envs  # noqa: F401  (registers the IDs)
+from aerolearn.atomic import atomic_open, write_bytes, write_text
 from aerolearn.control.pid import PidController
 from aerolearn.envs.flight import FlightEnv
 
@@ -90,19 +90,6 @@ class PPOSettings:
     ent_coef: float = 0.0
     log_std_init: float = 0.0
     net_arch: tuple[int, ...] = (64, 64)
-
-
-def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
-    """Write ``path`` through a temporary file in its folder, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def evaluate(
@@ -162,7 +149,8 @@ def _learning_curve(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small", loc="lower right")
     fig.tight_layout()
-    _write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, dpi=110, format="png")
 
 
 def run(
@@ -210,7 +198,7 @@ def run(
     # the training episodes of every copy, in the order they ended
     ep_steps: list[int] = []
     ep_returns: list[float] = []
-    for e in venv.envs:
+    for e in venv.envs:  # type: ignore[attr-defined]  # make_vec_env gives a DummyVecEnv
         mon = e if isinstance(e, Monitor) else None
         assert mon is not None, "make_vec_env wraps each copy in a Monitor"
         lens = np.cumsum(mon.get_episode_lengths()) * TRAIN_ENVS
@@ -264,9 +252,10 @@ def run(
         {"open-loop hover trim": trim["mean_return"], "PID": pid_eval["mean_return"]},
         u.n_steps,
     )
-    _write_atomic(out / "policy.zip", lambda p: model.save(p))
-    text = json.dumps(metrics, indent=2, sort_keys=True) + "\n"
-    _write_atomic(out / "metrics.json", lambda p: p.write_text(text))
+    policy = io.BytesIO()
+    model.save(policy)
+    write_bytes(out / "policy.zip", policy.getvalue())
+    write_text(out / "metrics.json", json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     return metrics
 
 
