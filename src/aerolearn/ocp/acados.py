@@ -459,6 +459,50 @@ void al_shift(out_fn get, out_fn set, void *cfg, void *dims, void *out, int n, c
         set(cfg, dims, out, k, field, buf);
     }
 }
+
+/* one RTI step's handles and preallocated buffers, so that a phase is a single ctypes call */
+typedef void (*opts_set_fn)(void *, void *, const char *, void *);
+typedef int (*solve_fn)(void *);
+typedef void (*get_fn)(void *, void *, const char *, void *);
+typedef struct {
+    model_set_fn cost_set, cons_set;
+    out_fn out_get;
+    param_fn update_params;
+    opts_set_fn opts_set;
+    solve_fn solve;
+    get_fn nlp_get;
+    void *cfg, *dims, *in, *out, *opts, *solver, *capsule;
+    int N, ny, np, nu;
+    double *y0, *y, *ye, *P, *x0, *u0, *times;
+} al_ctx;
+
+/* preparation: references and parameters of every stage (when asked), rti_phase 1, time_tot */
+int al_prepare(al_ctx *c, int push_ref, int push_param) {
+    if (push_ref) al_yref(c->cost_set, c->cfg, c->dims, c->in, c->N, c->y0, c->y, c->ny, c->ye);
+    if (push_param) al_params(c->update_params, c->capsule, 0, c->N + 1, c->P, c->np);
+    int phase = 1;
+    c->opts_set(c->cfg, c->opts, "rti_phase", &phase);
+    int status = c->solve(c->capsule);
+    c->nlp_get(c->cfg, c->solver, "time_tot", c->times);
+    return status;
+}
+
+/* feedback: x0 as both bounds of stage 0 (when asked), rti_phase 2, time_tot, stage 0's u;
+   a success (0) or iteration limit (2) whose u is not finite becomes ACADOS_NAN_DETECTED (1) */
+int al_feedback(al_ctx *c, int set_x0) {
+    if (set_x0) al_x0(c->cons_set, c->cfg, c->dims, c->in, c->x0);
+    int phase = 2;
+    c->opts_set(c->cfg, c->opts, "rti_phase", &phase);
+    int status = c->solve(c->capsule);
+    c->nlp_get(c->cfg, c->solver, "time_tot", c->times + 1);
+    c->out_get(c->cfg, c->dims, c->out, 0, "u", c->u0);
+    if (status == 0 || status == 2) {
+        double zero = 0.0;
+        for (int i = 0; i < c->nu; ++i) zero += 0.0 * c->u0[i]; /* NaN for inf and NaN */
+        if (zero != 0.0) status = 1;
+    }
+    return status;
+}
 """
 _SHIM: ctypes.CDLL | None = None
 
@@ -488,12 +532,54 @@ def _shim() -> ctypes.CDLL:
         lib.al_shift.restype = None
         lib.al_x0.argtypes = [vp, vp, vp, vp, vp]
         lib.al_yref.argtypes = [vp, vp, vp, vp, ci, vp, vp, ci, vp]
+        lib.al_prepare.argtypes = [vp, ci, ci]
+        lib.al_feedback.argtypes = [vp, ci]
         _SHIM = lib
     return _SHIM
 
 
 def _ptr(fn) -> int:
     return int(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+def _address(value) -> int | None:
+    """An address handed out by the template (an int or a ``c_void_p``) as an int."""
+    if isinstance(value, ctypes.c_void_p):
+        return value.value
+    return None if value is None else int(value)
+
+
+class _Ctx(ctypes.Structure):
+    """``al_ctx`` of the shim: the handles and buffers of one solver's RTI phases."""
+
+    _fields_ = (
+        [
+            (name, ctypes.c_void_p)
+            for name in (
+                "cost_set",
+                "cons_set",
+                "out_get",
+                "update_params",
+                "opts_set",
+                "solve",
+                "nlp_get",
+                "cfg",
+                "dims",
+                "inp",
+                "out",
+                "opts",
+                "solver",
+                "capsule",
+            )
+        ]
+        + [
+            ("N", ctypes.c_int),
+            ("ny", ctypes.c_int),
+            ("np", ctypes.c_int),
+            ("nu", ctypes.c_int),
+        ]
+        + [(name, ctypes.c_void_p) for name in ("y0", "y", "ye", "P", "x0", "u0", "times")]
+    )
 
 
 class _Fast:
@@ -520,22 +606,53 @@ class _Fast:
             solver.nlp_opts,
             solver.capsule,
         )
-        self.phase = ctypes.c_int(0)
-        self.nlp_get = lib.ocp_nlp_get
-        self.nlp_get.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_char_p, ctypes.c_void_p]
-        self.nlp_get.restype = None
+        self.nlp_get = _ptr(lib.ocp_nlp_get)
         self.solver = solver.nlp_solver
-        self._time = ctypes.c_double(0.0)
+        self.ctx: _Ctx | None = None
+        self._ctx_ptr: ctypes.c_void_p | None = None
 
-    def rti(self, phase: int) -> int:
-        self.phase.value = phase
-        self.opts_set(self.cfg, self.opts, b"rti_phase", ctypes.byref(self.phase))
-        return int(self.solve_fn(self.capsule))
+    def bind(self, N: int, buffers: dict[str, np.ndarray]) -> None:
+        """Point the shim's context at the solver's preallocated buffers (``y0, y, ye, P, x0,
+        u0, times``: C-contiguous float arrays that live as long as the solver)."""
+        y = buffers["y"]
+        handles = {
+            "cost_set": self.cost_set,
+            "cons_set": self.cons_set,
+            "out_get": self.out_get,
+            "update_params": self.update_params,
+            "opts_set": _ptr(self.opts_set),
+            "solve": _ptr(self.solve_fn),
+            "nlp_get": self.nlp_get,
+            "cfg": self.cfg,
+            "dims": self.dims,
+            "inp": self.inp,
+            "out": self.out,
+            "opts": self.opts,
+            "solver": self.solver,
+            "capsule": self.capsule,
+        }
+        ctx = _Ctx()
+        for name, value in handles.items():
+            setattr(ctx, name, _address(value))
+        ctx.N, ctx.ny, ctx.np, ctx.nu = N, y.shape[1], buffers["P"].shape[1], buffers["u0"].size
+        for name in ("y0", "y", "ye", "P", "x0", "u0", "times"):
+            arr = buffers[name]
+            if not (arr.flags.c_contiguous and arr.dtype == np.float64):
+                raise SolverError(f"acados buffer {name}: must be C-contiguous float64")
+            setattr(ctx, name, arr.ctypes.data)
+        self.ctx = ctx
+        self._ctx_ptr = ctypes.c_void_p(ctypes.addressof(ctx))
 
-    def time_tot(self) -> float:
-        """acados' own ``time_tot`` of the last solver call, s."""
-        self.nlp_get(self.cfg, self.solver, b"time_tot", ctypes.byref(self._time))
-        return float(self._time.value)
+    def prepare(self, push_ref: bool, push_param: bool) -> int:
+        """References/parameters from the bound buffers (when asked), the preparation phase and
+        its ``time_tot`` (into ``times[0]``, s): one ctypes call. Returns acados' status."""
+        return int(self.shim.al_prepare(self._ctx_ptr, push_ref, push_param))
+
+    def feedback(self, set_x0: bool) -> int:
+        """``x0`` as stage 0's bounds (when asked), the feedback phase, its ``time_tot`` (into
+        ``times[1]``, s) and stage 0's input (into ``u0``): one ctypes call. Returns acados'
+        status, 1 (NaN detected) where it reports success with a non-finite ``u0``."""
+        return int(self.shim.al_feedback(self._ctx_ptr, set_x0))
 
     def model_set(self, fn: int, k0: int, k1: int, field: bytes, data: np.ndarray, stride: int):
         """``fn(stage k, field, data[k - k0])`` for ``k0 <= k < k1`` (``stride = 0``: same data)."""
@@ -551,24 +668,6 @@ class _Fast:
         """Parameters of every stage from the rows of ``P``."""
         self.shim.al_params(
             self.update_params, self.capsule, 0, P.shape[0], P.ctypes.data, P.shape[1]
-        )
-
-    def x0(self, x0: np.ndarray) -> None:
-        """Stage 0's ``lbx`` and ``ubx`` from ``x0`` (one C call)."""
-        self.shim.al_x0(self.cons_set, self.cfg, self.dims, self.inp, x0.ctypes.data)
-
-    def yref(self, y0: np.ndarray, Y: np.ndarray, ye: np.ndarray) -> None:
-        """References of every stage: ``y0``, rows ``1..N-1`` of ``Y (N, ny)``, ``ye``."""
-        self.shim.al_yref(
-            self.cost_set,
-            self.cfg,
-            self.dims,
-            self.inp,
-            Y.shape[0],
-            y0.ctypes.data,
-            Y.ctypes.data,
-            Y.shape[1],
-            ye.ctypes.data,
         )
 
     def shift(self, field: bytes, n: int, buf: np.ndarray) -> None:
@@ -626,9 +725,18 @@ class AcadosSolver(OcpSolver):
         finally:
             os.chdir(cwd)
         self._f = _Fast(self._s, model_name)
-        self._t_tot_prep = self._t_tot_fb = 0.0
-        self._x0buf = np.zeros(desc.nx)
-        self._u0buf = np.zeros((1, desc.nu))
+        # preallocated buffers the shim reads and writes in place (addresses bound once)
+        self._bufs = {
+            "y0": np.zeros(desc.ny_0),
+            "y": np.zeros((desc.N, desc.ny)),
+            "ye": np.zeros(desc.ny_e),
+            "P": np.zeros((desc.N + 1, max(desc.np, 1))),
+            "x0": np.zeros(desc.nx),
+            "u0": np.zeros(desc.nu),
+            "times": np.zeros(2),
+        }
+        self._f.bind(desc.N, self._bufs)
+        self._x0buf, self._u0buf, self._times = (self._bufs[k] for k in ("x0", "u0", "times"))
         self._buf = np.zeros(max(desc.nx, desc.nu, desc.ny, desc.ny_0, desc.ny_e, 1) ** 2)
 
     # -------------------------------------------------------------- helpers
@@ -645,15 +753,19 @@ class AcadosSolver(OcpSolver):
         self._f.out_rows(self._f.out_get, 0, rows, field, out, n)
         return out
 
-    def _push(self) -> None:
-        d, f = self.desc, self._f
-        if "ref" in self._dirty:
-            self._refs = tuple(
-                np.ascontiguousarray(v, dtype=float) for v in (self.yref_0, self.yref, self.yref_e)
-            )
-            f.yref(*self._refs)
-        if "param" in self._dirty and d.np:
-            f.params(np.ascontiguousarray(self.P, dtype=float))
+    def _push(self) -> tuple[bool, bool]:
+        """Copy what changed into the buffers or into acados; returns whether the references
+        and the parameters are to be pushed by the preparation call."""
+        d, f, dirty = self.desc, self._f, self._dirty
+        push_ref = "ref" in dirty
+        if push_ref:
+            b = self._bufs
+            np.copyto(b["y0"], self.yref_0)
+            np.copyto(b["y"], self.yref)
+            np.copyto(b["ye"], self.yref_e)
+        push_param = "param" in dirty and d.np > 0
+        if push_param:
+            np.copyto(self._bufs["P"], self.P)
         if "weight" in self._dirty:
             # column-major as acados expects (the weights are symmetric anyway)
             self._set(f.cost_set, 0, 1, b"W", (self.W_0 / d.Ts).ravel(order="F"))
@@ -675,7 +787,8 @@ class AcadosSolver(OcpSolver):
             U = np.ascontiguousarray(self.U, dtype=float)
             f.out_rows(f.out_set, 0, d.N + 1, b"x", X, d.nx)
             f.out_rows(f.out_set, 0, d.N, b"u", U, d.nu)
-        self._dirty.clear()
+        dirty.clear()
+        return push_ref, push_param
 
     def _pull_iterate(self) -> None:
         if "guess" in self._dirty:
@@ -728,27 +841,20 @@ class AcadosSolver(OcpSolver):
         The step time that :class:`~aerolearn.ocp.info.SolveInfo` reports adds aerolearn's
         Python work (data pushed through ctypes, the input plan read back) to this.
         """
-        return 1e3 * (self._t_tot_prep + self._t_tot_fb)
+        return 1e3 * float(self._times[0] + self._times[1])
 
     def _prepare(self) -> None:
-        self._push()
-        self._prep_status = self._f.rti(1)
-        self._t_tot_prep = self._f.time_tot()
+        push_ref, push_param = self._push() if self._dirty else (False, False)
+        self._prep_status = self._f.prepare(push_ref, push_param)
 
     def _feedback(self) -> tuple[SolveStatus, float, float, int]:
-        d, f = self.desc, self._f
         if self._dirty:
             self._prepare()
-        if d.initial_state is InitialState.FIXED:
+        fixed = self.desc.initial_state is InitialState.FIXED
+        if fixed:
             self._x0buf[:] = self.x0
-            f.x0(self._x0buf)
-        code = f.rti(2)
-        self._t_tot_fb = f.time_tot()
-        status = _STATUS.get(code, SolveStatus.SOLVER_ERROR)
-        f.out_rows(f.out_get, 0, 1, b"u", self._u0buf, d.nu)
-        # NaN and inf propagate into the sum
-        if status.ok and not math.isfinite(float(self._u0buf.sum())):
-            status = SolveStatus.NAN_DETECTED
+        # a non-finite input of stage 0 comes back as NaN detected (checked in the shim)
+        status = _STATUS.get(self._f.feedback(fixed), SolveStatus.SOLVER_ERROR)
         if not status.ok:
             self._s.reset()
             self._dirty.add("guess")
