@@ -39,7 +39,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from aerolearn.config import require
-from aerolearn.errors import AerolearnError
+from aerolearn.errors import AerolearnError, SolverError
+from aerolearn.learning import gp_native
 
 #: jitter ladder, as multiples of the signal variance
 DEFAULT_JITTER = (0.0, 1e-8, 1e-6, 1e-4)
@@ -335,6 +336,9 @@ class MixtureConfig:
     jitter : jitter ladder (multiples of the signal variance)
     pivot_min : smallest admissible Cholesky/Schur pivot (multiple of the total variance)
     refresh_every : samples between two exact recomputations of the Schur inverse (0: never)
+    compiled : run the per-sample update and the predictions in compiled C
+        (:mod:`aerolearn.learning.gp_native`, the same formulas; agrees with the NumPy reference
+        to 1e-9) where a C compiler is available and the kernel is SE; False: the NumPy reference
     """
 
     lags: int = 5
@@ -346,6 +350,7 @@ class MixtureConfig:
     jitter: tuple[float, ...] = DEFAULT_JITTER
     pivot_min: float = DEFAULT_PIVOT_MIN
     refresh_every: int = 200
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         require(self.lags >= 1, "lags", "must be >= 1")
@@ -404,6 +409,7 @@ class DisturbanceMixture:
         self._long_t: list[float] = []
         self._t0: float | None = None
         self.hypers: list[Hyperparameters] | None = None
+        self._native: gp_native.NativeMixture | None = None
         self._slot = 0
         self._since_refresh = 0
         self.fallback_count = 0
@@ -552,6 +558,43 @@ class DisturbanceMixture:
             self._L11inv[i] = sla.solve_triangular(L, np.eye(n1), lower=True)
             self._beta1_0[i] = sla.cho_solve((L, True), Y[i])
         self._beta[:, :n1] = self._beta1_0 * self._healthy[:, None]
+        self._native = self._bind_native()
+
+    def _bind_native(self) -> gp_native.NativeMixture | None:
+        """The compiled kernels over this mixture's arrays, or None (NumPy reference path)."""
+        if not self.config.compiled or self._periodic or not gp_native.available():
+            return None
+        arrays = {
+            "A1": self._A1,
+            "A2": self._A2,
+            "L11inv": self._L11inv,
+            "C": self._C,
+            "Sinv": self._Sinv,
+            "y1": self._y1,
+            "y2": self._y2,
+            "u2": self._u2,
+            "jit2": self._jit2,
+            "beta1_0": self._beta1_0,
+            "beta": self._beta,
+            "ell2": self._ell2,
+            "s2": self._s2,
+            "noise": self._noise,
+            "prior": self._prior,
+            "active": self._active,
+            "healthy": self._healthy,
+        }
+        dims = (self.n_axes, self._t1.size, self.config.window, self.dim, self.config.lags)
+        try:
+            return gp_native.NativeMixture(
+                {k: np.ascontiguousarray(v) for k, v in arrays.items()}, dims
+            )
+        except SolverError:
+            return None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the update and the predictions run in compiled C (see :class:`MixtureConfig`)."""
+        return self._native is not None
 
     def _kb(self, a: np.ndarray, B: np.ndarray, ta, tB) -> np.ndarray:
         """Kernel between ``a`` (n_axes, m, D) or (n_axes, D) and ``B`` (n_axes, n, D)."""
@@ -589,6 +632,9 @@ class DisturbanceMixture:
 
     def _downdate(self, j: int) -> None:
         """Remove slot ``j`` from every axis's inverse Schur complement (rank-one downdate)."""
+        if self._native is not None:
+            self._native.downdate(j)
+            return
         f = self._Sinv[:, :, j].copy()
         piv = f[:, j].copy()
         piv[~(np.abs(piv) > 0)] = 1.0
@@ -605,16 +651,23 @@ class DisturbanceMixture:
     def _update(self, j: int, a: np.ndarray, y: np.ndarray, t: float) -> None:
         """Insert a sample into slot ``j`` of every axis (rank-one update of ``S^-1``)."""
         c = self.config
-        k1 = self._kb(a, self._A1, t, self._t1)
-        w1 = _bmv(self._L11inv, k1)  # L11^-1 k1: the quadratic form below stays >= 0
-        cj = np.matmul(w1[:, None, :], self._L11inv)[:, 0, :]  # K11^-1 k1 = L11^-T w1
-        k2 = self._kb(a, self._A2, t, self._t2) * self._active
-        s = k2 - _bmv(self._C, k1)
-        s[:, j] = 0.0
-        b = _bmv(self._Sinv, s)
-        b[:, j] = 0.0
+        native = self._native
+        if native is not None:
+            native.update_pre(j, a)
+            sc = native.scratch
+            w1, cj, s, b, base = sc["w1"], sc["cj"], sc["s"], sc["b"], sc["base"]
+        else:
+            k1 = self._kb(a, self._A1, t, self._t1)
+            w1 = _bmv(self._L11inv, k1)  # L11^-1 k1: the quadratic form below stays >= 0
+            cj = np.matmul(w1[:, None, :], self._L11inv)[:, 0, :]  # K11^-1 k1 = L11^-T w1
+            k2 = self._kb(a, self._A2, t, self._t2) * self._active
+            s = k2 - _bmv(self._C, k1)
+            s[:, j] = 0.0
+            b = _bmv(self._Sinv, s)
+            b[:, j] = 0.0
         kjj = self._prior + self._noise
-        base = kjj - (w1 * w1).sum(1) - (s * b).sum(1)
+        if native is None:
+            base = kjj - (w1 * w1).sum(1) - (s * b).sum(1)
         d = np.ones(self.n_axes)
         jit = np.zeros(self.n_axes)
         for i in range(self.n_axes):
@@ -633,6 +686,14 @@ class DisturbanceMixture:
                     base[i] = kjj[i] - w1[i] @ w1[i] - s[i] @ b[i]
                 else:
                     self._fail(i, f"window pivot {base[i]:.3g} not positive with jitter {c.jitter}")
+        n1, D = self._t1.size, self.dim
+        if native is not None:
+            native.update_apply(j, a, y, d, jit)
+            self._t2[j] = t
+            self._Aall[:, n1 + j, :D] = a * a
+            self._Aall[:, n1 + j, D:] = a
+            self._tall[n1 + j] = t
+            return
         ok = self._healthy
         b = b * ok[:, None]
         self._Sinv[:, j, j] = 0.0
@@ -647,7 +708,6 @@ class DisturbanceMixture:
         self._u2[:, j] = (cj * self._y1).sum(1) * ok
         self._jit2[:, j] = jit
         self._active[j] = True
-        n1, D = self._t1.size, self.dim
         self._Aall[:, n1 + j, :D] = a * a
         self._Aall[:, n1 + j, D:] = a
         self._tall[n1 + j] = t
@@ -683,6 +743,11 @@ class DisturbanceMixture:
 
     def _solve_beta(self) -> None:
         """beta = K~^-1 y of the merged set by block elimination."""
+        if self._native is not None:
+            bad = self._native.solve_beta()
+            for i in np.flatnonzero(bad & self._healthy):
+                self._fail(int(i), "non-finite weights")
+            return
         b2 = _bmv(self._Sinv, self._y2 - self._u2) * self._active
         b1 = self._beta1_0 - np.matmul(b2[:, None, :], self._C)[:, 0, :]
         n1 = b1.shape[1]
@@ -746,8 +811,11 @@ class DisturbanceMixture:
         t = (self._times[-1] + self.dt if self._times else 0.0) if t is None else float(t)
         if self.hypers is None or a is None:
             return np.zeros(self.n_axes), np.zeros(self.n_axes)
-        mean = (self._expected_kernel(a, None, t) * self._beta).sum(1)
-        var = self._variance(a, t) * self._healthy
+        if self._native is not None and a.shape == (self.n_axes, self.dim):
+            mean, var = (v.copy() for v in self._native.predict(a))
+        else:
+            mean = (self._expected_kernel(a, None, t) * self._beta).sum(1)
+            var = self._variance(a, t) * self._healthy
         return self._safe(mean, var)
 
     def _safe(self, mean: np.ndarray, var: np.ndarray):
@@ -785,15 +853,18 @@ class DisturbanceMixture:
         var[:] = v0
         vin = v0 + self._noise
         sv = np.zeros((self.n_axes, self.dim))
-        for k in range(1, steps):
-            H = np.vstack([H[1:], mean[k - 1]])
-            a = self.features(H)
-            if moment_matching:
-                npred = min(k, L)
-                sv[:, 0 : 2 * npred : 2] = vin[:, None]
-                sv[:, 1 : 2 * npred : 2] = 2 * vin[:, None]
-            q = self._expected_kernel(a, sv if moment_matching else None, t_next + k * self.dt)
-            mean[k] = (q * self._beta).sum(1)
+        if self._native is not None:
+            mean = self._native.rollout(H, m0, vin, steps, moment_matching)
+        else:
+            for k in range(1, steps):
+                H = np.vstack([H[1:], mean[k - 1]])
+                a = self.features(H)
+                if moment_matching:
+                    npred = min(k, L)
+                    sv[:, 0 : 2 * npred : 2] = vin[:, None]
+                    sv[:, 1 : 2 * npred : 2] = 2 * vin[:, None]
+                q = self._expected_kernel(a, sv if moment_matching else None, t_next + k * self.dt)
+                mean[k] = (q * self._beta).sum(1)
         bad = ~np.isfinite(mean).all(0)
         for i in np.flatnonzero(bad):
             self._fail(int(i), "non-finite horizon prediction")
