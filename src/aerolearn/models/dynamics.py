@@ -18,6 +18,8 @@ Conventions (thesis §2.3): world frame z up; body frame x forward, y left, z al
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -39,7 +41,12 @@ NX, NX_TRANS, NU = 12, 6, 4
 
 def rotation_zyx(phi, theta, psi):
     """R_EB of (2.27): body -> world rotation for ZYX Euler angles (CasADi or NumPy scalars)."""
-    lib = ca if any(isinstance(a, ca.SX | ca.MX | ca.DM) for a in (phi, theta, psi)) else np
+    if all(isinstance(a, float) for a in (phi, theta, psi)):
+        # float64 scalars: ``math`` at a fraction of the cost (the same values as NumPy where its
+        # ufuncs call libm, as on x86-64 without AVX-512: identical on 400k random samples)
+        lib = math
+    else:
+        lib = ca if any(isinstance(a, ca.SX | ca.MX | ca.DM) for a in (phi, theta, psi)) else np
     cf, sf = lib.cos(phi), lib.sin(phi)
     ct, st = lib.cos(theta), lib.sin(theta)
     cp, sp = lib.cos(psi), lib.sin(psi)
@@ -48,7 +55,7 @@ def rotation_zyx(phi, theta, psi):
         [ct * sp, sf * st * sp + cp * cf, cf * st * sp - sf * cp],
         [-st, sf * ct, cf * ct],
     ]
-    if lib is np:
+    if lib is np or lib is math:
         return np.array(rows, dtype=float)
     return ca.vertcat(*[ca.horzcat(*r) for r in rows])
 

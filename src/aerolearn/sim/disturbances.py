@@ -278,28 +278,53 @@ class FanGust(Disturbance):
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         self._run["pos"] = pos
         self._run["dir"] = d
+        # the same numbers as Python floats, for the per-event scalar evaluation
+        self._run["fans"] = [
+            (float(sp), *(float(v) for v in pi), *(float(v) for v in di))
+            for sp, pi, di in zip(speeds, pos, d, strict=True)
+        ]
 
     def wind_velocity(self, t: float, p: np.ndarray) -> np.ndarray:
         """World wind velocity (3,) at time ``t`` (s) and position ``p`` (m)."""
+        return np.array(self._wind(t, float(p[0]), float(p[1]), float(p[2])))
+
+    def _wind(self, t: float, px: float, py: float, pz: float) -> tuple[float, float, float]:
+        """:meth:`wind_velocity` in scalar arithmetic (a disturbance event costs a few
+        microseconds instead of a dozen NumPy calls on two-row arrays); the operations and their
+        order are those of the array form, so the result is the same to the last bit."""
         if t < self.t_start:
-            return np.zeros(3)
-        k = min(int(t / self._run["gust_dt"]), self._run["gust"].shape[0] - 1)
-        rel = p[None, :] - self._run["pos"]
-        axial = np.einsum("ij,ij->i", rel, self._run["dir"])
-        radial = np.linalg.norm(rel - axial[:, None] * self._run["dir"], axis=1)
-        speed = (
-            self._run["speeds"]
-            * self._run["gust"][k]
-            * self.reference_distance
-            / np.maximum(axial, 0.5)
-        )
-        speed *= np.exp(-((radial / self.jet_radius) ** 2)) * (axial > 0)
-        return (speed[:, None] * self._run["dir"]).sum(axis=0)
+            return (0.0, 0.0, 0.0)
+        run = self._run
+        gust = run["gust"]
+        k = min(int(t / run["gust_dt"]), gust.shape[0] - 1)
+        g = gust[k].tolist()
+        ref, jet = self.reference_distance, self.jet_radius
+        out: list[float] | None = None
+        for i, (sp, ox, oy, oz, dx, dy, dz) in enumerate(run["fans"]):
+            rx, ry, rz = px - ox, py - oy, pz - oz
+            axial = (rx * dx + rz * dz) + ry * dy  # NumPy's einsum pairs the terms this way
+            qx, qy, qz = rx - axial * dx, ry - axial * dy, rz - axial * dz
+            radial = math.sqrt(qx * qx + qy * qy + qz * qz)
+            speed = sp * g[i] * ref / max(axial, 0.5)
+            e = radial / jet
+            speed *= math.exp(-(e * e)) * (1.0 if axial > 0 else 0.0)
+            if out is None:
+                out = [speed * dx, speed * dy, speed * dz]
+            else:
+                out[0] += speed * dx
+                out[1] += speed * dy
+                out[2] += speed * dz
+        return (0.0, 0.0, 0.0) if out is None else (out[0], out[1], out[2])
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
-        v_world = rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
-        v_rel = self.wind_velocity(t, x[0:3]) - v_world
-        eff.force += 0.5 * AIR_DENSITY * self.cda * np.linalg.norm(v_rel) * v_rel
+        vw = (rotation_zyx(x[6], x[7], x[8]) @ x[3:6]).tolist()
+        wx, wy, wz = self._wind(t, float(x[0]), float(x[1]), float(x[2]))
+        rx, ry, rz = wx - vw[0], wy - vw[1], wz - vw[2]
+        c = 0.5 * AIR_DENSITY * self.cda * math.sqrt(rx * rx + ry * ry + rz * rz)
+        f = eff.force
+        f[0] += c * rx
+        f[1] += c * ry
+        f[2] += c * rz
 
 
 # --------------------------------------------------------------------------- outdoor wind

@@ -202,8 +202,9 @@ def _compile(att: ca.Function, act: ca.Function):
             return None
     lib = ctypes.CDLL(str(so))
     fn = lib.aerolearn_advance
-    dp = ctypes.POINTER(ctypes.c_double)
-    fn.argtypes = [dp, dp, dp, ctypes.c_int, ctypes.c_int]
+    # addresses as plain ints: ``ndarray.ctypes.data_as`` costs ~10 us a call, three per advance
+    vp = ctypes.c_void_p
+    fn.argtypes = [vp, vp, vp, ctypes.c_int, ctypes.c_int]
     fn.restype = ctypes.c_int
     return fn
 
@@ -250,15 +251,10 @@ class PlantModel:
         if ticks <= 0:
             return z
         if self._c is not None:
-            c = np.ascontiguousarray(cmd, dtype=float)
+            c = np.ascontiguousarray(cmd, dtype=float)  # both alive across the call
             e = np.ascontiguousarray(eff, dtype=float)
-            dp = ctypes.POINTER(ctypes.c_double)
             flag = self._c(
-                z.ctypes.data_as(dp),
-                c.ctypes.data_as(dp),
-                e.ctypes.data_as(dp),
-                int(ticks),
-                int(attitude_mode),
+                z.ctypes.data, c.ctypes.data, e.ctypes.data, int(ticks), int(attitude_mode)
             )
             if flag:
                 z[:] = np.nan

@@ -305,11 +305,16 @@ class _Effects:
         self.vec = np.zeros(9)
 
     def update(self, t: float, x: np.ndarray) -> None:
-        v = self.vehicle
-        self.eff = eff = Effect(v.mass, v.KF, v.Ktau)
+        v, eff, vec = self.vehicle, self.eff, self.vec
+        # the one Effect is reset in place (a new one per event cost more than most disturbances)
+        eff.mass, eff.KF, eff.Ktau = v.mass, v.KF, v.Ktau
+        eff.force[:] = 0.0
+        eff.torque[:] = 0.0
         for d in self.disturbances:
             d.apply(t, x, eff)
-        self.vec[:] = (eff.mass, eff.KF, eff.Ktau, *eff.force, *eff.torque)
+        vec[0], vec[1], vec[2] = eff.mass, eff.KF, eff.Ktau
+        vec[3:6] = eff.force
+        vec[6:9] = eff.torque
 
     def truth(self) -> tuple[float, ...]:
         """The logged true values, in the order of :data:`~aerolearn.sim.log.TRUTH_NAMES`."""
