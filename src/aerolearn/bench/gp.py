@@ -18,6 +18,12 @@ of a 2 ms sequence often includes a scheduler time slice of another process; the
 the computation's own cost. Both are reported.
 
 Targets (issue #11): update + prediction median <= 2 ms; GP-NMPC step median <= 3 ms on acados.
+Each backend's result also carries, flat, what issue #26 asks of the GP beside the NMPC it
+serves: ``gp_part_median_ms`` (target, mixture update, horizon prediction, per-stage
+parameters), ``nmpc_solve_median_ms`` (the RTI step's preparation plus feedback),
+``gp_over_nmpc`` (their ratio; target <= 1 on acados) and ``step_p99_ms`` (the whole GP-NMPC
+step; target below half the 20 ms period). The mixture runs on its compiled path
+(:mod:`aerolearn.learning.gp_native`) where a C compiler is available (``mixture.compiled``).
 """
 
 from __future__ import annotations
@@ -65,6 +71,7 @@ def mixture_bench(iterations: int = 300) -> dict:
     """Median/p99/max times (ms) of the mixture's update and horizon prediction."""
     mix, wind, rng, k0 = _filled_mixture()
     out: dict = {
+        "compiled": bool(mix.compiled),
         "sub_gp1_points": int(mix._t1.size),
         "window": int(mix.config.window),
         "input_dim": int(mix.dim),
@@ -142,7 +149,12 @@ def gp_nmpc_bench(backend: str, duration: float, long_s: float) -> dict:
             fit.append(dt_ms)
         err.append(float(np.linalg.norm(x[0:3] - ref.evaluate(t).pos[0])))
         x = np.asarray(plant(x, u, np.array([MASS_M100, *wind.force(t)]))).ravel()
+    gp_med, solve_med = float(np.median(gp_ms)), float(np.median(solve))
     return {
+        "gp_part_median_ms": gp_med,
+        "nmpc_solve_median_ms": solve_med,
+        "step_p99_ms": float(np.percentile(steps, 99)),
+        "gp_over_nmpc": gp_med / solve_med if solve_med > 0 else float("nan"),
         "step": _stats(steps),
         "step_cpu": _stats(steps_cpu),
         "gp_part": _stats(gp_ms),
@@ -210,5 +222,9 @@ def format_table(result: dict) -> str:
             f"{s['p99_ms']:>16.3f} | {c['p99_ms']:<7.3f}"
             f"   (GP part median {r['gp_part']['median_ms']:.3f}, NMPC solve median "
             f"{r['nmpc_solve']['median_ms']:.3f}, fit step {fit if fit is None else round(fit)} ms)"
+        )
+        lines.append(
+            f"{'':<24}GP part / NMPC solve (medians): gp_over_nmpc = {r['gp_over_nmpc']:.2f}; "
+            f"step p99 {r['step_p99_ms']:.3f} ms against the 20 ms period"
         )
     return "\n".join(lines)
