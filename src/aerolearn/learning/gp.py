@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+from threadpoolctl import ThreadpoolController
 
 from aerolearn.config import require
 from aerolearn.errors import AerolearnError, SolverError
@@ -46,6 +47,22 @@ from aerolearn.learning import gp_native
 DEFAULT_JITTER = (0.0, 1e-8, 1e-6, 1e-4)
 #: smallest admissible Cholesky pivot, as a multiple of (signal + noise variance)
 DEFAULT_PIVOT_MIN = 1e-10
+
+
+_THREADPOOLS: ThreadpoolController | None = None
+
+
+def single_thread_blas():
+    """A context in which BLAS/LAPACK run on one thread.
+
+    The mixture's refactorizations (a few 200 x 200 Choleskys) took 150 ms each with OpenBLAS's
+    two threads on a loaded two-core machine, against 8 ms on one thread: its threads spin and
+    wait for each other's time slices. Entering and leaving the context costs ~20 us.
+    """
+    global _THREADPOOLS
+    if _THREADPOOLS is None:
+        _THREADPOOLS = ThreadpoolController()
+    return _THREADPOOLS.limit(limits=1, user_api="blas")
 
 
 class GpNumericalError(AerolearnError, ArithmeticError):
@@ -725,6 +742,10 @@ class DisturbanceMixture:
 
     def _refresh(self, axes: list[int] | None = None) -> None:
         """Recompute the inverse Schur complement exactly (bounds round-off growth)."""
+        with single_thread_blas():
+            self._refresh_axes(axes)
+
+    def _refresh_axes(self, axes: list[int] | None) -> None:
         act = np.flatnonzero(self._active)
         K22 = self._kb(self._A2[:, act], self._A2[:, act], self._t2[act], self._t2[act])
         K21 = self._kb(self._A2[:, act], self._A1, self._t2[act], self._t1)
