@@ -37,6 +37,11 @@ typedef struct {
     unsigned char *active, *healthy;
     /* scratch of one update: (na, n1) k1, w1, cj; (na, W) k2, s, b; (na,) base */
     double *k1, *w1, *cj, *k2, *s, *b, *base;
+    /* what gp_predict computed at its input pa (na, D): k1, w1 = L11^-1 k1 (na, n1),
+       r = k2 - C k1 on the active slots (na, W), |w1|^2 (na,); the next sample's input is the
+       same, and until a slot is filled (gp_update_apply) the update may take them as they are */
+    double *pa, *pk1, *pw1, *pr, *pww;
+    int pvalid;
 } gp_ctx;
 
 /* SE kernel (5.7) of a (D,) against the rows of B (n, D): out (n,) */
@@ -93,6 +98,32 @@ void gp_downdate(gp_ctx *c, int j, double *f) {
    cj = L11^-T w1, s = k2 - C k1, b = S^-1 s (entry j zero) and base = k** - |w1|^2 - s.b */
 void gp_update_pre(gp_ctx *c, int j, const double *a) {
     int n1 = c->n1, W = c->W, D = c->D;
+    if (c->pvalid && memcmp(a, c->pa, sizeof(double) * c->na * D) == 0) {
+        /* the prediction's kernel rows at this very input: only slot j (just emptied) differs,
+           and an empty slot's s is zero either way */
+        memcpy(c->k1, c->pk1, sizeof(double) * c->na * n1);
+        memcpy(c->w1, c->pw1, sizeof(double) * c->na * n1);
+        for (int i = 0; i < c->na; ++i) {
+            const double *Li = c->L11inv + (long)i * n1 * n1, *w1 = c->w1 + (long)i * n1;
+            const double *Si = c->Sinv + (long)i * W * W, *pr = c->pr + (long)i * W;
+            double *cj = c->cj + (long)i * n1, *s = c->s + (long)i * W, *b = c->b + (long)i * W;
+            memset(cj, 0, sizeof(double) * n1);
+            for (int r = 0; r < n1; ++r) {
+                const double *row = Li + (long)r * n1;
+                double wr = w1[r];
+                for (int q = 0; q <= r; ++q) cj[q] += wr * row[q];
+            }
+            for (int r = 0; r < W; ++r) s[r] = (c->active[r] && r != j) ? pr[r] : 0.0;
+            double sb = 0.0;
+            for (int r = 0; r < W; ++r) {
+                double acc = dot(Si + (long)r * W, s, W);
+                b[r] = r == j ? 0.0 : acc;
+                sb += s[r] * b[r];
+            }
+            c->base[i] = c->prior[i] + c->noise[i] - c->pww[i] - sb;
+        }
+        return;
+    }
     for (int i = 0; i < c->na; ++i) {
         const double *ai = a + (long)i * D, *ell2 = c->ell2 + (long)i * D;
         double *k1 = c->k1 + (long)i * n1, *w1 = c->w1 + (long)i * n1;
@@ -136,6 +167,7 @@ void gp_update_pre(gp_ctx *c, int j, const double *a) {
 void gp_update_apply(gp_ctx *c, int j, const double *a, const double *y, const double *d,
                      const double *jit, double *g) {
     int n1 = c->n1, W = c->W, D = c->D;
+    c->pvalid = 0; /* slot j changes: the prediction's kernel rows are stale */
     for (int i = 0; i < c->na; ++i) {
         double ok = c->healthy[i] ? 1.0 : 0.0;
         double *S = c->Sinv + (long)i * W * W, *b = c->b + (long)i * W;
@@ -242,7 +274,8 @@ void gp_predict(gp_ctx *c, const double *a, double *mean, double *var) {
     int n1 = c->n1, W = c->W, D = c->D;
     for (int i = 0; i < c->na; ++i) {
         const double *ai = a + (long)i * D, *ell2 = c->ell2 + (long)i * D;
-        double *k1 = c->k1 + (long)i * n1, *k2 = c->k2 + (long)i * W, *r = c->s + (long)i * W;
+        double *k1 = c->pk1 + (long)i * n1, *k2 = c->k2 + (long)i * W, *r = c->pr + (long)i * W;
+        double *w1 = c->pw1 + (long)i * n1;
         const double *Li = c->L11inv + (long)i * n1 * n1;
         const double *Ci = c->C + (long)i * W * n1, *Si = c->Sinv + (long)i * W * W;
         const double *beta = c->beta + (long)i * (n1 + W);
@@ -255,8 +288,10 @@ void gp_predict(gp_ctx *c, const double *a, double *mean, double *var) {
         double ww = 0.0;
         for (int p = 0; p < n1; ++p) {
             double acc = dot(Li + (long)p * n1, k1, p + 1);
+            w1[p] = acc;
             ww += acc * acc;
         }
+        c->pww[i] = ww;
         for (int p = 0; p < W; ++p) {
             if (!c->active[p]) {
                 r[p] = 0.0;
@@ -270,6 +305,8 @@ void gp_predict(gp_ctx *c, const double *a, double *mean, double *var) {
         double v = c->prior[i] - ww - rSr;
         var[i] = c->healthy[i] ? (v > 0.0 ? v : 0.0) : 0.0;
     }
+    memcpy(c->pa, a, sizeof(double) * c->na * D);
+    c->pvalid = 1;
 }
 
 /* horizon steps 1..steps-1 of predict_horizon: H (L+1, na) the last targets (oldest first),
@@ -315,35 +352,44 @@ MAX_LAGS, MAX_AXES, MAX_DIM = 16, 8, 64
 class GpCtx(ctypes.Structure):
     """``gp_ctx`` of the C source: dimensions and the addresses of the mixture's arrays."""
 
-    _fields_ = [(n, ctypes.c_int) for n in ("na", "n1", "W", "D", "L")] + [
-        (n, ctypes.c_void_p)
-        for n in (
-            "A1",
-            "A2",
-            "L11inv",
-            "C",
-            "Sinv",
-            "y1",
-            "y2",
-            "u2",
-            "jit2",
-            "beta1_0",
-            "beta",
-            "ell2",
-            "s2",
-            "noise",
-            "prior",
-            "active",
-            "healthy",
-            "k1",
-            "w1",
-            "cj",
-            "k2",
-            "s",
-            "b",
-            "base",
-        )
-    ]
+    _fields_ = (
+        [(n, ctypes.c_int) for n in ("na", "n1", "W", "D", "L")]
+        + [
+            (n, ctypes.c_void_p)
+            for n in (
+                "A1",
+                "A2",
+                "L11inv",
+                "C",
+                "Sinv",
+                "y1",
+                "y2",
+                "u2",
+                "jit2",
+                "beta1_0",
+                "beta",
+                "ell2",
+                "s2",
+                "noise",
+                "prior",
+                "active",
+                "healthy",
+                "k1",
+                "w1",
+                "cj",
+                "k2",
+                "s",
+                "b",
+                "base",
+                "pa",
+                "pk1",
+                "pw1",
+                "pr",
+                "pww",
+            )
+        ]
+        + [("pvalid", ctypes.c_int)]
+    )
 
 
 def library() -> ctypes.CDLL:
@@ -420,6 +466,11 @@ class NativeMixture:
             "s": np.zeros((na, W)),
             "b": np.zeros((na, W)),
             "base": np.zeros(na),
+            "pa": np.zeros((na, D)),
+            "pk1": np.zeros((na, n1)),
+            "pw1": np.zeros((na, n1)),
+            "pr": np.zeros((na, W)),
+            "pww": np.zeros(na),
         }
         self._keep = dict(arrays) | self.scratch  # the addresses stay valid while bound
         ctx = GpCtx()
