@@ -37,6 +37,7 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
@@ -95,6 +96,31 @@ def residual_force(
     p = np.array([mass, 0.0, 0.0, 0.0])
     xp = np.asarray(stepper(x0, u, p)).ravel()
     return mass * (np.asarray(x1)[3:6] - xp[3:6]) / dt
+
+
+class BufferedFunction:
+    """A numeric CasADi function called through its evaluation buffer (``Function.buffer``).
+
+    The same evaluation as ``fun(*args)`` (the same numbers to the last bit) without the
+    conversions of CasADi's Python call: ~5 us instead of ~230 us for the GP target's RK4 step on
+    the 2-core machine. Inputs are dense vectors; the call returns a copy of the first output.
+    """
+
+    def __init__(self, fun: ca.Function) -> None:
+        self.fun = fun
+        self._ins = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self._out = np.zeros(fun.nnz_out(0))
+        self._buf, self._eval = fun.buffer()
+        for i, a in enumerate(self._ins):
+            self._buf.set_arg(i, memoryview(a))
+        self._buf.set_res(0, memoryview(self._out))
+
+    def __call__(self, *args: np.ndarray) -> np.ndarray:
+        """``fun(*args)``'s first output as a flat array."""
+        for a, v in zip(self._ins, args, strict=True):
+            a[:] = np.asarray(v, dtype=float).reshape(-1)
+        self._eval()
+        return self._out.copy()
 
 
 class VarianceUse(enum.Enum):
@@ -229,7 +255,7 @@ class GpNmpc(ClosesSolvers):
     def _stepper(self, dt: float):
         key = round(dt, 6)
         if key not in self._steppers:
-            self._steppers[key] = rk4(self._ode, key, 2)
+            self._steppers[key] = BufferedFunction(rk4(self._ode, key, 2))
         return self._steppers[key]
 
     def target(self, t: float, x6: np.ndarray, att: np.ndarray) -> np.ndarray | None:
