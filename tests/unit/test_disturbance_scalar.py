@@ -1,12 +1,22 @@
-"""The fans' scalar per-event evaluation against the array form it replaced, bit for bit."""
+"""Per-event scalar evaluations of the disturbances against the array forms they replaced,
+bit for bit."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from aerolearn.models.dynamics import rotation_zyx
-from aerolearn.sim.disturbances import AIR_DENSITY, Effect, Fan, FanGust, thesis_fans
+from aerolearn.sim.disturbances import (
+    AIR_DENSITY,
+    Effect,
+    Fan,
+    FanGust,
+    OutdoorWind,
+    thesis_fans,
+)
 
 
 def _array_wind(fan: FanGust, t: float, p: np.ndarray) -> np.ndarray:
@@ -54,3 +64,31 @@ def test_scalar_fans_equal_array_form_bitwise(fan):
         assert fan.wind_velocity(t, x[0:3]).tobytes() == _array_wind(fan, t, x[0:3]).tobytes()
         nonzero += bool(np.any(_array_wind(fan, t, x[0:3]) != 0))
     assert nonzero > 100  # the samples reach the jets
+
+
+def _array_outdoor(w: OutdoorWind, t: float) -> np.ndarray:
+    """The outdoor wind (5.22) as it was computed before (NumPy scalar noise, array delta)."""
+    T = w.period
+    shape = (
+        0.5 * math.sin(4 * math.pi * t / T) ** 4
+        + math.cos(math.pi * t / T) ** 3
+        + math.sin(2 * math.pi * t / T) ** 2
+        + math.sin(2 * math.pi * t / T)
+    )
+    noise = w._run["noise"][min(int(t / 0.01), len(w._run["noise"]) - 1)]
+    return np.asarray(w.delta) * (w.f_m * shape + noise)
+
+
+def test_outdoor_wind_per_component_equals_array_form_bitwise():
+    wind = OutdoorWind(delta=(0.5, -0.3, 0.1))
+    wind.reset(np.random.default_rng(2), 40.0)
+    rng = np.random.default_rng(5)
+    for _ in range(3000):
+        t = rng.uniform(0.0, 40.0)
+        eff = Effect(1.0, 1.0, 1.0)
+        start = rng.standard_normal(3)
+        eff.force[:] = start
+        wind.apply(t, np.zeros(12), eff)
+        want = start + _array_outdoor(wind, t)
+        assert eff.force.tobytes() == want.tobytes()
+        assert wind.force(t).tobytes() == _array_outdoor(wind, t).tobytes()

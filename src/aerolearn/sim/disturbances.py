@@ -354,6 +354,10 @@ class OutdoorWind(Disturbance):
 
     def force(self, t: float) -> np.ndarray:
         """The force (3,) at time ``t`` (s), N."""
+        return np.asarray(self.delta) * self._scale(t)
+
+    def _scale(self, t: float) -> float:
+        """``f_m * shape(t) + w(t)``, N: the force is ``delta`` times it."""
         T = self.period
         shape = (
             0.5 * math.sin(4 * math.pi * t / T) ** 4
@@ -361,11 +365,16 @@ class OutdoorWind(Disturbance):
             + math.sin(2 * math.pi * t / T) ** 2
             + math.sin(2 * math.pi * t / T)
         )
-        w = self._run["noise"][min(int(t / 0.01), len(self._run["noise"]) - 1)]
-        return np.asarray(self.delta) * (self.f_m * shape + w)
+        noise = self._run["noise"]
+        return self.f_m * shape + float(noise[min(int(t / 0.01), len(noise) - 1)])
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
-        eff.force += self.force(t)
+        # per component, as ``eff.force += self.force(t)`` does it (the same numbers)
+        s, f = self._scale(t), eff.force
+        dx, dy, dz = self.delta
+        f[0] += dx * s
+        f[1] += dy * s
+        f[2] += dz * s
 
 
 # --------------------------------------------------------------------------- coefficients
