@@ -487,6 +487,19 @@ int al_prepare(al_ctx *c, int push_ref, int push_param) {
     return status;
 }
 
+/* the iterate's KKT residuals [stat, eq, ineq, comp] and cost into out[0..4] (what the
+   template's get_stats("residuals") and get_cost() evaluate, in one call) */
+typedef void (*eval_fn)(void *, void *, void *);
+void al_late_stats(al_ctx *c, eval_fn eval_res, eval_fn eval_cost, double *out) {
+    eval_res(c->solver, c->in, c->out);
+    c->nlp_get(c->cfg, c->solver, "res_stat", out);
+    c->nlp_get(c->cfg, c->solver, "res_eq", out + 1);
+    c->nlp_get(c->cfg, c->solver, "res_ineq", out + 2);
+    c->nlp_get(c->cfg, c->solver, "res_comp", out + 3);
+    eval_cost(c->solver, c->in, c->out);
+    c->nlp_get(c->cfg, c->solver, "cost_value", out + 4);
+}
+
 /* feedback: x0 as both bounds of stage 0 (when asked), rti_phase 2, time_tot, stage 0's u;
    a success (0) or iteration limit (2) whose u is not finite becomes ACADOS_NAN_DETECTED (1) */
 int al_feedback(al_ctx *c, int set_x0) {
@@ -534,6 +547,8 @@ def _shim() -> ctypes.CDLL:
         lib.al_yref.argtypes = [vp, vp, vp, vp, ci, vp, vp, ci, vp]
         lib.al_prepare.argtypes = [vp, ci, ci]
         lib.al_feedback.argtypes = [vp, ci]
+        lib.al_late_stats.argtypes = [vp, vp, vp, vp]
+        lib.al_late_stats.restype = None
         _SHIM = lib
     return _SHIM
 
@@ -607,6 +622,8 @@ class _Fast:
             solver.capsule,
         )
         self.nlp_get = _ptr(lib.ocp_nlp_get)
+        self.eval_res = _ptr(lib.ocp_nlp_eval_residuals)
+        self.eval_cost = _ptr(lib.ocp_nlp_eval_cost)
         self.solver = solver.nlp_solver
         self.ctx: _Ctx | None = None
         self._ctx_ptr: ctypes.c_void_p | None = None
@@ -647,6 +664,10 @@ class _Fast:
         """References/parameters from the bound buffers (when asked), the preparation phase and
         its ``time_tot`` (into ``times[0]``, s): one ctypes call. Returns acados' status."""
         return int(self.shim.al_prepare(self._ctx_ptr, push_ref, push_param))
+
+    def late_stats(self, out: np.ndarray) -> None:
+        """The KKT residuals ``[stat, eq, ineq, comp]`` and the cost into ``out`` (5,)."""
+        self.shim.al_late_stats(self._ctx_ptr, self.eval_res, self.eval_cost, out.ctypes.data)
 
     def feedback(self, set_x0: bool) -> int:
         """``x0`` as stage 0's bounds (when asked), the feedback phase, its ``time_tot`` (into
@@ -738,6 +759,7 @@ class AcadosSolver(OcpSolver):
         self._f.bind(desc.N, self._bufs)
         self._x0buf, self._u0buf, self._times = (self._bufs[k] for k in ("x0", "u0", "times"))
         self._buf = np.zeros(max(desc.nx, desc.nu, desc.ny, desc.ny_0, desc.ny_e, 1) ** 2)
+        self._late = np.zeros(5)
 
     # -------------------------------------------------------------- helpers
     def _set(self, fn: int, k0: int, k1: int, field: bytes, data, stride: int | None = None):
@@ -861,5 +883,8 @@ class AcadosSolver(OcpSolver):
         return status, math.nan, math.nan, 1
 
     def _late_stats(self) -> tuple[float, float]:
-        res = self._s.get_stats("residuals")
-        return float(np.max(res)), float(self._s.get_cost())
+        # the template's get_stats("residuals") and get_cost() in one shim call (~0.5 ms of
+        # template Python per step saved; the same C evaluations, the same numbers)
+        out = self._late
+        self._f.late_stats(out)
+        return float(np.max(out[:4])), float(out[4])
