@@ -8,9 +8,13 @@ metrics check. The same label is the same recipe wherever it flies.
 
 Rules that depend on the vehicle or the scenario live here and only here:
 
-* NMPC thrust bounds scale with the flown vehicle's take-off mass:
-  ``bound_mass = 1.9 kg * m / 1.442 kg`` (the thesis's maximum take-off mass for its tricopter,
-  :func:`mass_scale`), so the shipped tricopter keeps (3.6)'s 1.9 kg.
+* NMPC thrust bounds come from the flown vehicle (:func:`nmpc_thrust_bounds`): the upper one is
+  (3.6)'s ``1.7 bound_mass g`` with ``bound_mass = 1.9 kg * m / 1.442 kg`` (the thesis's maximum
+  take-off mass for its tricopter, :func:`mass_scale`), no higher than the rotors' total thrust
+  ``VehicleParams.max_thrust`` (capped, with a :class:`ThrustBoundWarning` and a note); the lower
+  one is (3.6)'s factor 0.5 times the weight of the *lightest* mass the scenario reaches (after
+  every payload drop), so that it stays below the hover thrust of any mass down to half of it
+  (the thesis's ``0.5 * 1.9 kg * g`` is above the hover thrust of a vehicle that lost 40 %).
 * NMHE mass bounds (``learning.mass_bounds`` unset) are the thesis's (3.7) 1.35-2.0 kg scaled by
   the take-off mass (:data:`THESIS_NMHE_MASS`, :func:`mass_scale`) and widened to cover 95-105 % of the
   scenario's known mass range (the mass after every payload drop, the apparent mass in ground
@@ -42,6 +46,7 @@ from aerolearn.control.nmpc import InputReference
 from aerolearn.errors import ConfigError
 from aerolearn.models.params import VehicleParams
 from aerolearn.ocp.problem import Backend
+from aerolearn.sim.runner import ThrustBoundWarning
 
 #: take-off mass of the thesis's 3D-printed tricopter, kg: the vehicle-dependent settings of (3.6)
 #: and (3.7) scale with ``m / THESIS_MASS``
@@ -83,6 +88,28 @@ ENTRY_POINT_GROUP = "aerolearn.controllers"
 
 class BoundsWarning(UserWarning):
     """A recipe's bound does not cover what the scenario is known to do."""
+
+
+def nmpc_thrust_bounds(
+    setting: FlightSetting, fz_min: float = 0.5, fz_max: float = 1.7
+) -> tuple[float, float, float, str | None]:
+    """``(low_bound_mass kg, bound_mass kg, thrust_cap N, note)`` of the NMPC recipes' thrust
+    bounds for ``setting`` (module docstring): the lower bound is ``fz_min * low_bound_mass * g``,
+    the upper ``min(fz_max * bound_mass * g, thrust_cap)``; ``note`` says where (3.6)'s upper
+    bound exceeds the rotors' total thrust (None otherwise)."""
+    from aerolearn.models.params import GRAVITY
+
+    vehicle = setting.vehicle
+    bound_mass = THESIS_BOUND_MASS * mass_scale(vehicle)
+    cap = float(vehicle.max_thrust)
+    hi = fz_max * bound_mass * GRAVITY
+    note = None
+    if hi > cap:
+        note = (
+            f"the configured bound {hi:.1f} N exceeds the rotors' {cap:.1f} N "
+            f"(n K_F omega_max^2 of {vehicle.name}): the NMPC's thrust is capped at {cap:.1f} N"
+        )
+    return float(setting.masses[0]), bound_mass, cap, note
 
 
 @dataclass(frozen=True)
@@ -428,10 +455,16 @@ class NmpcRecipe:
             from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
 
             weights = {"W_x": W_X_CH5, "W_u": W_U_CH5, "W_N": W_N_CH5}
+        low_mass, bound_mass, cap, cap_note = nmpc_thrust_bounds(setting)
+        if cap_note is not None:
+            warnings.warn(f"{label}: {cap_note}", ThrustBoundWarning, stacklevel=2)
+            notes = (*notes, cap_note)
         cfg = PositionNmpcConfig(
             backend=backend,
             mass=vehicle.mass,
-            bound_mass=THESIS_BOUND_MASS * mass_scale(vehicle),
+            bound_mass=bound_mass,
+            low_bound_mass=low_mass,
+            thrust_cap=cap,
             mass_range=(min(0.3, 0.5 * vehicle.mass), max(5.0, 2.0 * vehicle.mass)),
             **weights,
             phi_ref=float(hover_trim(vehicle).phi),
@@ -630,8 +663,23 @@ def check_labels(labels: Sequence[str], allowed: Sequence[str] | None = None) ->
 
 
 def build(label: str, setting: FlightSetting, settings: LabelSettings | None = None) -> Built:
-    """Build the controller (and estimator) of run label ``label`` for the flight ``setting``."""
-    return recipe_for(label).build(label, setting, settings or LabelSettings())
+    """Build the controller (and estimator) of run label ``label`` for the flight ``setting``.
+
+    A shipped label's controller flies inside :class:`aerolearn.control.hold.FrozenHold`: on
+    frozen measurements it holds a hover on its last trusted estimate (a user's label flies as
+    its class is written).
+    """
+    built = recipe_for(label).build(label, setting, settings or LabelSettings())
+    if label not in KNOWN_LABELS:
+        return built
+    from aerolearn.control.hold import FrozenHold
+    from aerolearn.models.trim import hover_trim
+
+    vehicle = setting.vehicle
+    hold = FrozenHold(
+        built.controller, vehicle.mass, float(hover_trim(vehicle).phi), built.command_bounds
+    )
+    return replace(built, controller=hold)
 
 
 # ----------------------------------------------------------------------------- user controllers

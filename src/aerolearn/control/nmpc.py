@@ -64,7 +64,12 @@ class PositionNmpcConfig:
     phi_ref : roll reference of ``u^r``, rad (thesis: -0.0414; 0 for the symmetric benchmark)
     mass : nominal model mass, kg (until an estimate arrives)
     bound_mass : mass in the thrust bounds, kg (thesis: maximum take-off mass 1.9 kg)
-    fz_min, fz_max : thrust bounds as multiples of ``bound_mass * g``
+    fz_min, fz_max : thrust bounds as multiples of ``bound_mass * g`` (the lower one of
+        ``low_bound_mass * g`` where that is set)
+    low_bound_mass : mass in the lower thrust bound, kg (None: ``bound_mass``); the recipes set
+        the lightest mass the flight can reach, so that the lowest thrust stays below its hover
+    thrust_cap : the rotors' total thrust, N (None: no cap); the upper thrust bound is
+        ``min(fz_max * bound_mass * g, thrust_cap)``
     tilt_max_deg : bound of ``|phi|, |theta|``, deg
     mass_range : admissible model mass, kg (estimates are clipped into it)
     max_fallback_steps : samples of shifted previous plan before the hover command
@@ -91,6 +96,8 @@ class PositionNmpcConfig:
     bound_mass: float = 1.9
     fz_min: float = 0.5
     fz_max: float = 1.7
+    low_bound_mass: float | None = None
+    thrust_cap: float | None = None
     tilt_max_deg: float = 20.0
     mass_range: tuple[float, float] = (0.3, 5.0)
     max_fallback_steps: int = 10
@@ -122,6 +129,16 @@ class PositionNmpcConfig:
         require_number(self.fz_min, "fz_min")
         require_number(self.fz_max, "fz_max")
         require(0 <= self.fz_min < self.fz_max, "fz_min", "need 0 <= fz_min < fz_max")
+        if self.low_bound_mass is not None:
+            require_positive(self.low_bound_mass, "low_bound_mass", "kg")
+        if self.thrust_cap is not None:
+            require_positive(self.thrust_cap, "thrust_cap", "N")
+        lo, hi = self.thrust_bounds()
+        require(
+            lo < hi,
+            "thrust_cap",
+            f"the lower thrust bound {lo:.3g} N must be below the upper {hi:.3g} N",
+        )
         require_number(self.tilt_max_deg, "tilt_max_deg")
         require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
         require_vector(self.mass_range, 2, "mass_range")
@@ -136,6 +153,15 @@ class PositionNmpcConfig:
         require(0 < self.thrust_ref_factor <= 3, "thrust_ref_factor", "must be in (0, 3]")
         if self.solve_budget_ms is not None:
             require_positive(self.solve_budget_ms, "solve_budget_ms", "ms")
+
+    def thrust_bounds(self) -> tuple[float, float]:
+        """(lower, upper) bound of the thrust ``F_z``, N (see ``fz_min``, ``low_bound_mass``,
+        ``thrust_cap``)."""
+        low_mass = self.bound_mass if self.low_bound_mass is None else self.low_bound_mass
+        hi = self.fz_max * self.bound_mass * GRAVITY
+        if self.thrust_cap is not None:
+            hi = min(hi, self.thrust_cap)
+        return self.fz_min * low_mass * GRAVITY, hi
 
     @classmethod
     def from_toml(cls, path: str | Path) -> PositionNmpcConfig:
@@ -154,9 +180,9 @@ class PositionNmpc(ClosesSolvers):
         self.name = name
         self.rate_hz = 1.0 / c.Ts if c.rate_hz is None else float(c.rate_hz)
         tilt = math.radians(c.tilt_max_deg)
-        fz = c.bound_mass * GRAVITY
-        self.lbu = np.array([-tilt, -tilt, -np.inf, c.fz_min * fz])
-        self.ubu = np.array([tilt, tilt, np.inf, c.fz_max * fz])
+        fz_lo, fz_hi = c.thrust_bounds()
+        self.lbu = np.array([-tilt, -tilt, -np.inf, fz_lo])
+        self.ubu = np.array([tilt, tilt, np.inf, fz_hi])
         lbp = np.array([c.mass_range[0], -np.inf, -np.inf, -np.inf])
         ubp = np.array([c.mass_range[1], np.inf, np.inf, np.inf])
         desc = tracking_ocp(

@@ -38,7 +38,9 @@ Documented choices:
   the input of the interval that ends at the new measurement.
 
 A non-finite sample is skipped (``skipped = 1``) and restarts the window (the arrival cost and the
-estimate are kept).
+estimate are kept). A frozen sample (a state group unchanged beyond the noise over a window,
+:class:`~aerolearn.estimation.gating.FreezeDetector`) is skipped, and the estimate is not trusted
+while the freeze lasts (``info["frozen"]``, onsets in ``info["frozen_detections"]``).
 
 Gating is the point-mass NMHE's (:class:`~aerolearn.estimation.gating.InnovationGate`, the same
 code): the innovation of a sample is its largest departure, over the 12 states, from the model's
@@ -287,6 +289,9 @@ class CascadeNmhe(ClosesSolvers):
             self._u.clear()
             self._primed = False
             return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
+        if self._gate.frozen_sample(t, meas):
+            # values stopped changing: skipped (the window is kept), not trusted while it lasts
+            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
         if self._gate.begin(t):
             self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
         nu, pred = self.innovation(t, meas, cmd, predicted=True)
@@ -326,7 +331,7 @@ class CascadeNmhe(ClosesSolvers):
         record["skipped"] = 1.0 if skipped else 0.0
         record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
         record |= self._gate.record()
-        record["trusted"] = record["ready"]
+        record["trusted"] = 0.0 if record["frozen"] else record["ready"]
         est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
         est = np.clip(est, self.lbp, self.ubp)
         for i, n in enumerate(self.names):

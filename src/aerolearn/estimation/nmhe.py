@@ -28,6 +28,9 @@ the last accepted sample (a stale window). A reset (``info["reset"] = 1``, count
 ``info["resets"]``) empties the window and restarts from the prior; until the window is full
 again the estimate is not to be trusted (``info["trusted"] = 0``) and a controller that reads
 ``trusted`` (:class:`~aerolearn.control.nmpc.PositionNmpc`) flies its nominal parameters.
+A frozen measurement (velocity or attitude unchanged beyond the noise over a window,
+:class:`~aerolearn.estimation.gating.FreezeDetector`) is skipped and the estimate is not trusted
+while it lasts (``info["frozen"]``; onsets counted in ``info["frozen_detections"]``).
 The defaults reject nothing in the shipped experiments' flights.
 """
 
@@ -172,7 +175,14 @@ class Nmhe(ClosesSolvers):
         self._vel = velocity_ode()
         self._nominal, self._est_idx = nominal, list(est_idx)
         self._sigma = 1.0 / np.asarray(c.W_meas[:6], dtype=float)
-        self._gate = InnovationGate(c.innovation_gate, c.max_rejections, c.max_age_s, c.M)
+        # the NMHE reads velocity and attitude (a frozen position or rate is no reason to distrust)
+        self._gate = InnovationGate(
+            c.innovation_gate,
+            c.max_rejections,
+            c.max_age_s,
+            c.M,
+            freeze_groups=("velocity", "attitude"),
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -226,6 +236,9 @@ class Nmhe(ClosesSolvers):
             )
         if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
             return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
+        if self._gate.frozen_sample(t, meas):
+            # values stopped changing: skipped, the estimate held and not trusted
+            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
         v = to_translational(meas)[3:6]
         z = np.concatenate([v, meas[6:9], cmd[3:4]])
         if self._gate.begin(t):
@@ -265,7 +278,7 @@ class Nmhe(ClosesSolvers):
         record["skipped"] = 1.0 if skipped else 0.0
         record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
         record |= self._gate.record()
-        record["trusted"] = record["ready"]
+        record["trusted"] = 0.0 if record["frozen"] else record["ready"]
         est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
         for i, n in enumerate(self.names):
             record[f"est_{n}"] = float(est[i])

@@ -363,8 +363,21 @@ def run_summary(log: Log, settle_s: float = 0.0, onset_s: float = 0.0) -> dict[s
         "command_bound_violations": metrics.constraint_violations(log)["count"],
         "estimate_at_bound_fraction": max(at_bound) if at_bound else None,
         "command_at_bound_fraction": command_at_bound(log, max(settle_s, onset_s)),
+        "frozen_detections": frozen_detections(log),
         "exception": None,
     }
+
+
+def frozen_detections(log: Log) -> dict[str, int]:
+    """Onsets of frozen measurements the controller's hold and the estimator detected (their
+    logged cumulative ``frozen_detections``; a side that does not detect is left out)."""
+    out: dict[str, int] = {}
+    for side, cols in (("controller", log.ctrl), ("estimator", log.est)):
+        v = np.asarray(cols.get("frozen_detections", []), dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            out[side] = int(np.max(v))
+    return out
 
 
 def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfig, dict]:
@@ -478,6 +491,13 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
         "exceptions": len(exc),
         "statuses": dict(sorted(statuses.items())),
         "exception_messages": sorted({r["exception"] for r in exc})[:3],
+        "frozen_detections": {
+            side: sum(int((r.get("frozen_detections") or {}).get(side, 0)) for r in flown)
+            for side in sorted({k for r in flown for k in r.get("frozen_detections") or {}})
+        },
+        "runs_with_frozen_detection": sum(
+            1 for r in flown if any((r.get("frozen_detections") or {}).values())
+        ),
         "excursions_m": [r.get("excursion_m") for r in results],
         "wall_s_mean": float(np.mean([r["wall_s"] for r in results])) if results else None,
     }
@@ -557,6 +577,12 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
                 notes.append(
                     f"{kind}: {lab} lost {lost} of {a['runs']} runs ({st}); max excursion "
                     f"{a['max_excursion_m'] or math.nan:.2f} m{why}."
+                )
+            if a.get("runs_with_frozen_detection"):
+                sides = ", ".join(f"{k} {v}" for k, v in a["frozen_detections"].items())
+                notes.append(
+                    f"{kind}: {lab} detected frozen measurements in "
+                    f"{a['runs_with_frozen_detection']} of {a['runs']} runs (onsets: {sides})."
                 )
             if a["exceptions"]:
                 notes.append(

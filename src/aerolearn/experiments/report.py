@@ -311,6 +311,8 @@ def _run_notes(result: ExperimentResult, rel: dict[str, Any], quick: bool) -> li
                 f"{label}: the run ended '{status}' at {lg.meta.get('exit_time', 0):.2f} s"
                 f"{extra}, not 'ok'."
             )
+        for problem in lg.meta.get("command_bound_problems") or []:
+            notes.append(f"{label}: {problem}.")
         problems = (lg.meta.get("feasibility") or {}).get("problems") or []
         if problems:
             notes.append(

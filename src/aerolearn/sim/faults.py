@@ -235,7 +235,7 @@ class MeasurementFault:
 
 
 # ------------------------------------------------------------------------------ controller side
-def solvers_of(obj: Any, depth: int = 2) -> list[Any]:
+def solvers_of(obj: Any, depth: int = 3) -> list[Any]:
     """Every OCP solver (an object with ``inject_failure``) held by ``obj`` or its attributes."""
     found: list[Any] = []
     seen: set[int] = set()

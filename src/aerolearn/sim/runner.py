@@ -66,6 +66,25 @@ class FeasibilityWarning(UserWarning):
     """The reference asks more than the vehicle can give (speed, acceleration, thrust or tilt)."""
 
 
+class ThrustBoundWarning(UserWarning):
+    """A controller's thrust bound exceeds what the vehicle's rotors deliver."""
+
+
+def thrust_bound_problem(vehicle: VehicleParams, kind: str, upper: Sequence[float]) -> str | None:
+    """Where an attitude-thrust command's upper thrust bound ``upper[3]`` (N) exceeds the rotors'
+    total thrust :func:`max_total_thrust`: the sentence that says so (None otherwise, and for an
+    actuator command)."""
+    if kind != CommandKind.ATTITUDE_THRUST.value or len(upper) != 4:
+        return None
+    hi, cap = float(upper[3]), max_total_thrust(vehicle)
+    if not math.isfinite(hi) or hi <= cap * (1.0 + 1e-9):
+        return None
+    return (
+        f"the configured bound {hi:.1f} N exceeds the rotors' {cap:.1f} N "
+        f"(n K_F omega_max^2 of {vehicle.name}): commands above it are not delivered"
+    )
+
+
 @dataclass(frozen=True)
 class RunnerConfig:
     """Settings of one simulated flight.
@@ -762,6 +781,12 @@ def simulate(
     )
     meta_out["tracking"] = tracking
     meta_out["feasibility"] = {**feas, "problems": problems}
+    bound_problem = thrust_bound_problem(
+        vehicle, meta_out["command_kind"], meta_out["command_upper"]
+    )
+    meta_out["command_bound_problems"] = [bound_problem] if bound_problem else []
+    if bound_problem:
+        warnings.warn(f"{controller.name}: {bound_problem}", ThrustBoundWarning, stacklevel=2)
     log = flight.rec.to_log(meta_out)
     log.meta["wall_time_s"] = time.perf_counter() - wall0
     return log
