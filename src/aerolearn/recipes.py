@@ -144,10 +144,20 @@ class FlightSetting:
     mass_range : (lowest, highest) mass a mass estimator should expect over the scenario, kg
         (after every payload drop; the apparent mass in ground effect, see
         :func:`aerolearn.scenarios.mass_range`); None: the take-off mass throughout
+    measurement_delay_s : measurement delay declared to the controllers, s (the NMPC recipes
+        predict the measured state forward over it, ``PositionNmpcConfig.delay_s``)
     """
+
+    def __post_init__(self) -> None:
+        require(
+            0 <= self.measurement_delay_s <= 1.0,
+            "measurement_delay_s",
+            "must be in [0, 1] s",
+        )
 
     vehicle: VehicleParams
     mass_range: tuple[float, float] | None = None
+    measurement_delay_s: float = 0.0
 
     @property
     def masses(self) -> tuple[float, float]:
@@ -471,6 +481,7 @@ class NmpcRecipe:
             input_reference=opt.input_reference,
             rate_hz=float(opt.nmpc_rate_hz),
             solve_budget_ms=opt.solve_budget_ms,
+            delay_s=float(setting.measurement_delay_s),
         )
         ctrl = PositionNmpc(cfg, name=label)
         bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])

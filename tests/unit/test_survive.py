@@ -12,8 +12,9 @@ import pytest
 
 from aerolearn import recipes
 from aerolearn.control.pid import PidConfig, PidController
+from aerolearn.errors import ConfigError
 from aerolearn.experiments import faults as fc
-from aerolearn.experiments.base import ExperimentResult
+from aerolearn.experiments.base import ExperimentResult, RunContext
 from aerolearn.experiments.flight import fly_built
 from aerolearn.experiments.report import _run_notes
 from aerolearn.models import GRAVITY, load_vehicle
@@ -114,3 +115,41 @@ def test_the_nmpc_nmhe_survives_a_vehicle_40_percent_lighter():
     assert np.median(thrust[late]) == pytest.approx(light_hover, rel=0.1)
     assert np.median(thrust[late]) < 0.5 * 1.9 * GRAVITY
     assert math.isfinite(fc.excursion_m(log, 4.0)) and fc.excursion_m(log, 4.0) < 1.0
+
+
+def test_the_nmpc_predicts_a_declared_delay_forward_with_its_model():
+    from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
+    from aerolearn.models import rk4, translational_ode
+
+    with pytest.raises(ConfigError, match="delay_s"):
+        PositionNmpcConfig(delay_s=-0.1)
+    nmpc = PositionNmpc(PositionNmpcConfig(delay_s=0.1, rate_hz=50.0))
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=5.0)
+    x12 = np.zeros(12)
+    x12[2], x12[3] = 1.0, 0.5
+    outs = [nmpc.step(k / 50.0, x12, ref, None) for k in range(10)]
+    # the same measurement predicted over the last 0.1 s: the model with the commands sent then
+    step = rk4(translational_ode(), 0.02, 2)
+    x = np.r_[x12[0:3], x12[3:6]]
+    for o in outs[-5:]:
+        x = np.asarray(step(x, o.command, nmpc.params)).ravel()
+    got = nmpc.predict_delay(10 / 50.0, np.r_[x12[0:3], x12[3:6]])
+    assert got == pytest.approx(x, abs=1e-6)
+    assert got[0] == pytest.approx(0.05, abs=0.01)  # 0.5 m/s over 0.1 s
+    undeclared = PositionNmpc(PositionNmpcConfig(rate_hz=50.0))
+    assert undeclared.predict_delay(0.2, x) is x
+
+
+def test_a_declared_delay_keeps_the_nmpc_nmhe_flying_where_the_undeclared_one_is_lost():
+    fault = Fault(FaultKind.LATE_MEASUREMENT, magnitude=0.3, seed=2)
+    common = dict(seed=5, scenario="circle", flight_time=10.0, settle_s=4.0)
+    declared = _fly(fc.FaultJob("nmpc-nmhe", fault, declared_delay_s=0.3, **common))
+    undeclared = _fly(fc.FaultJob("nmpc-nmhe", fault, **common))
+    assert declared.meta["exit_status"] == "ok"
+    assert undeclared.meta["exit_status"] != "ok"
+    rows = fc.FaultCampaign().jobs(fc.FaultCampaignConfig(runs=1), RunContext(seed=0))
+    late = [j for j in rows if j.row_name.startswith("late-0.3s")]
+    assert [(j.row_name, j.declared_delay_s) for j in late] == [
+        ("late-0.3s", 0.0),
+        ("late-0.3s-declared", 0.3),
+    ]

@@ -17,15 +17,23 @@ budget is also handed to the backend as its time limit where it has one (IPOPT's
 ``max_wall_time``); acados v0.2.2 and the casadi-rti QP solvers cannot be stopped mid-solve, so
 there the overrun is measured. In the simulator the plant waits for the controller: the fallback
 is what a real-time loop would have sent at the deadline, not a command that arrived later.
+
+Measurement delay: with ``delay_s`` set (a delay the flight declares, e.g. a slow position
+system), a measurement is taken as the state ``delay_s`` ago, and the NMPC predicts it forward to
+now with its own model (the translational ODE at the current parameters, RK4) and the commands
+it has sent in that time, each over the part of the interval it was applied. The OCP then starts
+from the predicted state.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
@@ -82,6 +90,8 @@ class PositionNmpcConfig:
         (thesis ch. 6: 1.2; default 1.0)
     solve_budget_ms : time budget of one solve, ms (None: none; the reports still compare each
         solve time with the control period); see the module docstring for an overrun
+    delay_s : declared measurement delay, s (0: none); the measured state is predicted forward
+        over it (module docstring)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -106,6 +116,7 @@ class PositionNmpcConfig:
     rate_hz: float | None = None
     thrust_ref_factor: float = 1.0
     solve_budget_ms: float | None = None
+    delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         from aerolearn.config import (
@@ -153,6 +164,8 @@ class PositionNmpcConfig:
         require(0 < self.thrust_ref_factor <= 3, "thrust_ref_factor", "must be in (0, 3]")
         if self.solve_budget_ms is not None:
             require_positive(self.solve_budget_ms, "solve_budget_ms", "ms")
+        require_number(self.delay_s, "delay_s")
+        require(0 <= self.delay_s <= 1.0, "delay_s", "must be in [0, 1] s")
 
     def thrust_bounds(self) -> tuple[float, float]:
         """(lower, upper) bound of the thrust ``F_z``, N (see ``fz_min``, ``low_bound_mass``,
@@ -203,6 +216,7 @@ class PositionNmpc(ClosesSolvers):
         self.solver: OcpSolver = build_solver(desc, c.backend)
         #: whether the backend enforces ``solve_budget_ms`` itself (else it is only measured)
         self.native_time_limit = self.solver.set_time_limit(c.solve_budget_ms)
+        self._rk4_h = _rk4_variable_step(translational_ode()) if c.delay_s > 0 else None
         self.reset()
 
     def reset(self) -> None:
@@ -218,6 +232,7 @@ class PositionNmpc(ClosesSolvers):
         self._cold = True
         self._overruns = 0
         self.stage_forces: np.ndarray | None = None
+        self._sent: deque[tuple[float, np.ndarray]] = deque()
 
     def set_stage_forces(self, forces: np.ndarray | None) -> None:
         """Per-stage disturbance forces ``(N+1, 3)`` (world frame, N) as the OCP's parameters.
@@ -321,6 +336,35 @@ class PositionNmpc(ClosesSolvers):
             return False
         return True
 
+    def predict_delay(self, t: float, x6: np.ndarray) -> np.ndarray:
+        """The translational state ``x6`` measured ``delay_s`` before ``t`` (s), predicted to ``t``
+        with the model and the commands sent since (module docstring); ``x6`` without a delay."""
+        d = self.config.delay_s
+        if d <= 0 or self._rk4_h is None or not self._sent:
+            return x6
+        t0 = t - d
+        x = np.asarray(x6, dtype=float)
+        p = self.params
+        sent = list(self._sent)
+        for k, (tk, uk) in enumerate(sent):
+            t_end = sent[k + 1][0] if k + 1 < len(sent) else t
+            a, b = max(tk, t0), min(t_end, t)
+            if b <= a:
+                continue
+            n = max(1, math.ceil((b - a) / self.config.Ts))
+            h = (b - a) / n
+            for _ in range(n):
+                x = np.asarray(self._rk4_h(x, uk, p, h)).reshape(-1)
+        return x if np.all(np.isfinite(x)) else np.asarray(x6, dtype=float)
+
+    def _remember(self, t: float, u: np.ndarray) -> None:
+        if self.config.delay_s <= 0:
+            return
+        self._sent.append((float(t), np.array(u, dtype=float)))
+        # keep the last command sent before t - delay (it was applied then) and all after it
+        while len(self._sent) > 1 and self._sent[1][0] <= t - self.config.delay_s:
+            self._sent.popleft()
+
     def intervals_per_sample(self) -> int:
         """OCP intervals that elapse between two control samples (>= 1)."""
         return max(1, round(1.0 / (self.rate_hz * self.config.Ts)))
@@ -343,7 +387,7 @@ class PositionNmpc(ClosesSolvers):
         info = SolveInfo(SolveStatus.INVALID_INPUT)
         if np.all(np.isfinite(meas)) and self._set_reference(t, reference):
             self._last_psi = float(meas[8])
-            x6 = to_translational(meas)
+            x6 = self.predict_delay(t, to_translational(meas))
             if self._cold:
                 # cold start (first step, after reset or failure): the state and hover as guess
                 c = self.config
@@ -367,6 +411,7 @@ class PositionNmpc(ClosesSolvers):
                 self._fallback = 0
                 for _ in range(steps):
                     self.solver.shift()
+                self._remember(t, self._plan[0])
                 return self._output(self._plan[0], info, rejected, False)
             info = SolveInfo(
                 SolveStatus.NAN_DETECTED,
@@ -393,6 +438,7 @@ class PositionNmpc(ClosesSolvers):
             info.iterations,
             fallback=True,
         )
+        self._remember(t, u)
         return self._output(u, info, rejected, overrun)
 
     def _output(
@@ -406,3 +452,14 @@ class PositionNmpc(ClosesSolvers):
         return ControlOutput(
             command=np.array(u, dtype=float), kind=CommandKind.ATTITUDE_THRUST, info=record
         )
+
+
+def _rk4_variable_step(f: ca.Function) -> ca.Function:
+    """One RK4 step of ``f(x, u, p)`` over a step ``h`` given at call time: ``F(x, u, p, h)``."""
+    x, u, p = f.sx_in()
+    h = ca.SX.sym("h")
+    k1 = f(x, u, p)
+    k2 = f(x + h / 2 * k1, u, p)
+    k3 = f(x + h / 2 * k2, u, p)
+    k4 = f(x + h * k3, u, p)
+    return ca.Function("rk4_h", [x, u, p, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])

@@ -72,6 +72,14 @@ CHANNEL_GROUPS = {
 #: the status of a run that raised
 EXCEPTION = "exception"
 
+#: labels that take a declared measurement delay (the NMPC recipes)
+DELAY_LABELS = ("nmpc", "nmpc-nmhe")
+
+
+def delay_rows(delay_s: float) -> tuple[str, str]:
+    """The table rows of the fixed-delay check: (undeclared, declared)."""
+    return f"late-{delay_s:g}s", f"late-{delay_s:g}s-declared"
+
 
 @dataclass(frozen=True)
 class FaultCampaignConfig:
@@ -106,6 +114,10 @@ class FaultCampaignConfig:
     late_range : (lo, hi) extra measurement delay, s
     rate_range : (lo, hi) per-sample probability of NaN, drop and solver-failure faults
     outlier_rate_range : (lo, hi) per-sample probability of an outlier
+    delay_check_s : extra measurement delay of the two fixed-delay rows, s (0: no such rows):
+        ``late-<d>s`` (the delay over the whole flight, not declared to the controller) and
+        ``late-<d>s-declared`` (the same delay declared: the NMPC predicts the state forward)
+    delay_labels : labels flown on the fixed-delay rows (those that take a declared delay)
     """
 
     scenario: str = "circle"
@@ -136,9 +148,14 @@ class FaultCampaignConfig:
     late_range: tuple[float, float] = (0.05, 0.3)
     rate_range: tuple[float, float] = (0.3, 1.0)
     outlier_rate_range: tuple[float, float] = (0.05, 0.3)
+    delay_check_s: float = 0.3
+    delay_labels: tuple[str, ...] = ("nmpc-nmhe",)
 
     def __post_init__(self) -> None:
         check_labels(self.labels)
+        require(0 <= self.delay_check_s <= 1.0, "delay_check_s", "must be in [0, 1] s")
+        if self.delay_check_s > 0:
+            check_labels(self.delay_labels, DELAY_LABELS)
         if self.cascade_labels:
             check_labels(self.cascade_labels, CASCADE_LABELS)
         known = {k.value for k in FaultKind}
@@ -275,6 +292,8 @@ class FaultJob:
     cascade_laps : laps of a cascade label's square
     gp_long_s : ``gp-nmpc``'s sub-GP1 duration, s
     settle_s : the excursion is measured from then on, s
+    row : the table row ("": the fault type's name)
+    declared_delay_s : measurement delay declared to the recipe, s
     """
 
     label: str
@@ -285,6 +304,13 @@ class FaultJob:
     cascade_laps: int = 1
     gp_long_s: float = 15.0
     settle_s: float = 0.0
+    row: str = ""
+    declared_delay_s: float = 0.0
+
+    @property
+    def row_name(self) -> str:
+        """The table row of this flight."""
+        return self.row or self.fault.kind.value
 
 
 def _count(log: Log, *keys: str) -> int:
@@ -401,7 +427,11 @@ def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfi
     vehicle = scen.flight.load_vehicle()
     duration = min(job.flight_time, scen.flight_time)
     ref = scen.reference
-    setting = FlightSetting(vehicle, mass_range(vehicle, scen.disturbances, ref, duration))
+    setting = FlightSetting(
+        vehicle,
+        mass_range(vehicle, scen.disturbances, ref, duration),
+        measurement_delay_s=job.declared_delay_s,
+    )
     built = build(job.label, setting, LabelSettings(gp=GpOptions(long_s=job.gp_long_s)))
     extra = {"x0": scen.initial_state()}
     return (
@@ -630,6 +660,7 @@ class FaultCampaign(Experiment):
             flight_time=min(cfg.flight_time, 6.0),
             settle_s=min(cfg.settle_s, 1.0),
             cascade_labels=(),
+            delay_check_s=0.0,
         )
 
     def jobs(self, cfg: FaultCampaignConfig, ctx: RunContext) -> list[FaultJob]:
@@ -666,6 +697,27 @@ class FaultCampaign(Experiment):
                             cfg.settle_s,
                         )
                     )
+        if cfg.delay_check_s > 0:
+            d = cfg.delay_check_s
+            for row, declared in zip(delay_rows(d), (0.0, d), strict=True):
+                for i in range(cfg.runs):
+                    seed = derive_seed(ctx.seed, "fault", "late-fixed", "run", i)
+                    fault = Fault(FaultKind.LATE_MEASUREMENT, magnitude=d, seed=seed)
+                    for lab in cfg.delay_labels:
+                        jobs.append(
+                            FaultJob(
+                                lab,
+                                fault,
+                                derive_seed(seed, "flight"),
+                                cfg.scenario,
+                                cfg.flight_time,
+                                cfg.cascade_laps,
+                                cfg.gp_long_s,
+                                cfg.settle_s,
+                                row=row,
+                                declared_delay_s=declared,
+                            )
+                        )
         return jobs
 
     def run(self, cfg: FaultCampaignConfig, ctx: RunContext) -> ExperimentResult:
@@ -691,13 +743,14 @@ class FaultCampaign(Experiment):
         )
         grouped: dict[str, dict[str, list[dict[str, Any]]]] = {}
         for j in jobs:
-            grouped.setdefault(j.fault.kind.value, {}).setdefault(j.label, [])
+            grouped.setdefault(j.row_name, {}).setdefault(j.label, [])
         per_run = []
         for j, r in zip(todo, results, strict=True):
-            grouped[j.fault.kind.value][j.label].append(r)
+            grouped[j.row_name][j.label].append(r)
             per_run.append(
                 {
-                    "fault": j.fault.kind.value,
+                    "fault": j.row_name,
+                    "declared_delay_s": j.declared_delay_s,
                     "label": j.label,
                     "seed": j.seed,
                     "fault_spec": _fault_record(j.fault),
@@ -705,7 +758,12 @@ class FaultCampaign(Experiment):
                 }
             )
         table = {k: {lab: aggregate(rs) for lab, rs in row.items()} for k, row in grouped.items()}
-        labels = [*cfg.labels, *cfg.cascade_labels]
+        extra_labels = [lab for lab in cfg.delay_labels if lab not in cfg.labels]
+        labels = [
+            *cfg.labels,
+            *(extra_labels if cfg.delay_check_s > 0 else []),
+            *cfg.cascade_labels,
+        ]
         runs: dict[str, dict[str, Any]] = {}
         for k, row in table.items():
             for lab, a in row.items():

@@ -90,7 +90,11 @@ def fly(
     (:class:`aerolearn.recipes.LabelSettings`).
     """
     vehicle = flight.load_vehicle()
-    setting = FlightSetting(vehicle, mass_range(vehicle, disturbances, reference, duration))
+    setting = FlightSetting(
+        vehicle,
+        mass_range(vehicle, disturbances, reference, duration),
+        measurement_delay_s=flight.declared_delay_s,
+    )
     built = build(label, setting, settings)
     return fly_built(
         built,

@@ -63,6 +63,8 @@ class FlightConfig:
     mass : take-off mass override, kg (None: the parameter set's mass)
     noise_std : measurement noise per state channel (12,), state units
     sensor_delay_s : measurement delay, s
+    declared_delay_s : measurement delay declared to the controllers, s (0: none declared; the
+        NMPC recipes predict the measured state forward over it; usually ``sensor_delay_s``)
     dropout : measurement dropout probability
     plant_dt : plant step, s
     low_level_rate_hz : attitude-loop rate, Hz
@@ -72,9 +74,17 @@ class FlightConfig:
     mass: float | None = None
     noise_std: tuple[float, ...] = (0.002,) * 3 + (0.01,) * 3 + (0.002,) * 3 + (0.01,) * 3
     sensor_delay_s: float = 0.0
+    declared_delay_s: float = 0.0
     dropout: float = 0.0
     plant_dt: float = 0.001
     low_level_rate_hz: float = 500.0
+
+    def __post_init__(self) -> None:
+        require(
+            0 <= self.declared_delay_s <= 1.0,
+            "flight.declared_delay_s",
+            "must be in [0, 1] s",
+        )
 
     def runner_config(self) -> RunnerConfig:
         """The runner settings these fields describe."""
