@@ -354,11 +354,26 @@ class LabelSettings:
     learning : overrides of the NMPC/NMHE recipes
     flc : overrides of the FLC recipes
     gp : overrides of the GP-NMPC recipe
+    tilt_max_deg : the tilt limit ``|phi|, |theta|`` of every shipped label's command, deg (None:
+        each recipe's own: 20 for ``pid``, the FLCs and (3.6)'s NMPC, 40 for ``gp-nmpc`` (5.21));
+        a study that compares labels in a wind sets one for all
     """
 
     learning: LearningOptions = field(default_factory=LearningOptions)
     flc: FlcOptions = field(default_factory=FlcOptions)
     gp: GpOptions = field(default_factory=GpOptions)
+    tilt_max_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        require(
+            self.tilt_max_deg is None or 0 < self.tilt_max_deg < 90,
+            "tilt_max_deg",
+            "must be in (0, 90) deg",
+        )
+
+    def tilt(self, default: float) -> float:
+        """The tilt limit to fly, deg (``default``: the recipe's own)."""
+        return float(default if self.tilt_max_deg is None else self.tilt_max_deg)
 
 
 # ----------------------------------------------------------------------------- recipes
@@ -383,6 +398,7 @@ class PidRecipe:
         from aerolearn.control.pid import PidConfig, PidController
 
         cfg = PidConfig(mass=setting.vehicle.mass)
+        cfg = replace(cfg, max_tilt_deg=settings.tilt(cfg.max_tilt_deg))
         return Built(PidController(cfg, name=label), command_bounds=cfg.bounds())
 
 
@@ -434,6 +450,7 @@ class FlcRecipe:
                 if (g := getattr(cfg, a)).k_int <= 0.0
             }
             cfg = replace(cfg, **axes)
+        cfg = replace(cfg, max_tilt_deg=settings.tilt(cfg.max_tilt_deg))
         ctl = AerialFlc(cfg, name=label)
         return Built(ctl, command_bounds=ctl.command_bounds())
 
@@ -483,6 +500,7 @@ class NmpcRecipe:
             solve_budget_ms=opt.solve_budget_ms,
             delay_s=float(setting.measurement_delay_s),
         )
+        cfg = replace(cfg, tilt_max_deg=settings.tilt(cfg.tilt_max_deg))
         ctrl = PositionNmpc(cfg, name=label)
         bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
         bounds[0][2], bounds[1][2] = -np.pi, np.pi
@@ -530,6 +548,8 @@ class GpNmpcRecipe:
         vehicle = setting.vehicle
         backend, why = opt.resolved_backend()
         extra: dict[str, Any] = {"backend": backend}
+        if settings.tilt_max_deg is not None:
+            extra["tilt_max_deg"] = float(settings.tilt_max_deg)
         if opt.nmpc_weights is NmpcWeights.THESIS_3_6:
             from aerolearn.control.nmpc import PositionNmpcConfig
 

@@ -153,3 +153,52 @@ def test_a_declared_delay_keeps_the_nmpc_nmhe_flying_where_the_undeclared_one_is
         ("late-0.3s", 0.0),
         ("late-0.3s-declared", 0.3),
     ]
+
+
+def test_every_label_flies_the_campaigns_tilt_limit_and_a_wind_beyond_it_is_said():
+    v = load_vehicle("tricopter-3dp")
+    own = build("gp-nmpc", FlightSetting(v), RTI).command_bounds[1][0]
+    same = build("gp-nmpc", FlightSetting(v), replace(RTI, tilt_max_deg=20.0))
+    assert math.degrees(own) == pytest.approx(40.0)  # (5.21)
+    assert math.degrees(same.command_bounds[1][0]) == pytest.approx(20.0)
+    with pytest.raises(ConfigError, match="tilt_max_deg"):
+        LabelSettings(tilt_max_deg=95.0)
+    jobs = fc.FaultCampaign().jobs(fc.FaultCampaignConfig(runs=1), RunContext(seed=0))
+    assert {j.tilt_max_deg for j in jobs if j.label not in fc.CASCADE_LABELS} == {20.0}
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=10.0)
+    wind = Fault(FaultKind.WIND_BEYOND_BOUNDS, onset_s=2.0, duration_s=3.0, magnitude=6.0)
+    a = fc.wind_authority(wind, v.mass, ref, 10.0, 20.0)
+    assert a["authority_n"] == pytest.approx(v.mass * GRAVITY * math.tan(math.radians(20.0)))
+    assert a["required_horizontal_force_n"] == pytest.approx(6.0)
+    assert a["beyond_authority"]  # 6 N > 5.15 N
+    assert not fc.wind_authority(wind, v.mass, ref, 10.0, 40.0)["beyond_authority"]
+    runs = [
+        {
+            **r,
+            "status": s,
+            "excursion_m": 1.0,
+            "steps": 10,
+            "fallbacks": 0,
+            "estimator_fallbacks": 0,
+            "non_finite_commands": 0,
+            "command_bound_violations": 0,
+            "estimate_at_bound_fraction": None,
+            "command_at_bound_fraction": {},
+            "wall_s": 1.0,
+        }
+        for r, s in ((a, "fly-away"), ({**a, "beyond_authority": False}, "ok"))
+    ]
+    agg = fc.aggregate(runs)
+    assert (
+        agg["beyond_authority"],
+        agg["beyond_authority_lost"],
+        agg["within_authority_lost"],
+    ) == (
+        1,
+        1,
+        0,
+    )
+    notes = fc._notes({"wind-beyond-bounds": {"pid": agg}}, fc.FaultCampaignConfig())
+    assert any(
+        "1 of 2 runs needed a horizontal force above m g tan(20 deg) = 5.15 N" in n for n in notes
+    )

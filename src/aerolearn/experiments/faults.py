@@ -43,6 +43,7 @@ from aerolearn.config import require
 from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register
 from aerolearn.experiments.flight import fly_built
+from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import (
     FlightSetting,
@@ -118,6 +119,9 @@ class FaultCampaignConfig:
         ``late-<d>s`` (the delay over the whole flight, not declared to the controller) and
         ``late-<d>s-declared`` (the same delay declared: the NMPC predicts the state forward)
     delay_labels : labels flown on the fixed-delay rows (those that take a declared delay)
+    tilt_max_deg : the tilt limit of every recipe label, deg (one for all, so that a wind beyond
+        ``m g tan(tilt)`` is beyond every label's authority alike; the recipes' own: 20, and 40
+        for ``gp-nmpc``)
     """
 
     scenario: str = "circle"
@@ -150,9 +154,11 @@ class FaultCampaignConfig:
     outlier_rate_range: tuple[float, float] = (0.05, 0.3)
     delay_check_s: float = 0.3
     delay_labels: tuple[str, ...] = ("nmpc-nmhe",)
+    tilt_max_deg: float = 20.0
 
     def __post_init__(self) -> None:
         check_labels(self.labels)
+        require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
         require(0 <= self.delay_check_s <= 1.0, "delay_check_s", "must be in [0, 1] s")
         if self.delay_check_s > 0:
             check_labels(self.delay_labels, DELAY_LABELS)
@@ -294,6 +300,7 @@ class FaultJob:
     settle_s : the excursion is measured from then on, s
     row : the table row ("": the fault type's name)
     declared_delay_s : measurement delay declared to the recipe, s
+    tilt_max_deg : tilt limit of a recipe label, deg (None: the recipe's own)
     """
 
     label: str
@@ -306,6 +313,7 @@ class FaultJob:
     settle_s: float = 0.0
     row: str = ""
     declared_delay_s: float = 0.0
+    tilt_max_deg: float | None = None
 
     @property
     def row_name(self) -> str:
@@ -394,6 +402,29 @@ def run_summary(log: Log, settle_s: float = 0.0, onset_s: float = 0.0) -> dict[s
     }
 
 
+def wind_authority(
+    fault: Fault, mass: float, reference: Any, duration: float, tilt_max_deg: float
+) -> dict[str, Any]:
+    """Whether a wind fault asks more horizontal force than the tilt limit gives.
+
+    The required horizontal force is the largest ``|m a_ref,xy - F_wind|`` (N) over the fault's
+    window (the reference's acceleration against the wind); the authority is
+    ``m g tan(tilt_max_deg)`` (N: the horizontal force of a thrust vector that still carries the
+    weight at that tilt). ``mass`` is the true mass, kg.
+    """
+    t1 = min(duration, fault.onset_s + fault.duration_s)
+    ts = np.linspace(fault.onset_s, max(fault.onset_s, t1), 200)
+    acc = np.atleast_2d(np.asarray(reference.evaluate(ts).acc, dtype=float))[:, :2]
+    wind = fault.magnitude * fault.direction[:2]
+    need = float(np.max(np.linalg.norm(mass * acc - wind, axis=1)))
+    have = float(mass * GRAVITY * math.tan(math.radians(tilt_max_deg)))
+    return {
+        "required_horizontal_force_n": need,
+        "authority_n": have,
+        "beyond_authority": bool(need > have),
+    }
+
+
 def frozen_detections(log: Log) -> dict[str, int]:
     """Onsets of frozen measurements the controller's hold and the estimator detected (their
     logged cumulative ``frozen_detections``; a side that does not detect is left out)."""
@@ -432,7 +463,11 @@ def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfi
         mass_range(vehicle, scen.disturbances, ref, duration),
         measurement_delay_s=job.declared_delay_s,
     )
-    built = build(job.label, setting, LabelSettings(gp=GpOptions(long_s=job.gp_long_s)))
+    built = build(
+        job.label,
+        setting,
+        LabelSettings(gp=GpOptions(long_s=job.gp_long_s), tilt_max_deg=job.tilt_max_deg),
+    )
     extra = {"x0": scen.initial_state()}
     return (
         vehicle,
@@ -477,6 +512,9 @@ def fly_faulted(job: FaultJob) -> dict[str, Any]:
                 **extra,
             )
             out = run_summary(log, job.settle_s, job.fault.onset_s)
+            if job.fault.kind is FaultKind.WIND_BEYOND_BOUNDS and job.label not in CASCADE_LABELS:
+                tilt = job.tilt_max_deg if job.tilt_max_deg is not None else math.nan
+                out |= wind_authority(job.fault, ff.plant.mass, ff.reference, duration, tilt)
         except Exception as exc:  # a crash is a result of the campaign, never its end
             out = {"status": EXCEPTION, "exception": f"{type(exc).__name__}: {exc}"[:300]}
     out["warnings"] = sorted({str(w.message)[:160] for w in caught})[:3]
@@ -525,6 +563,18 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
             side: sum(int((r.get("frozen_detections") or {}).get(side, 0)) for r in flown)
             for side in sorted({k for r in flown for k in r.get("frozen_detections") or {}})
         },
+        "beyond_authority": sum(1 for r in flown if r.get("beyond_authority")),
+        "beyond_authority_lost": sum(
+            1 for r in flown if r.get("beyond_authority") and r["status"] != "ok"
+        ),
+        "within_authority_lost": sum(
+            1 for r in flown if r.get("beyond_authority") is False and r["status"] != "ok"
+        ),
+        "authority_n": max((r["authority_n"] for r in flown if "authority_n" in r), default=None),
+        "required_horizontal_force_n_max": max(
+            (r["required_horizontal_force_n"] for r in flown if "required_horizontal_force_n" in r),
+            default=None,
+        ),
         "runs_with_frozen_detection": sum(
             1 for r in flown if any((r.get("frozen_detections") or {}).values())
         ),
@@ -607,6 +657,15 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
                 notes.append(
                     f"{kind}: {lab} lost {lost} of {a['runs']} runs ({st}); max excursion "
                     f"{a['max_excursion_m'] or math.nan:.2f} m{why}."
+                )
+            if a.get("authority_n") is not None:
+                notes.append(
+                    f"{kind}: {lab}: {a['beyond_authority']} of {a['runs']} runs needed a "
+                    f"horizontal force above m g tan({cfg.tilt_max_deg:g} deg) = "
+                    f"{a['authority_n']:.2f} N (at most {a['required_horizontal_force_n_max']:.2f} "
+                    f"N): beyond the authority of any controller with that tilt limit; lost "
+                    f"{a['beyond_authority_lost']} of those, {a['within_authority_lost']} of the "
+                    "others."
                 )
             if a.get("runs_with_frozen_detection"):
                 sides = ", ".join(f"{k} {v}" for k, v in a["frozen_detections"].items())
@@ -695,6 +754,7 @@ class FaultCampaign(Experiment):
                             cfg.cascade_laps,
                             cfg.gp_long_s,
                             cfg.settle_s,
+                            tilt_max_deg=cfg.tilt_max_deg,
                         )
                     )
         if cfg.delay_check_s > 0:
@@ -716,6 +776,7 @@ class FaultCampaign(Experiment):
                                 cfg.settle_s,
                                 row=row,
                                 declared_delay_s=declared,
+                                tilt_max_deg=cfg.tilt_max_deg,
                             )
                         )
         return jobs
