@@ -693,13 +693,47 @@ def check_labels(labels: Sequence[str], allowed: Sequence[str] | None = None) ->
     return tuple(labels)
 
 
+#: largest ``|Ixz| / Ixx`` the low-level attitude loop is known to fly (between the 3D-printed
+#: tricopter's 0.19, which flies every shipped label, and the Talon's 1.36, which flies none)
+MAX_IXZ_RATIO = 0.5
+
+
+def attitude_loop_problem(vehicle: VehicleParams) -> str | None:
+    """Why the low-level attitude loop cannot fly ``vehicle`` (None: it can).
+
+    The loop scales its PX4-normalized rate gains per axis by ``I_ii`` and ignores the product of
+    inertia ``Ixz``; where ``|Ixz|`` is comparable to ``Ixx`` a roll command drives the yaw and the
+    roll does not follow it. Measured on ``tricopter-talon`` (``Ixz / Ixx = 1.36``): the PID in
+    hover at 1 m rolls +1 deg against a -20 deg command and flies away after 5.6 s, and so does
+    every attitude-thrust label on ``talon-square`` (pid, sl-flc, nmpc, nmpc-nmhe); with ``Ixz =
+    0`` the same hover tracks within 8 cm. The Talon flies with the cascade labels, which command
+    the rotors directly.
+    """
+    if vehicle.Ixx > 0 and abs(vehicle.Ixz) > MAX_IXZ_RATIO * vehicle.Ixx:
+        return (
+            f"its product of inertia |Ixz| = {abs(vehicle.Ixz):.4g} kg m^2 is "
+            f"{abs(vehicle.Ixz) / vehicle.Ixx:.2f} x Ixx (more than {MAX_IXZ_RATIO:g}): the "
+            "low-level attitude loop (per-axis torque scaling by I_ii) does not track roll "
+            "commands on it and every attitude-thrust label flies away; fly it with the cascade "
+            "labels (nmhe/cascade-square), which command the rotors"
+        )
+    return None
+
+
 def build(label: str, setting: FlightSetting, settings: LabelSettings | None = None) -> Built:
     """Build the controller (and estimator) of run label ``label`` for the flight ``setting``.
+
+    A shipped label refuses a vehicle that its low-level attitude loop cannot fly
+    (:func:`attitude_loop_problem`, :class:`~aerolearn.errors.ConfigError` with the reason).
 
     A shipped label's controller flies inside :class:`aerolearn.control.hold.FrozenHold`: on
     frozen measurements it holds a hover on its last trusted estimate (a user's label flies as
     its class is written).
     """
+    if label in KNOWN_LABELS:
+        problem = attitude_loop_problem(setting.vehicle)
+        if problem is not None:
+            raise ConfigError(f"{label} cannot fly {setting.vehicle.name}: {problem}")
     built = recipe_for(label).build(label, setting, settings or LabelSettings())
     if label not in KNOWN_LABELS:
         return built

@@ -202,3 +202,23 @@ def test_every_label_flies_the_campaigns_tilt_limit_and_a_wind_beyond_it_is_said
     assert any(
         "1 of 2 runs needed a horizontal force above m g tan(20 deg) = 5.15 N" in n for n in notes
     )
+
+
+def test_the_shipped_labels_refuse_the_talon_with_the_reason():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the Talon's inertia warning
+        talon = load_vehicle("tricopter-talon")
+    for label in ("nmpc-nmhe", "pid"):
+        with pytest.raises(ConfigError, match=r"cannot fly tricopter-talon: .*1\.36 x Ixx"):
+            build(label, FlightSetting(talon), RTI)
+    assert recipes.attitude_loop_problem(load_vehicle("tricopter-3dp")) is None
+    # the reason is the product of inertia: without it the PID holds the Talon's hover
+    level = replace(talon, Ixz=0.0)
+    assert recipes.attitude_loop_problem(level) is None
+    ctrl = PidController(PidConfig(mass=talon.mass))
+    from aerolearn.sim.runner import initial_state
+
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=6.0)
+    ok = simulate(level, ctrl, ref, 6.0, x0=initial_state((0.0, 0.0, 1.0)))
+    lost = simulate(talon, ctrl, ref, 6.0, x0=initial_state((0.0, 0.0, 1.0)))
+    assert ok.meta["exit_status"] == "ok" and lost.meta["exit_status"] == "fly-away"
