@@ -5,6 +5,12 @@ Every figure under ``docs/figures/`` comes from a run of this script, never draw
     nice -n 10 python docs/gen_figures.py            # all of them (several minutes)
     nice -n 10 python docs/gen_figures.py --only nmhe/payload-drop
     python docs/gen_figures.py --list                # what would be run
+    python docs/gen_figures.py --from-run runs/campaign-cells \
+        --command "aerolearn run faults/campaign --config cells.toml --workers 2"
+
+A figure of a run too long for this script (:data:`FROM_RUN`: the fault campaign at N = 10) is
+copied from that run's report folder with ``--from-run DIR --command CMD`` (the command that made
+it, which the record keeps; its wall time is the run's own).
 
 Each experiment runs as ``aerolearn run NAME --quick --seed 0`` would (through
 :func:`aerolearn.experiments.report.run_experiment`), writing its full report under
@@ -17,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -36,6 +43,11 @@ CHOSEN: dict[str, tuple[str, ...]] = {
     "slflc/mass-variation": ("z_error", "adaptation"),
     "gp/wind-wall": ("errors", "disturbance"),
     "tuning/train-model": ("learning_curves",),
+}
+
+#: experiment -> figures copied from a finished full run (``--from-run``), never run here
+FROM_RUN: dict[str, tuple[str, ...]] = {
+    "faults/campaign": ("survival",),
 }
 
 
@@ -106,12 +118,58 @@ def generate(name: str, figures: tuple[str, ...]) -> list[dict]:
     return records
 
 
+def copy_from_run(name: str, figures: tuple[str, ...], run: Path, command: str) -> list[dict]:
+    """Copy ``figures`` of the finished run of ``name`` in folder ``run``; returns their records."""
+    from aerolearn import __version__
+
+    meta = json.loads((run / "metrics.json").read_text())
+    if meta.get("experiment") not in (None, name):
+        raise ValueError(f"{run} is a run of {meta.get('experiment')!r}, not {name!r}")
+    totals = (meta.get("extra") or {}).get("totals") or {}
+    records = []
+    for fig in figures:
+        src = run / f"{fig}.png"
+        if not src.exists() or not shows_data(src):
+            raise FileNotFoundError(f"{run}: no figure {fig!r} with data")
+        dst = figure_path(name, fig)
+        shutil.copyfile(src, dst)
+        records.append(
+            {
+                "file": dst.name,
+                "experiment": name,
+                "figure": fig,
+                "command": command,
+                "quick": bool(meta.get("quick", False)),
+                "seed": meta.get("seed", SEED),
+                "wall_s": round(float(totals.get("wall_s_total", math.nan)), 1),
+                "load_average_1min_at_start": None,
+                "aerolearn": __version__,
+                "source": source_revision(),
+            }
+        )
+    return records
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: run every chosen experiment (or ``--only`` some) and record the figures."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--only", action="append", help="experiment name (repeatable)")
     p.add_argument("--list", action="store_true", help="list the experiments and figures")
+    p.add_argument("--from-run", type=Path, help="copy FROM_RUN's figures from this run folder")
+    p.add_argument("--command", help="with --from-run: the command that made the run")
     args = p.parse_args(argv)
+    index = FIGURES / "figures.json"
+    if args.from_run is not None:
+        if not args.command:
+            p.error("--from-run needs --command (the command that made the run)")
+        records = json.loads(index.read_text()) if index.exists() else []
+        for n in args.only or list(FROM_RUN):
+            new = copy_from_run(n, FROM_RUN[n], args.from_run, args.command)
+            files = {r["file"] for r in new}
+            records = [r for r in records if r["file"] not in files] + new
+        records.sort(key=lambda r: r["file"])
+        index.write_text(json.dumps(records, indent=2) + "\n")
+        return 0
     names = args.only or list(CHOSEN)
     unknown = [n for n in names if n not in CHOSEN]
     if unknown:

@@ -222,3 +222,24 @@ def test_the_shipped_labels_refuse_the_talon_with_the_reason():
     ok = simulate(level, ctrl, ref, 6.0, x0=initial_state((0.0, 0.0, 1.0)))
     lost = simulate(talon, ctrl, ref, 6.0, x0=initial_state((0.0, 0.0, 1.0)))
     assert ok.meta["exit_status"] == "ok" and lost.meta["exit_status"] == "fly-away"
+
+
+def test_the_report_carries_the_campaigns_survival_table(tmp_path):
+    from aerolearn.experiments.report import write_report
+
+    table = {
+        "frozen-sensor": {
+            "pid": {"runs": 10, "survived": 10},
+            "gp-nmpc": {"runs": 5, "survived": 4},
+        },
+        "mass-change": {"pid": {"runs": 10, "survived": 8}},
+    }
+    lines = fc.survival_table(table, ["pid", "gp-nmpc"])
+    assert lines[2] == "| frozen-sensor | 10/10 | **4/5** |"
+    assert lines[3] == "| mass-change | **8/10** | – |"
+    result = ExperimentResult(runs={}, extra={"survival_table": lines})
+    cfg = fc.FaultCampaignConfig(runs=1)
+    write_report("faults/campaign", "campaign", cfg, result, tmp_path, seed=0, quick=False)
+    text = (tmp_path / "report.md").read_text()
+    assert "## Survival (runs ok of N; bold: below 9 of 10)" in text
+    assert "| mass-change | **8/10** | – |" in text

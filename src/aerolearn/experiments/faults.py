@@ -583,6 +583,27 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+#: the survival a cell must reach (runs ok of N) not to be named in the notes
+TARGET_SURVIVAL = 0.9
+
+
+def survival_table(table: dict[str, dict[str, dict[str, Any]]], labels: list[str]) -> list[str]:
+    """The campaign's table as Markdown lines: fault row x label, ``k/N`` runs survived
+    (``–``: not flown), a cell below :data:`TARGET_SURVIVAL` in bold."""
+    lines = ["| fault | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for kind, row in table.items():
+        cells = []
+        for lab in labels:
+            a = row.get(lab)
+            if a is None or not a["runs"]:
+                cells.append("–")
+                continue
+            text = f"{a['survived']}/{a['runs']}"
+            cells.append(f"**{text}**" if a["survived"] < TARGET_SURVIVAL * a["runs"] else text)
+        lines.append(f"| {kind} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def survival_figure(table: dict[str, dict[str, dict[str, Any]]], labels: list[str]) -> Figure:
     """Heat map of the fraction of runs survived, fault type x label, annotated ``k/N``."""
     kinds = list(table)
@@ -859,6 +880,7 @@ class FaultCampaign(Experiment):
             extra={
                 "totals": total,
                 "per_run_file": "fault_runs.json",
+                "survival_table": survival_table(table, labels),
             },
             notes=_notes(table, cfg),
         )

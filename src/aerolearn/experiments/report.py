@@ -426,6 +426,13 @@ def write_report(
             f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |" for r in result.thesis
         ]
         lines.append("")
+    if isinstance(result.extra.get("survival_table"), list):
+        lines += [
+            "## Survival (runs ok of N; bold: below 9 of 10)",
+            "",
+            *[str(s) for s in result.extra["survival_table"]],
+            "",
+        ]
     if isinstance(result.extra.get("sensitivity"), dict):
         lines += [
             "## What the headline rests on",
