@@ -118,7 +118,8 @@ class FaultCampaignConfig:
     delay_check_s : extra measurement delay of the two fixed-delay rows, s (0: no such rows):
         ``late-<d>s`` (the delay over the whole flight, not declared to the controller) and
         ``late-<d>s-declared`` (the same delay declared: the NMPC predicts the state forward)
-    delay_labels : labels flown on the fixed-delay rows (those that take a declared delay)
+    delay_labels : labels flown on the fixed-delay rows (those that take a declared delay), where
+        they are among ``labels``
     tilt_max_deg : the tilt limit of every recipe label, deg (one for all, so that a wind beyond
         ``m g tan(tilt)`` is beyond every label's authority alike; the recipes' own: 20, and 40
         for ``gp-nmpc``)
@@ -784,7 +785,7 @@ class FaultCampaign(Experiment):
                 for i in range(cfg.runs):
                     seed = derive_seed(ctx.seed, "fault", "late-fixed", "run", i)
                     fault = Fault(FaultKind.LATE_MEASUREMENT, magnitude=d, seed=seed)
-                    for lab in cfg.delay_labels:
+                    for lab in (lab for lab in cfg.delay_labels if lab in cfg.labels):
                         jobs.append(
                             FaultJob(
                                 lab,
@@ -840,12 +841,7 @@ class FaultCampaign(Experiment):
                 }
             )
         table = {k: {lab: aggregate(rs) for lab, rs in row.items()} for k, row in grouped.items()}
-        extra_labels = [lab for lab in cfg.delay_labels if lab not in cfg.labels]
-        labels = [
-            *cfg.labels,
-            *(extra_labels if cfg.delay_check_s > 0 else []),
-            *cfg.cascade_labels,
-        ]
+        labels = [*cfg.labels, *cfg.cascade_labels]
         runs: dict[str, dict[str, Any]] = {}
         for k, row in table.items():
             for lab, a in row.items():
