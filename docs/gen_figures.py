@@ -10,7 +10,8 @@ Every figure under ``docs/figures/`` comes from a run of this script, never draw
 
 A figure of a run too long for this script (:data:`FROM_RUN`: the fault campaign at N = 10) is
 copied from that run's report folder with ``--from-run DIR --command CMD`` (the command that made
-it, which the record keeps; its wall time is the run's own).
+it, which the record keeps, with ``--wall-s``, ``--load`` and ``--source`` as measured by whoever
+ran it).
 
 Each experiment runs as ``aerolearn run NAME --quick --seed 0`` would (through
 :func:`aerolearn.experiments.report.run_experiment`), writing its full report under
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -118,14 +118,23 @@ def generate(name: str, figures: tuple[str, ...]) -> list[dict]:
     return records
 
 
-def copy_from_run(name: str, figures: tuple[str, ...], run: Path, command: str) -> list[dict]:
-    """Copy ``figures`` of the finished run of ``name`` in folder ``run``; returns their records."""
+def copy_from_run(
+    name: str,
+    figures: tuple[str, ...],
+    run: Path,
+    command: str,
+    wall_s: float | None = None,
+    load: float | None = None,
+    source: str | None = None,
+) -> list[dict]:
+    """Copy ``figures`` of the finished run of ``name`` in folder ``run``; returns their records
+    (``wall_s``, ``load``, ``source``: the run's wall time, the load average at its start and the
+    commit it ran from, as measured by whoever ran it; unset: unknown, and the current commit)."""
     from aerolearn import __version__
 
     meta = json.loads((run / "metrics.json").read_text())
     if meta.get("experiment") not in (None, name):
         raise ValueError(f"{run} is a run of {meta.get('experiment')!r}, not {name!r}")
-    totals = (meta.get("extra") or {}).get("totals") or {}
     records = []
     for fig in figures:
         src = run / f"{fig}.png"
@@ -141,10 +150,10 @@ def copy_from_run(name: str, figures: tuple[str, ...], run: Path, command: str) 
                 "command": command,
                 "quick": bool(meta.get("quick", False)),
                 "seed": meta.get("seed", SEED),
-                "wall_s": round(float(totals.get("wall_s_total", math.nan)), 1),
-                "load_average_1min_at_start": None,
+                "wall_s": None if wall_s is None else round(float(wall_s), 1),
+                "load_average_1min_at_start": None if load is None else round(float(load), 2),
                 "aerolearn": __version__,
-                "source": source_revision(),
+                "source": source or source_revision(),
             }
         )
     return records
@@ -157,6 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--list", action="store_true", help="list the experiments and figures")
     p.add_argument("--from-run", type=Path, help="copy FROM_RUN's figures from this run folder")
     p.add_argument("--command", help="with --from-run: the command that made the run")
+    p.add_argument("--wall-s", type=float, help="with --from-run: the run's wall time, s")
+    p.add_argument("--load", type=float, help="with --from-run: load average at its start")
+    p.add_argument("--source", help="with --from-run: the commit the run was made from")
     args = p.parse_args(argv)
     index = FIGURES / "figures.json"
     if args.from_run is not None:
@@ -164,7 +176,9 @@ def main(argv: list[str] | None = None) -> int:
             p.error("--from-run needs --command (the command that made the run)")
         records = json.loads(index.read_text()) if index.exists() else []
         for n in args.only or list(FROM_RUN):
-            new = copy_from_run(n, FROM_RUN[n], args.from_run, args.command)
+            new = copy_from_run(
+                n, FROM_RUN[n], args.from_run, args.command, args.wall_s, args.load, args.source
+            )
             files = {r["file"] for r in new}
             records = [r for r in records if r["file"] not in files] + new
         records.sort(key=lambda r: r["file"])
