@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from aerolearn.control.flc import FlcMode
 from aerolearn.control.flc_aerial import AerialFlc, ThesisCase
+from aerolearn.control.hold import FrozenHold
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
@@ -50,7 +51,8 @@ def test_flc_recipes_map_labels_and_validate_options():
     veh = load_vehicle("tricopter-3dp")
     opts = LabelSettings(flc=FlcOptions(case=ThesisCase.WIND_GUST, d_hat0=(0, 0, 0)))
     built = build("sl-flc", FlightSetting(veh), opts)
-    ctl = built.controller
+    assert isinstance(built.controller, FrozenHold)  # the frozen-measurement hold around it
+    ctl = built.controller.inner
     assert isinstance(ctl, AerialFlc) and ctl.name == "sl-flc"
     assert ctl.config.mode is FlcMode.SL_FLC and ctl.config.z.alpha_d == 0.4
     assert ctl.config.mass == veh.mass  # the flown vehicle's mass, not the thesis's 1.410
