@@ -86,6 +86,10 @@ def test_the_hook_shows_docstring_text_as_descriptions():
 def test_every_figure_is_measured_shown_and_captioned():
     import json
 
+    spec = importlib.util.spec_from_file_location("gen_figures", ROOT / "docs" / "gen_figures.py")
+    gen_figures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen_figures)
+
     figures = ROOT / "docs" / "figures"
     records = {r["file"]: r for r in json.loads((figures / "figures.json").read_text())}
     files = {p.name for p in figures.glob("*.png")}
@@ -98,6 +102,10 @@ def test_every_figure_is_measured_shown_and_captioned():
     assert set(shown) == files, f"figures not shown with a caption: {files - set(shown)}"
     for name, (page, caption) in shown.items():
         rec = records[name]
-        assert rec["quick"] and rec["command"].endswith("--quick --seed 0"), rec
         assert rec["command"] in caption, f"{page}: the caption of {name} names no command"
+        if rec["experiment"] in gen_figures.FROM_RUN:  # a full run, copied with --from-run
+            assert not rec["quick"] and rec["wall_s"] and rec["source"], rec
+            assert "full run" in caption, f"{page}: the caption of {name} does not say full run"
+            continue
+        assert rec["quick"] and rec["command"].endswith("--quick --seed 0"), rec
         assert "quick run" in caption, f"{page}: the caption of {name} does not say it is quick"
