@@ -109,3 +109,38 @@ def test_the_hold_stops_stepping_the_controller_and_brakes_to_a_hover():
     assert last[3] == pytest.approx(1.5 * GRAVITY, rel=0.03)  # the hover thrust of its mass
     assert inner.resets == 2  # once when built, once when the measurements came back
     assert outs[-1].info["frozen_detections"] == 1.0 and not outs[-1].info["frozen"]
+
+
+class _Resumable(_Recorder):
+    def __init__(self) -> None:
+        super().__init__()
+        self.resumed = 0
+
+    def resume(self) -> None:
+        self.resumed += 1
+
+
+def test_after_the_hold_a_controller_that_can_resume_keeps_what_it_learned():
+    inner = _Resumable()
+    hold = FrozenHold(inner, mass=1.5)
+    zs = _noisy(300)
+    zs[100:200, 0:3] = zs[99, 0:3]
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=10.0)
+    for k, z in enumerate(zs):
+        hold.step(k / RATE, z, ref, None)
+    assert inner.resumed == 1 and inner.resets == 1  # resumed, not reset, after the freeze
+
+
+def test_the_gp_nmpc_resumes_with_its_gp_and_without_its_last_sample():
+    from aerolearn.control.gp_nmpc import GpNmpc, GpNmpcConfig, chapter5_nmpc
+
+    gp = GpNmpc(GpNmpcConfig(nmpc=chapter5_nmpc(1.442)))
+    ref = Hover(point=(0.0, 0.0, 1.0), duration=10.0)
+    x = np.zeros(12)
+    x[2] = 1.0
+    for k in range(5):
+        gp.step(k / 50.0, x, ref, None)
+    mixture = gp.mixture
+    assert gp._prev is not None
+    gp.resume()
+    assert gp.mixture is mixture and gp._prev is None and gp.nmpc._cold

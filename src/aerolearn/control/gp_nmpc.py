@@ -226,6 +226,13 @@ class GpNmpc(ClosesSolvers):
         self.nmpc.lbu, self.nmpc.ubu = self._base_lbu.copy(), self._base_ubu.copy()
         self.nmpc.solver.set_bounds(lbu=self.nmpc.lbu, ubu=self.nmpc.ubu)
 
+    def resume(self) -> None:
+        """Start again after a measurement outage (a frozen sensor): the NMPC's warm start goes
+        (:meth:`PositionNmpc.resume`) and so does the last sample (no residual across the gap);
+        the GP keeps what it learned before."""
+        self.nmpc.resume()
+        self._prev = None
+
     def _stepper(self, dt: float):
         key = round(dt, 6)
         if key not in self._steppers:

@@ -18,8 +18,9 @@ beyond the sensor's noise over a window while the timestamps stay fresh, see the
   at the last trusted mass (the estimator's, while it trusted it; else the controller's
   nominal), plus the vehicle's trim roll, inside the controller's bounds.
 
-When every group is fresh again the wrapped controller is reset (its warm start and integrators
-are from before the freeze) and flies on. Every step's info record is the wrapped controller's
+When every group is fresh again the wrapped controller resumes (``resume()`` where it has one:
+the NMPCs forget their warm start and keep their parameters, the GP-NMPC keeps its GP) or is reset
+(its integrators are from before the freeze) and flies on. Every step's info record is the wrapped controller's
 (its last one during a hold, with ``fallback = 1`` where it has that key) plus ``frozen`` (1
 during a hold or a substitution) and ``frozen_detections`` (onsets so far).
 """
@@ -153,7 +154,13 @@ class FrozenHold:
             return self._hold(t, z, groups)  # (nothing to hold on before the first step)
         if self._holding:
             self._holding = False
-            self.inner.reset()  # its warm start and integrators are from before the freeze
+            # its warm start and integrators are from before the freeze: a controller that can
+            # resume keeps what it learned (a GP, estimates), any other is reset
+            resume = getattr(self.inner, "resume", None)
+            if callable(resume):
+                resume()
+            else:
+                self.inner.reset()
         self._track_mass(estimate)
         zz = z.copy()
         if groups[_ATT] and self._last_cmd is not None:

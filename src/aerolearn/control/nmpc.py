@@ -234,6 +234,15 @@ class PositionNmpc(ClosesSolvers):
         self.stage_forces: np.ndarray | None = None
         self._sent: deque[tuple[float, np.ndarray]] = deque()
 
+    def resume(self) -> None:
+        """Start again after a measurement outage (a frozen sensor): forget the warm start and the
+        fallback plan, which are from before it; keep the parameters and the stage forces."""
+        self.solver.reset()
+        self._plan = None
+        self._fallback = 0
+        self._cold = True
+        self._sent.clear()
+
     def set_stage_forces(self, forces: np.ndarray | None) -> None:
         """Per-stage disturbance forces ``(N+1, 3)`` (world frame, N) as the OCP's parameters.
 
