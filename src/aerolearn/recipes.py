@@ -44,7 +44,7 @@ from aerolearn.config import require, require_positive
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
 from aerolearn.control.nmpc import InputReference
 from aerolearn.errors import ConfigError
-from aerolearn.models.params import VehicleParams
+from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.ocp.problem import Backend
 from aerolearn.sim.runner import ThrustBoundWarning
 
@@ -97,8 +97,6 @@ def nmpc_thrust_bounds(
     bounds for ``setting`` (module docstring): the lower bound is ``fz_min * low_bound_mass * g``,
     the upper ``min(fz_max * bound_mass * g, thrust_cap)``; ``note`` says where (3.6)'s upper
     bound exceeds the rotors' total thrust (None otherwise)."""
-    from aerolearn.models.params import GRAVITY
-
     vehicle = setting.vehicle
     bound_mass = THESIS_BOUND_MASS * mass_scale(vehicle)
     cap = float(vehicle.max_thrust)
@@ -148,16 +146,16 @@ class FlightSetting:
         predict the measured state forward over it, ``PositionNmpcConfig.delay_s``)
     """
 
+    vehicle: VehicleParams
+    mass_range: tuple[float, float] | None = None
+    measurement_delay_s: float = 0.0
+
     def __post_init__(self) -> None:
         require(
             0 <= self.measurement_delay_s <= 1.0,
             "measurement_delay_s",
             "must be in [0, 1] s",
         )
-
-    vehicle: VehicleParams
-    mass_range: tuple[float, float] | None = None
-    measurement_delay_s: float = 0.0
 
     @property
     def masses(self) -> tuple[float, float]:
