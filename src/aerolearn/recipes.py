@@ -8,9 +8,13 @@ metrics check. The same label is the same recipe wherever it flies.
 
 Rules that depend on the vehicle or the scenario live here and only here:
 
-* NMPC thrust bounds scale with the flown vehicle's take-off mass:
-  ``bound_mass = 1.9 kg * m / 1.442 kg`` (the thesis's maximum take-off mass for its tricopter,
-  :func:`mass_scale`), so the shipped tricopter keeps (3.6)'s 1.9 kg.
+* NMPC thrust bounds come from the flown vehicle (:func:`nmpc_thrust_bounds`): the upper one is
+  (3.6)'s ``1.7 bound_mass g`` with ``bound_mass = 1.9 kg * m / 1.442 kg`` (the thesis's maximum
+  take-off mass for its tricopter, :func:`mass_scale`), no higher than the rotors' total thrust
+  ``VehicleParams.max_thrust`` (capped, with a :class:`ThrustBoundWarning` and a note); the lower
+  one is (3.6)'s factor 0.5 times the weight of the *lightest* mass the scenario reaches (after
+  every payload drop), so that it stays below the hover thrust of any mass down to half of it
+  (the thesis's ``0.5 * 1.9 kg * g`` is above the hover thrust of a vehicle that lost 40 %).
 * NMHE mass bounds (``learning.mass_bounds`` unset) are the thesis's (3.7) 1.35-2.0 kg scaled by
   the take-off mass (:data:`THESIS_NMHE_MASS`, :func:`mass_scale`) and widened to cover 95-105 % of the
   scenario's known mass range (the mass after every payload drop, the apparent mass in ground
@@ -40,8 +44,9 @@ from aerolearn.config import require, require_positive, require_vector
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
 from aerolearn.control.nmpc import InputReference
 from aerolearn.errors import ConfigError
-from aerolearn.models.params import VehicleParams
+from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.ocp.problem import Backend
+from aerolearn.sim.runner import ThrustBoundWarning
 
 #: take-off mass of the thesis's 3D-printed tricopter, kg: the vehicle-dependent settings of (3.6)
 #: and (3.7) scale with ``m / THESIS_MASS``
@@ -85,6 +90,26 @@ class BoundsWarning(UserWarning):
     """A recipe's bound does not cover what the scenario is known to do."""
 
 
+def nmpc_thrust_bounds(
+    setting: FlightSetting, fz_min: float = 0.5, fz_max: float = 1.7
+) -> tuple[float, float, float, str | None]:
+    """``(low_bound_mass kg, bound_mass kg, thrust_cap N, note)`` of the NMPC recipes' thrust
+    bounds for ``setting`` (module docstring): the lower bound is ``fz_min * low_bound_mass * g``,
+    the upper ``min(fz_max * bound_mass * g, thrust_cap)``; ``note`` says where (3.6)'s upper
+    bound exceeds the rotors' total thrust (None otherwise)."""
+    vehicle = setting.vehicle
+    bound_mass = THESIS_BOUND_MASS * mass_scale(vehicle)
+    cap = float(vehicle.max_thrust)
+    hi = fz_max * bound_mass * GRAVITY
+    note = None
+    if hi > cap:
+        note = (
+            f"the configured bound {hi:.1f} N exceeds the rotors' {cap:.1f} N "
+            f"(n K_F omega_max^2 of {vehicle.name}): the NMPC's thrust is capped at {cap:.1f} N"
+        )
+    return float(setting.masses[0]), bound_mass, cap, note
+
+
 @dataclass(frozen=True)
 class Built:
     """A controller (and estimator) ready to fly, with the bounds metrics check.
@@ -117,10 +142,20 @@ class FlightSetting:
     mass_range : (lowest, highest) mass a mass estimator should expect over the scenario, kg
         (after every payload drop; the apparent mass in ground effect, see
         :func:`aerolearn.scenarios.mass_range`); None: the take-off mass throughout
+    measurement_delay_s : measurement delay declared to the controllers, s (the NMPC recipes
+        predict the measured state forward over it, ``PositionNmpcConfig.delay_s``)
     """
 
     vehicle: VehicleParams
     mass_range: tuple[float, float] | None = None
+    measurement_delay_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(
+            0 <= self.measurement_delay_s <= 1.0,
+            "measurement_delay_s",
+            "must be in [0, 1] s",
+        )
 
     @property
     def masses(self) -> tuple[float, float]:
@@ -322,11 +357,26 @@ class LabelSettings:
     learning : overrides of the NMPC/NMHE recipes
     flc : overrides of the FLC recipes
     gp : overrides of the GP-NMPC recipe
+    tilt_max_deg : the tilt limit ``|phi|, |theta|`` of every shipped label's command, deg (None:
+        each recipe's own: 20 for ``pid``, the FLCs and (3.6)'s NMPC, 40 for ``gp-nmpc`` (5.21));
+        a study that compares labels in a wind sets one for all
     """
 
     learning: LearningOptions = field(default_factory=LearningOptions)
     flc: FlcOptions = field(default_factory=FlcOptions)
     gp: GpOptions = field(default_factory=GpOptions)
+    tilt_max_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        require(
+            self.tilt_max_deg is None or 0 < self.tilt_max_deg < 90,
+            "tilt_max_deg",
+            "must be in (0, 90) deg",
+        )
+
+    def tilt(self, default: float) -> float:
+        """The tilt limit to fly, deg (``default``: the recipe's own)."""
+        return float(default if self.tilt_max_deg is None else self.tilt_max_deg)
 
 
 # ----------------------------------------------------------------------------- recipes
@@ -351,6 +401,7 @@ class PidRecipe:
         from aerolearn.control.pid import PidConfig, PidController
 
         cfg = PidConfig(mass=setting.vehicle.mass)
+        cfg = replace(cfg, max_tilt_deg=settings.tilt(cfg.max_tilt_deg))
         return Built(PidController(cfg, name=label), command_bounds=cfg.bounds())
 
 
@@ -402,6 +453,7 @@ class FlcRecipe:
                 if (g := getattr(cfg, a)).k_int <= 0.0
             }
             cfg = replace(cfg, **axes)
+        cfg = replace(cfg, max_tilt_deg=settings.tilt(cfg.max_tilt_deg))
         ctl = AerialFlc(cfg, name=label)
         return Built(ctl, command_bounds=ctl.command_bounds())
 
@@ -433,17 +485,25 @@ class NmpcRecipe:
             from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
 
             weights = {"W_x": W_X_CH5, "W_u": W_U_CH5, "W_N": W_N_CH5}
+        low_mass, bound_mass, cap, cap_note = nmpc_thrust_bounds(setting)
+        if cap_note is not None:
+            warnings.warn(f"{label}: {cap_note}", ThrustBoundWarning, stacklevel=2)
+            notes = (*notes, cap_note)
         cfg = PositionNmpcConfig(
             backend=backend,
             mass=vehicle.mass,
-            bound_mass=THESIS_BOUND_MASS * mass_scale(vehicle),
+            bound_mass=bound_mass,
+            low_bound_mass=low_mass,
+            thrust_cap=cap,
             mass_range=(min(0.3, 0.5 * vehicle.mass), max(5.0, 2.0 * vehicle.mass)),
             **weights,
             phi_ref=float(hover_trim(vehicle).phi),
             input_reference=opt.input_reference,
             rate_hz=float(opt.nmpc_rate_hz),
             solve_budget_ms=opt.solve_budget_ms,
+            delay_s=float(setting.measurement_delay_s),
         )
+        cfg = replace(cfg, tilt_max_deg=settings.tilt(cfg.tilt_max_deg))
         ctrl = PositionNmpc(cfg, name=label)
         bounds = ([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu])
         bounds[0][2], bounds[1][2] = -np.pi, np.pi
@@ -491,6 +551,8 @@ class GpNmpcRecipe:
         vehicle = setting.vehicle
         backend, why = opt.resolved_backend()
         extra: dict[str, Any] = {"backend": backend}
+        if settings.tilt_max_deg is not None:
+            extra["tilt_max_deg"] = float(settings.tilt_max_deg)
         if opt.nmpc_weights is NmpcWeights.THESIS_3_6:
             from aerolearn.control.nmpc import PositionNmpcConfig
 
@@ -634,9 +696,58 @@ def check_labels(labels: Sequence[str], allowed: Sequence[str] | None = None) ->
     return tuple(labels)
 
 
+#: largest ``|Ixz| / Ixx`` the low-level attitude loop is known to fly (between the 3D-printed
+#: tricopter's 0.19, which flies every shipped label, and the Talon's 1.36, which flies none)
+MAX_IXZ_RATIO = 0.5
+
+
+def attitude_loop_problem(vehicle: VehicleParams) -> str | None:
+    """Why the low-level attitude loop cannot fly ``vehicle`` (None: it can).
+
+    The loop scales its PX4-normalized rate gains per axis by ``I_ii`` and ignores the product of
+    inertia ``Ixz``; where ``|Ixz|`` is comparable to ``Ixx`` a roll command drives the yaw and the
+    roll does not follow it. Measured on ``tricopter-talon`` (``Ixz / Ixx = 1.36``): the PID in
+    hover at 1 m rolls +1 deg against a -20 deg command and flies away after 5.6 s, and so does
+    every attitude-thrust label on ``talon-square`` (pid, sl-flc, nmpc, nmpc-nmhe); with ``Ixz =
+    0`` the same hover tracks within 8 cm. The Talon flies with the cascade labels, which command
+    the rotors directly.
+    """
+    if vehicle.Ixx > 0 and abs(vehicle.Ixz) > MAX_IXZ_RATIO * vehicle.Ixx:
+        return (
+            f"its product of inertia |Ixz| = {abs(vehicle.Ixz):.4g} kg m^2 is "
+            f"{abs(vehicle.Ixz) / vehicle.Ixx:.2f} x Ixx (more than {MAX_IXZ_RATIO:g}): the "
+            "low-level attitude loop (per-axis torque scaling by I_ii) does not track roll "
+            "commands on it and every attitude-thrust label flies away; fly it with the cascade "
+            "labels (nmhe/cascade-square), which command the rotors"
+        )
+    return None
+
+
 def build(label: str, setting: FlightSetting, settings: LabelSettings | None = None) -> Built:
-    """Build the controller (and estimator) of run label ``label`` for the flight ``setting``."""
-    return recipe_for(label).build(label, setting, settings or LabelSettings())
+    """Build the controller (and estimator) of run label ``label`` for the flight ``setting``.
+
+    A shipped label refuses a vehicle that its low-level attitude loop cannot fly
+    (:func:`attitude_loop_problem`, :class:`~aerolearn.errors.ConfigError` with the reason).
+
+    A shipped label's controller flies inside :class:`aerolearn.control.hold.FrozenHold`: on
+    frozen measurements it holds a hover on its last trusted estimate (a user's label flies as
+    its class is written).
+    """
+    if label in KNOWN_LABELS:
+        problem = attitude_loop_problem(setting.vehicle)
+        if problem is not None:
+            raise ConfigError(f"{label} cannot fly {setting.vehicle.name}: {problem}")
+    built = recipe_for(label).build(label, setting, settings or LabelSettings())
+    if label not in KNOWN_LABELS:
+        return built
+    from aerolearn.control.hold import FrozenHold
+    from aerolearn.models.trim import hover_trim
+
+    vehicle = setting.vehicle
+    hold = FrozenHold(
+        built.controller, vehicle.mass, float(hover_trim(vehicle).phi), built.command_bounds
+    )
+    return replace(built, controller=hold)
 
 
 # ----------------------------------------------------------------------------- user controllers

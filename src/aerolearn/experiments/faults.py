@@ -50,6 +50,7 @@ from aerolearn.experiments.base import (
     register,
 )
 from aerolearn.experiments.flight import fly_built
+from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import (
     FlightSetting,
@@ -78,6 +79,14 @@ CHANNEL_GROUPS = {
 
 #: the status of a run that raised
 EXCEPTION = "exception"
+
+#: labels that take a declared measurement delay (the NMPC recipes)
+DELAY_LABELS = ("nmpc", "nmpc-nmhe")
+
+
+def delay_rows(delay_s: float) -> tuple[str, str]:
+    """The table rows of the fixed-delay check: (undeclared, declared)."""
+    return f"late-{delay_s:g}s", f"late-{delay_s:g}s-declared"
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,14 @@ class FaultCampaignConfig:
     late_range : (lo, hi) extra measurement delay, s
     rate_range : (lo, hi) per-sample probability of NaN, drop and solver-failure faults
     outlier_rate_range : (lo, hi) per-sample probability of an outlier
+    delay_check_s : extra measurement delay of the two fixed-delay rows, s (0: no such rows):
+        ``late-<d>s`` (the delay over the whole flight, not declared to the controller) and
+        ``late-<d>s-declared`` (the same delay declared: the NMPC predicts the state forward)
+    delay_labels : labels flown on the fixed-delay rows (those that take a declared delay), where
+        they are among ``labels``
+    tilt_max_deg : the tilt limit of every recipe label, deg (one for all, so that a wind beyond
+        ``m g tan(tilt)`` is beyond every label's authority alike; the recipes' own: 20, and 40
+        for ``gp-nmpc``)
     """
 
     scenario: str = "circle"
@@ -143,9 +160,16 @@ class FaultCampaignConfig:
     late_range: tuple[float, float] = (0.05, 0.3)
     rate_range: tuple[float, float] = (0.3, 1.0)
     outlier_rate_range: tuple[float, float] = (0.05, 0.3)
+    delay_check_s: float = 0.3
+    delay_labels: tuple[str, ...] = ("nmpc-nmhe",)
+    tilt_max_deg: float = 20.0
 
     def __post_init__(self) -> None:
         check_labels(self.labels)
+        require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
+        require(0 <= self.delay_check_s <= 1.0, "delay_check_s", "must be in [0, 1] s")
+        if self.delay_check_s > 0:
+            check_labels(self.delay_labels, DELAY_LABELS)
         if self.cascade_labels:
             check_labels(self.cascade_labels, CASCADE_LABELS)
         known = {k.value for k in FaultKind}
@@ -282,6 +306,9 @@ class FaultJob:
     cascade_laps : laps of a cascade label's square
     gp_long_s : ``gp-nmpc``'s sub-GP1 duration, s
     settle_s : the excursion is measured from then on, s
+    row : the table row ("": the fault type's name)
+    declared_delay_s : measurement delay declared to the recipe, s
+    tilt_max_deg : tilt limit of a recipe label, deg (None: the recipe's own)
     """
 
     label: str
@@ -292,6 +319,14 @@ class FaultJob:
     cascade_laps: int = 1
     gp_long_s: float = 15.0
     settle_s: float = 0.0
+    row: str = ""
+    declared_delay_s: float = 0.0
+    tilt_max_deg: float | None = None
+
+    @property
+    def row_name(self) -> str:
+        """The table row of this flight."""
+        return self.row or self.fault.kind.value
 
 
 def _count(log: Log, *keys: str) -> int:
@@ -311,34 +346,6 @@ def excursion_m(log: Log, settle_s: float = 0.0) -> float:
     late = ok & (np.asarray(log.t) >= settle_s)
     use = late if np.any(late) else ok
     return float(np.max(e[use])) if np.any(use) else math.nan
-
-
-def command_at_bound(log: Log, from_s: float = 0.0, rel_tol: float = 1e-3) -> dict[str, float]:
-    """Per command channel with finite bounds: the fraction of the rows from ``from_s`` (s) on
-    where the command sits within ``rel_tol`` of the bound range at a bound (or beyond it).
-
-    Channels are named ``phi``, ``theta``, ``psi``, ``F_z`` for an attitude-thrust command, else
-    ``u1`` to ``u4``.
-    """
-    lo = np.array([v if v is not None else -np.inf for v in log.meta.get("command_lower") or []])
-    hi = np.array([v if v is not None else np.inf for v in log.meta.get("command_upper") or []])
-    u = np.asarray(log.command, dtype=float)
-    rows = np.asarray(log.t) >= from_s
-    if lo.shape != (u.shape[1],) or hi.shape != lo.shape or not np.any(rows):
-        return {}
-    names = (
-        ("phi", "theta", "psi", "F_z")
-        if log.meta.get("command_kind") == "attitude-thrust"
-        else tuple(f"u{i + 1}" for i in range(u.shape[1]))
-    )
-    out: dict[str, float] = {}
-    for i, name in enumerate(names):
-        if not (math.isfinite(lo[i]) and math.isfinite(hi[i])):
-            continue
-        tol = rel_tol * (hi[i] - lo[i])
-        c = u[rows, i]
-        out[name] = float(np.mean((c <= lo[i] + tol) | (c >= hi[i] - tol)))
-    return out
 
 
 def run_summary(log: Log, settle_s: float = 0.0, onset_s: float = 0.0) -> dict[str, Any]:
@@ -369,9 +376,45 @@ def run_summary(log: Log, settle_s: float = 0.0, onset_s: float = 0.0) -> dict[s
         "non_finite_commands": int(np.sum((raw > 0) | logged)),
         "command_bound_violations": metrics.constraint_violations(log)["count"],
         "estimate_at_bound_fraction": max(at_bound) if at_bound else None,
-        "command_at_bound_fraction": command_at_bound(log, max(settle_s, onset_s)),
+        "command_at_bound_fraction": metrics.command_at_bound(log, max(settle_s, onset_s)),
+        "frozen_detections": frozen_detections(log),
         "exception": None,
     }
+
+
+def wind_authority(
+    fault: Fault, mass: float, reference: Any, duration: float, tilt_max_deg: float
+) -> dict[str, Any]:
+    """Whether a wind fault asks more horizontal force than the tilt limit gives.
+
+    The required horizontal force is the largest ``|m a_ref,xy - F_wind|`` (N) over the fault's
+    window (the reference's acceleration against the wind); the authority is
+    ``m g tan(tilt_max_deg)`` (N: the horizontal force of a thrust vector that still carries the
+    weight at that tilt). ``mass`` is the true mass, kg.
+    """
+    t1 = min(duration, fault.onset_s + fault.duration_s)
+    ts = np.linspace(fault.onset_s, max(fault.onset_s, t1), 200)
+    acc = np.atleast_2d(np.asarray(reference.evaluate(ts).acc, dtype=float))[:, :2]
+    wind = fault.magnitude * fault.direction[:2]
+    need = float(np.max(np.linalg.norm(mass * acc - wind, axis=1)))
+    have = float(mass * GRAVITY * math.tan(math.radians(tilt_max_deg)))
+    return {
+        "required_horizontal_force_n": need,
+        "authority_n": have,
+        "beyond_authority": bool(need > have),
+    }
+
+
+def frozen_detections(log: Log) -> dict[str, int]:
+    """Onsets of frozen measurements the controller's hold and the estimator detected (their
+    logged cumulative ``frozen_detections``; a side that does not detect is left out)."""
+    out: dict[str, int] = {}
+    for side, cols in (("controller", log.ctrl), ("estimator", log.est)):
+        v = np.asarray(cols.get("frozen_detections", []), dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            out[side] = int(np.max(v))
+    return out
 
 
 def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfig, dict]:
@@ -395,8 +438,16 @@ def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfi
     vehicle = scen.flight.load_vehicle()
     duration = min(job.flight_time, scen.flight_time)
     ref = scen.reference
-    setting = FlightSetting(vehicle, mass_range(vehicle, scen.disturbances, ref, duration))
-    built = build(job.label, setting, LabelSettings(gp=GpOptions(long_s=job.gp_long_s)))
+    setting = FlightSetting(
+        vehicle,
+        mass_range(vehicle, scen.disturbances, ref, duration),
+        measurement_delay_s=job.declared_delay_s,
+    )
+    built = build(
+        job.label,
+        setting,
+        LabelSettings(gp=GpOptions(long_s=job.gp_long_s), tilt_max_deg=job.tilt_max_deg),
+    )
     extra = {"x0": scen.initial_state()}
     return (
         vehicle,
@@ -441,6 +492,9 @@ def fly_faulted(job: FaultJob) -> dict[str, Any]:
                 **extra,
             )
             out = run_summary(log, job.settle_s, job.fault.onset_s)
+            if job.fault.kind is FaultKind.WIND_BEYOND_BOUNDS and job.label not in CASCADE_LABELS:
+                tilt = job.tilt_max_deg if job.tilt_max_deg is not None else math.nan
+                out |= wind_authority(job.fault, ff.plant.mass, ff.reference, duration, tilt)
         except Exception as exc:  # a crash is a result of the campaign, never its end
             out = {"status": EXCEPTION, "exception": f"{type(exc).__name__}: {exc}"[:300]}
     out["warnings"] = sorted({str(w.message)[:160] for w in caught})[:3]
@@ -485,9 +539,49 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
         "exceptions": len(exc),
         "statuses": dict(sorted(statuses.items())),
         "exception_messages": sorted({r["exception"] for r in exc})[:3],
+        "frozen_detections": {
+            side: sum(int((r.get("frozen_detections") or {}).get(side, 0)) for r in flown)
+            for side in sorted({k for r in flown for k in r.get("frozen_detections") or {}})
+        },
+        "beyond_authority": sum(1 for r in flown if r.get("beyond_authority")),
+        "beyond_authority_lost": sum(
+            1 for r in flown if r.get("beyond_authority") and r["status"] != "ok"
+        ),
+        "within_authority_lost": sum(
+            1 for r in flown if r.get("beyond_authority") is False and r["status"] != "ok"
+        ),
+        "authority_n": max((r["authority_n"] for r in flown if "authority_n" in r), default=None),
+        "required_horizontal_force_n_max": max(
+            (r["required_horizontal_force_n"] for r in flown if "required_horizontal_force_n" in r),
+            default=None,
+        ),
+        "runs_with_frozen_detection": sum(
+            1 for r in flown if any((r.get("frozen_detections") or {}).values())
+        ),
         "excursions_m": [r.get("excursion_m") for r in results],
         "wall_s_mean": float(np.mean([r["wall_s"] for r in results])) if results else None,
     }
+
+
+#: the survival a cell must reach (runs ok of N) not to be named in the notes
+TARGET_SURVIVAL = 0.9
+
+
+def survival_table(table: dict[str, dict[str, dict[str, Any]]], labels: list[str]) -> list[str]:
+    """The campaign's table as Markdown lines: fault row x label, ``k/N`` runs survived
+    (``–``: not flown), a cell below :data:`TARGET_SURVIVAL` in bold."""
+    lines = ["| fault | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for kind, row in table.items():
+        cells = []
+        for lab in labels:
+            a = row.get(lab)
+            if a is None or not a["runs"]:
+                cells.append("–")
+                continue
+            text = f"{a['survived']}/{a['runs']}"
+            cells.append(f"**{text}**" if a["survived"] < TARGET_SURVIVAL * a["runs"] else text)
+        lines.append(f"| {kind} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def survival_figure(table: dict[str, dict[str, dict[str, Any]]], labels: list[str]) -> Figure:
@@ -565,6 +659,21 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
                     f"{kind}: {lab} lost {lost} of {a['runs']} runs ({st}); max excursion "
                     f"{a['max_excursion_m'] or math.nan:.2f} m{why}."
                 )
+            if a.get("authority_n") is not None:
+                notes.append(
+                    f"{kind}: {lab}: {a['beyond_authority']} of {a['runs']} runs needed a "
+                    f"horizontal force above m g tan({cfg.tilt_max_deg:g} deg) = "
+                    f"{a['authority_n']:.2f} N (at most {a['required_horizontal_force_n_max']:.2f} "
+                    f"N): beyond the authority of any controller with that tilt limit; lost "
+                    f"{a['beyond_authority_lost']} of those, {a['within_authority_lost']} of the "
+                    "others."
+                )
+            if a.get("runs_with_frozen_detection"):
+                sides = ", ".join(f"{k} {v}" for k, v in a["frozen_detections"].items())
+                notes.append(
+                    f"{kind}: {lab} detected frozen measurements in "
+                    f"{a['runs_with_frozen_detection']} of {a['runs']} runs (onsets: {sides})."
+                )
             if a["exceptions"]:
                 notes.append(
                     f"{kind}: {lab} raised in {a['exceptions']} runs: {a['exception_messages']}."
@@ -613,6 +722,7 @@ class FaultCampaign(Experiment):
             flight_time=min(cfg.flight_time, 6.0),
             settle_s=min(cfg.settle_s, 1.0),
             cascade_labels=(),
+            delay_check_s=0.0,
         )
 
     def jobs(self, cfg: FaultCampaignConfig, ctx: RunContext) -> list[FaultJob]:
@@ -647,8 +757,31 @@ class FaultCampaign(Experiment):
                             cfg.cascade_laps,
                             cfg.gp_long_s,
                             cfg.settle_s,
+                            tilt_max_deg=cfg.tilt_max_deg,
                         )
                     )
+        if cfg.delay_check_s > 0:
+            d = cfg.delay_check_s
+            for row, declared in zip(delay_rows(d), (0.0, d), strict=True):
+                for i in range(cfg.runs):
+                    seed = derive_seed(ctx.seed, "fault", "late-fixed", "run", i)
+                    fault = Fault(FaultKind.LATE_MEASUREMENT, magnitude=d, seed=seed)
+                    for lab in (lab for lab in cfg.delay_labels if lab in cfg.labels):
+                        jobs.append(
+                            FaultJob(
+                                lab,
+                                fault,
+                                derive_seed(seed, "flight"),
+                                cfg.scenario,
+                                cfg.flight_time,
+                                cfg.cascade_laps,
+                                cfg.gp_long_s,
+                                cfg.settle_s,
+                                row=row,
+                                declared_delay_s=declared,
+                                tilt_max_deg=cfg.tilt_max_deg,
+                            )
+                        )
         return jobs
 
     def run(self, cfg: FaultCampaignConfig, ctx: RunContext) -> ExperimentResult:
@@ -674,13 +807,14 @@ class FaultCampaign(Experiment):
         )
         grouped: dict[str, dict[str, list[dict[str, Any]]]] = {}
         for j in jobs:
-            grouped.setdefault(j.fault.kind.value, {}).setdefault(j.label, [])
+            grouped.setdefault(j.row_name, {}).setdefault(j.label, [])
         per_run = []
         for j, r in zip(todo, results, strict=True):
-            grouped[j.fault.kind.value][j.label].append(r)
+            grouped[j.row_name][j.label].append(r)
             per_run.append(
                 {
-                    "fault": j.fault.kind.value,
+                    "fault": j.row_name,
+                    "declared_delay_s": j.declared_delay_s,
                     "label": j.label,
                     "seed": j.seed,
                     "fault_spec": _fault_record(j.fault),
@@ -723,6 +857,7 @@ class FaultCampaign(Experiment):
             extra={
                 "totals": total,
                 "per_run_file": "fault_runs.json",
+                "survival_table": survival_table(table, labels),
             },
             notes=_notes(table, cfg),
         )

@@ -388,6 +388,8 @@ def _run_notes(result: ExperimentResult, rel: dict[str, Any], quick: bool) -> li
                 f"{label}: the run ended '{status}' at {lg.meta.get('exit_time', 0):.2f} s"
                 f"{extra}, not 'ok'."
             )
+        for problem in lg.meta.get("command_bound_problems") or []:
+            notes.append(f"{label}: {problem}.")
         problems = (lg.meta.get("feasibility") or {}).get("problems") or []
         if problems:
             notes.append(
@@ -547,6 +549,13 @@ def write_report(
             f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |" for r in result.thesis
         ]
         lines.append("")
+    if isinstance(result.extra.get("survival_table"), list):
+        lines += [
+            "## Survival (runs ok of N; bold: below 9 of 10)",
+            "",
+            *[str(s) for s in result.extra["survival_table"]],
+            "",
+        ]
     if isinstance(result.extra.get("sensitivity"), dict):
         lines += [
             "## What the headline rests on",
