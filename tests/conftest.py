@@ -3,6 +3,7 @@
 import os
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 os.environ.setdefault("AEROLEARN_NO_PROGRESS", "1")
@@ -15,7 +16,12 @@ except AttributeError:
     pass
 
 
+from dataclasses import dataclass
+
 import pytest
+
+from aerolearn.recipes import Built, register_label
+from aerolearn.sim.interfaces import CommandKind, ControlOutput
 
 #: a 1.0 kg quadrotor of a user's own: only the fields a quadrotor uses
 USER_QUAD_TOML = """
@@ -37,3 +43,40 @@ omega_max = 1100.0
 def user_quad_toml() -> str:
     """The vehicle TOML text of a user's 1.0 kg quadrotor."""
     return USER_QUAD_TOML
+
+
+class _Raiser:
+    """A user's controller that raises ``RuntimeError("planted failure")`` after ``after_s``."""
+
+    name, rate_hz = "raiser", 50.0
+
+    def __init__(self, after_s: float) -> None:
+        self.after_s = after_s
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, t, measurement, reference, estimate):
+        if t > self.after_s:
+            raise RuntimeError("planted failure")
+        return ControlOutput(np.array([0.0, 0.0, 0.0, 14.1]), CommandKind.ATTITUDE_THRUST, {})
+
+
+@pytest.fixture
+def raiser_label():
+    """Register the run label ``test-raiser`` (a controller raising after ``after_s``, default
+    0.5 s); call the fixture's value with another time to re-register it. Yields the label."""
+
+    def register(after_s: float = 0.5) -> str:
+        @dataclass(frozen=True)
+        class RaiserRecipe:
+            description: str = "raises (tests)"
+
+            def build(self, label, setting, settings) -> Built:
+                return Built(_Raiser(after_s))
+
+        register_label("test-raiser", RaiserRecipe(), replace_existing=True)
+        return "test-raiser"
+
+    register()
+    return register

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
-
-import numpy as np
 
 from aerolearn.experiments.base import RunContext
 from aerolearn.experiments.faults import (
@@ -18,9 +15,7 @@ from aerolearn.experiments.faults import (
     fly_faulted,
 )
 from aerolearn.experiments.report import run_experiment
-from aerolearn.recipes import Built, register_label
 from aerolearn.sim.faults import Fault, FaultKind
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 
 KEYS = (
     "survived",
@@ -56,30 +51,7 @@ def test_quick_campaign_reports_every_fault_and_label(tmp_path):
     assert "runs survived" in report.read_text() or "survived" in report.read_text()
 
 
-class Raiser:
-    """A controller that raises after 0.5 s."""
-
-    name, rate_hz = "raiser", 50.0
-
-    def reset(self) -> None:
-        pass
-
-    def step(self, t, measurement, reference, estimate) -> ControlOutput:
-        if t > 0.5:
-            raise RuntimeError("planted failure")
-        return ControlOutput(np.array([0.0, 0.0, 0.0, 14.1]), CommandKind.ATTITUDE_THRUST, {})
-
-
-@dataclass(frozen=True)
-class RaiserRecipe:
-    description: str = "raises (tests)"
-
-    def build(self, label, setting, settings) -> Built:
-        return Built(Raiser())
-
-
-def test_a_controller_that_raises_is_an_exit_status_never_an_exception():
-    register_label("test-raiser", RaiserRecipe(), replace_existing=True)
+def test_a_controller_that_raises_is_an_exit_status_never_an_exception(raiser_label):
     cfg = FaultCampaignConfig(
         labels=("test-raiser", "pid"), kinds=("none",), runs=1, flight_time=2.0, cascade_labels=()
     )

@@ -30,8 +30,6 @@ from aerolearn.experiments.base import (
     register,
 )
 from aerolearn.experiments.report import run_experiment
-from aerolearn.recipes import Built, register_label
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 
@@ -197,30 +195,8 @@ def test_a_campaign_that_expects_failures_fails_only_on_a_raise_or_a_non_finite_
 
 
 # ------------------------------------------------------------------- a controller that raises
-class Raiser:
-    """A user's controller that raises after 0.2 s."""
-
-    name, rate_hz = "raiser", 50.0
-
-    def reset(self) -> None:
-        pass
-
-    def step(self, t, measurement, reference, estimate) -> ControlOutput:
-        if t > 0.2:
-            raise RuntimeError("planted failure")
-        return ControlOutput(np.array([0.0, 0.0, 0.0, 14.1]), CommandKind.ATTITUDE_THRUST, {})
-
-
-@dataclass(frozen=True)
-class RaiserRecipe:
-    description: str = "raises (tests)"
-
-    def build(self, label, setting, settings) -> Built:
-        return Built(Raiser())
-
-
-def test_a_user_controller_that_raises_ends_only_its_own_label(tmp_path, capsys):
-    register_label("test-raiser", RaiserRecipe(), replace_existing=True)
+def test_a_user_controller_that_raises_ends_only_its_own_label(tmp_path, capsys, raiser_label):
+    raiser_label(0.2)
     cfg = _toml(tmp_path / "c.toml", 'controllers = ["test-raiser", "pid"]\nlaps = 0.2\n')
     out = tmp_path / "o"
     code = main(["run", "pid/circle", "--quick", "--config", cfg, "--out", str(out)])
