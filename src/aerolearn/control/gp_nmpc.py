@@ -43,6 +43,7 @@ import numpy as np
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.control.nmpc import InputReference, PositionNmpc, PositionNmpcConfig
 from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
 from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references.base import Reference
@@ -73,29 +74,6 @@ def chapter5_nmpc(mass: float, **overrides) -> PositionNmpcConfig:
         input_reference=InputReference.FEEDFORWARD,
     )
     return replace(cfg, **overrides)
-
-
-def residual_force(
-    stepper,
-    mass: float,
-    dt: float,
-    x0: np.ndarray,
-    att0: np.ndarray,
-    fz0: float,
-    x1: np.ndarray,
-    att1: np.ndarray,
-) -> np.ndarray:
-    """The GP target ``xi`` (3,) of one interval, N: ``m (v_1 - f_d(x_0, u_0)_v) / dt``.
-
-    ``stepper`` is the nominal translational model discretized over ``dt`` (s) (``rk4`` of
-    :func:`aerolearn.models.translational_ode`); ``x0``, ``x1`` are 6-states ``[pos, world
-    velocity]`` at the two ends, ``att0``, ``att1`` the measured ZYX attitudes (rad; their mean is
-    the interval's input) and ``fz0`` the thrust command applied over it (N).
-    """
-    u = np.array([*(0.5 * (np.asarray(att0) + np.asarray(att1))), fz0])
-    p = np.array([mass, 0.0, 0.0, 0.0])
-    xp = np.asarray(stepper(x0, u, p)).ravel()
-    return mass * (np.asarray(x1)[3:6] - xp[3:6]) / dt
 
 
 class BufferedFunction:
@@ -148,7 +126,7 @@ class GpNmpcConfig:
     force_limit : predicted forces are clipped to ``+-force_limit``, N (a safety net)
     switch_time : the NMPC uses the GP only from this time on, s (data is collected before)
     rate_hz : control (and GP sample) rate, Hz (None: ``1 / nmpc.Ts``)
-    prior : a GP prior file (``aerolearn learn-gp``, :class:`aerolearn.learning.from_log.GpPrior`):
+    prior : a GP prior file (``aerolearn learn-gp``, :class:`aerolearn.learning.prior.GpPrior`):
         sub-GP1 starts with its logged data and hyperparameters, so the GP is ready from the
         first sample ("" = none: sub-GP1 collects ``mixture.long_s`` seconds first)
     """
@@ -223,8 +201,6 @@ class GpNmpc(ClosesSolvers):
         self._mixture_given = mixture
         self._prior = None
         if c.prior and mixture is None:
-            from aerolearn.learning.from_log import GpPrior
-
             self._prior = GpPrior.load(c.prior)
         self._ode = translational_ode()
         self._steppers: dict[float, object] = {}

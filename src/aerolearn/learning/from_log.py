@@ -12,7 +12,7 @@ does that step on a *logged* flight instead:
    (:func:`aerolearn.io.learning.learning_segments`; a normalized thrust is scaled with
    :class:`~aerolearn.io.learning.ThrustModel`);
 2. the targets ``xi`` are formed per interval exactly as the controller forms them
-   (:func:`aerolearn.control.gp_nmpc.residual_force`), and the mixture's inputs (the lagged
+   (:func:`aerolearn.learning.prior.residual_force`), and the mixture's inputs (the lagged
    targets and their differences, :meth:`aerolearn.learning.gp.DisturbanceMixture.features`);
 3. sub-GP1's data (as many samples as ``long_s`` seconds at ``long_stride`` would give, evenly
    spaced over the whole log) and the per-axis hyperparameters (:func:`fit_hyperparameters`).
@@ -28,24 +28,19 @@ drag, a thrust-scale error, a mass error: a wrong ``T_h`` or mass shows as a ver
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from aerolearn.atomic import atomic_open
 from aerolearn.config import require
-from aerolearn.errors import ConfigError, LogFormatError
+from aerolearn.errors import LogFormatError
 from aerolearn.learning.gp import (
     DisturbanceMixture,
-    GaussianProcess,
-    Hyperparameters,
-    KernelKind,
     MixtureConfig,
     fit_hyperparameters,
 )
+from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.sim.log import Log
 
 AXES = ("x", "y", "z")
@@ -91,7 +86,6 @@ def disturbance_targets(
     use_meas : the measured state (what the controller sees) rather than the true state
     airborne : keep only the airborne part (None: when the log has a land detector column)
     """
-    from aerolearn.control.gp_nmpc import residual_force
     from aerolearn.io.learning import ThrustModel, learning_segments
     from aerolearn.models import rk4, to_translational, translational_ode
 
@@ -115,119 +109,6 @@ def disturbance_targets(
     return DisturbanceData(
         np.asarray(ts), np.asarray(xs).reshape(-1, 3), np.asarray(segs), rate_hz, data.notes
     )
-
-
-@dataclass
-class GpPrior:
-    """Long-term GP data and hyperparameters for the GP-NMPC's sub-GP1 (thesis §5.4.1).
-
-    Attributes
-    ----------
-    hypers : per axis x, y, z, the evidence-maximizing :class:`Hyperparameters` (N, N²)
-    A : (3, n1, 2 lags) inputs (lagged targets and differences, N); Y : (3, n1) targets, N
-    T : (n1,) sample times, s, shifted so that the last one is ``-1 / rate_hz``
-    rate_hz : sample rate of the data, Hz (must be the GP-NMPC's control rate)
-    lags : the mixture's lags; kernel : its kernel (``KernelKind`` value)
-    mass_kg : the nominal model's mass the targets were formed with, kg
-    metrics : summary numbers: per axis the targets' mean and standard deviation
-        (``force_mean_x_N``, ``force_std_x_N``), the mean of the GP's one-step predictions over
-        every sample of the log (``gp_force_mean_x_N``) and their rms error
-        (``gp_residual_rms_x_N``), the hyperparameters, sample counts
-    source : the log it came from
-    """
-
-    hypers: list[Hyperparameters]
-    A: np.ndarray
-    Y: np.ndarray
-    T: np.ndarray
-    rate_hz: float
-    lags: int
-    kernel: str
-    mass_kg: float
-    metrics: dict[str, float] = field(default_factory=dict)
-    source: str = ""
-
-    def save(self, path: str | Path) -> Path:
-        """Write ``.npz`` (arrays plus JSON metadata); :meth:`load` reads it."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "hypers": [asdict(h) for h in self.hypers],
-            "rate_hz": self.rate_hz,
-            "lags": self.lags,
-            "kernel": self.kernel,
-            "mass_kg": self.mass_kg,
-            "metrics": self.metrics,
-            "source": self.source,
-            "format": "aerolearn-gp-prior-1",
-        }
-        with atomic_open(p, "wb") as fh:
-            np.savez_compressed(fh, A=self.A, Y=self.Y, T=self.T, meta=np.array(json.dumps(meta)))
-        return p
-
-    @classmethod
-    def load(cls, path: str | Path) -> GpPrior:
-        """Read a prior written by :meth:`save`; :class:`LogFormatError` if it is not one."""
-        p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                meta = json.loads(str(z["meta"]))
-                A, Y, T = z["A"], z["Y"], z["T"]
-            if meta.get("format") != "aerolearn-gp-prior-1":
-                raise ValueError("unknown format")
-            hypers = [
-                Hyperparameters(**{**h, "lengthscales": tuple(h["lengthscales"])})
-                for h in meta["hypers"]
-            ]
-        except FileNotFoundError:
-            raise LogFormatError(f"{p}: no such GP prior file") from None
-        except Exception as exc:
-            raise LogFormatError(
-                f"{p}: not a GP prior written by aerolearn learn-gp ({exc})"
-            ) from None
-        return cls(
-            hypers,
-            A,
-            Y,
-            T,
-            float(meta["rate_hz"]),
-            int(meta["lags"]),
-            str(meta["kernel"]),
-            float(meta["mass_kg"]),
-            dict(meta.get("metrics", {})),
-            str(meta.get("source", "")),
-        )
-
-    def mixture(self, config: MixtureConfig | None = None, dt: float | None = None):
-        """A :class:`DisturbanceMixture` whose sub-GP1 is this prior (ready from the start).
-
-        ``config`` must have the prior's lags and kernel and ``dt`` (s) its sample interval;
-        :class:`~aerolearn.errors.ConfigError` names the mismatch.
-        """
-        cfg = config or MixtureConfig(lags=self.lags, kernel=KernelKind(self.kernel))
-        dt = 1.0 / self.rate_hz if dt is None else dt
-        if cfg.lags != self.lags:
-            raise ConfigError(f"gp prior: has {self.lags} lags, the mixture {cfg.lags}")
-        if cfg.kernel.value != self.kernel:
-            raise ConfigError(f"gp prior: kernel {self.kernel}, the mixture {cfg.kernel.value}")
-        if abs(dt * self.rate_hz - 1.0) > 1e-6:
-            raise ConfigError(
-                f"gp prior: learned at {self.rate_hz:g} Hz, the controller samples at "
-                f"{1 / dt:g} Hz (learn it again with --rate {1 / dt:g})"
-            )
-        mix = DisturbanceMixture(cfg, n_axes=3, dt=dt)
-        mix.set_long_term(self.hypers, self.A, self.Y, self.T)
-        return mix
-
-    def predict(self, A: np.ndarray) -> np.ndarray:
-        """The GP's posterior means (5.11) (m, 3), N, at inputs ``A`` (3, m, 2 lags)."""
-        A = np.asarray(A, float)
-        out = np.zeros((A.shape[1], 3))
-        for i, h in enumerate(self.hypers):
-            gp = GaussianProcess(h, self.A[i], self.Y[i], self.T if h.periodic else None)
-            t = np.zeros(A.shape[1]) if h.periodic else None
-            out[:, i] = gp.predict(A[i], t)[0]
-        return out
 
 
 def learn_gp_prior(

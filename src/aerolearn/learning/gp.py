@@ -39,9 +39,9 @@ import numpy as np
 import scipy.linalg as sla
 from threadpoolctl import ThreadpoolController
 
+import aerolearn.learning.gp_native as gp_native
 from aerolearn.config import require
 from aerolearn.errors import AerolearnError, SolverError
-from aerolearn.learning import gp_native
 
 #: jitter ladder, as multiples of the signal variance
 DEFAULT_JITTER = (0.0, 1e-8, 1e-6, 1e-4)
