@@ -146,3 +146,18 @@ def test_flight_default_vehicle_is_named():
     exp = base.get("pid/circle")
     cfg = replace(exp.default_config(), flight=FlightConfig(vehicle="quad-m100"))
     assert "on the quad-m100 tracking" in exp.describe(cfg)
+
+
+def test_chapter3_notes_state_the_flown_bounds_and_vehicle():
+    # the mass-bound and side-force notes follow the configuration, not the thesis's defaults
+    from aerolearn.experiments.nmhe import fy_notes, mass_bounds_note
+    from aerolearn.models.params import load_vehicle
+    from aerolearn.recipes import LearningOptions
+
+    assert "0.9-1.7 kg here" in mass_bounds_note(LearningOptions(mass_bounds=(0.9, 1.7)))
+    assert "unset" in mass_bounds_note(LearningOptions())
+    assert fy_notes(load_vehicle("quad-micro")) == []  # a quadrotor has no side force at hover
+    (tri,) = fy_notes(load_vehicle("tricopter-3dp"))
+    assert "= -0.79 N at 1.442 kg" in tri
+    (heavy,) = fy_notes(load_vehicle("tricopter-3dp", mass=2.0))
+    assert "at 2 kg" in heavy

@@ -39,6 +39,7 @@ from aerolearn.experiments.flight import (
     section_errors,
 )
 from aerolearn.experiments.studies import StudyGroup, level_study
+from aerolearn.models import GRAVITY, VehicleKind, VehicleParams, hover_trim
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import LabelSettings, LearningOptions
 from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
@@ -131,12 +132,32 @@ def _table_rows(case: str, runs: dict[str, dict[str, Any]], z: bool = True) -> l
     return rows
 
 
-#: note printed in every chapter-3 report
-FY_NOTE = (
-    "The 6-state model has no side force, but the tricopter's tilted tail rotor pushes sideways "
-    "(about -m g sin(phi_trim), -0.8 N at 1.442 kg): the NMHE's Fy estimate carries it, while the "
-    "'truth' columns hold only the external forces, so Fy's estimation error includes that bias."
-)
+def mass_bounds_note(learning: LearningOptions) -> str:
+    """The NMHE mass bounds the run flew with (``learning.mass_bounds``), beside the thesis's."""
+    if learning.mass_bounds is None:
+        return "NMHE mass bounds: (3.7)'s rule, scaled to the vehicle (learning.mass_bounds unset)."
+    lo, hi = learning.mass_bounds
+    return (
+        f"NMHE mass bounds are {lo:g}-{hi:g} kg here: the thesis's (3.7) 1.35 kg lower bound is "
+        "above its own final mass of 0.985 kg."
+    )
+
+
+def fy_notes(vehicle: VehicleParams) -> list[str]:
+    """The chapter-3 reports' note on the tricopter's side force, for the flown ``vehicle``.
+
+    Empty for a quadrotor (no side force at hover); for a tricopter the force is measured from its
+    hover trim, ``m g sin(phi_trim)`` (N).
+    """
+    if vehicle.kind is not VehicleKind.TRICOPTER:
+        return []
+    fy = vehicle.mass * GRAVITY * math.sin(hover_trim(vehicle).phi)
+    return [
+        "The 6-state model has no side force, but the tricopter's tilted tail rotor pushes "
+        f"sideways (m g sin(phi_trim) = {fy:.2f} N at {vehicle.mass:g} kg): the NMHE's Fy estimate "
+        "carries it, while the 'truth' columns hold only the external forces, so Fy's estimation "
+        "error includes that bias."
+    ]
 
 
 # ----------------------------------------------------------------------------- payload drop
@@ -248,8 +269,7 @@ class PayloadDropExperiment(Experiment):
         notes = [
             "The thesis's Table 3.2 and its text disagree for case 1 (text: 15.98 -> 9.62 cm Euclidean, "
             "11.13 -> 1.59 cm z; table: 17.72 -> 15.93, 5.61 -> 1.09); the table is quoted below.",
-            "NMHE mass bounds are 0.8-2.0 kg here: the thesis's 1.35 kg lower bound is above its own "
-            "final mass of 0.985 kg.",
+            mass_bounds_note(cfg.learning),
         ]
         for label, log in logs.items():
             if "m" in log.meta.get("estimate_names", []):
@@ -279,7 +299,11 @@ class PayloadDropExperiment(Experiment):
                 )
             )
         return ExperimentResult(
-            runs=runs, logs=logs, extra=extra, thesis=rows, notes=[*notes, FY_NOTE]
+            runs=runs,
+            logs=logs,
+            extra=extra,
+            thesis=rows,
+            notes=[*notes, *fy_notes(cfg.flight.load_vehicle())],
         )
 
 
@@ -388,7 +412,13 @@ class GroundEffectExperiment(Experiment):
             "z_improvement_low_sections_pct": low,
             "z_improvement_whole_flight_pct": _improvement(runs, "z_error_mean_m"),
         }
-        return ExperimentResult(runs=runs, logs=logs, extra=extra, thesis=rows, notes=[FY_NOTE])
+        return ExperimentResult(
+            runs=runs,
+            logs=logs,
+            extra=extra,
+            thesis=rows,
+            notes=fy_notes(cfg.flight.load_vehicle()),
+        )
 
 
 # ----------------------------------------------------------------------------- wind
@@ -466,7 +496,7 @@ class _WindBase(Experiment):
             logs=logs,
             thesis=_table_rows(self.case, runs, z=False),
             extra={"euclidean_improvement_pct": _improvement(runs, "euclidean_error_mean_m")},
-            notes=[FY_NOTE],
+            notes=fy_notes(cfg.flight.load_vehicle()),
         )
 
 
