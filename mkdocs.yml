@@ -79,6 +79,7 @@ nav:
       - Learn from your flight log: learn-from-log.md
       - Architecture: architecture.md
   - API reference:
+      - "aerolearn.interfaces, aerolearn.log": api/foundation.md
       - aerolearn.models: api/models.md
       - aerolearn.ocp: api/ocp.md
       - aerolearn.control: api/control.md

@@ -2,7 +2,7 @@
 
 aerolearn's numpy-style docstrings write ``name : meaning, unit`` in their Parameters and
 Attributes sections (the signature carries the type) and cross-reference with Sphinx roles
-(``:class:`~aerolearn.sim.log.Log```). mkdocstrings shows the text after the colon as a type and
+(``:class:`~aerolearn.log.Log```). mkdocstrings shows the text after the colon as a type and
 leaves the roles as they are; this hook, run on every page's HTML, shows that text as the entry's
 description and a role as its code name (``~`` keeping the last part only, as Sphinx does).
 """

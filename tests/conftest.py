@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import pytest
 
+from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.recipes import Built, register_label
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 
 #: a 1.0 kg quadrotor of a user's own: only the fields a quadrotor uses
 USER_QUAD_TOML = """

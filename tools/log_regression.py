@@ -36,10 +36,10 @@ CLI_CASES = {
 
 def _direct_logs():
     from aerolearn.control.pid import PidConfig, PidController
+    from aerolearn.interfaces import CommandKind, ControlOutput
     from aerolearn.models import hover_trim, load_vehicle
     from aerolearn.references import Hover
     from aerolearn.sim.disturbances import CommandDelay, FanGust, MotorLag
-    from aerolearn.sim.interfaces import CommandKind, ControlOutput
     from aerolearn.sim.runner import RunnerConfig, simulate
     from aerolearn.sim.sensors import DropoutMode, SensorConfig
 
@@ -113,7 +113,7 @@ def _fly(dest: Path) -> dict[str, Path]:
 
 
 def main(argv: list[str]) -> int:
-    from aerolearn.sim.log import Log
+    from aerolearn.log import Log
 
     mode, base = argv[0], Path(argv[1])
     if mode == "record":

@@ -144,7 +144,7 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from aerolearn.experiments.report import run_experiment
-    from aerolearn.sim.interfaces import ComputeTiming
+    from aerolearn.interfaces import ComputeTiming
 
     if getattr(args, "scenario", None):
         if args.name not in (None, "scenario"):

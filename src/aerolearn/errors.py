@@ -40,7 +40,7 @@ class UnknownExperimentError(AerolearnError, KeyError):
 
 
 class LogFormatError(AerolearnError, ValueError):
-    """A log cannot be read: a damaged run log (:meth:`aerolearn.sim.log.Log.save`), or a flight
+    """A log cannot be read: a damaged run log (:meth:`aerolearn.log.Log.save`), or a flight
     log that is truncated, misses a topic or column, or has bad timestamps."""
 
 

@@ -122,8 +122,8 @@ class Built:
 
     Attributes
     ----------
-    controller : implements :class:`aerolearn.sim.interfaces.Controller`
-    estimator : implements :class:`aerolearn.sim.interfaces.Estimator`, or None
+    controller : implements :class:`aerolearn.interfaces.Controller`
+    estimator : implements :class:`aerolearn.interfaces.Estimator`, or None
     command_bounds : (lower, upper) command bounds, command units, or None
     estimate_bounds : parameter name -> (lower, upper) bound of the estimator, parameter units
     notes : plain-words remarks about choices the recipe made for this vehicle and scenario
@@ -857,7 +857,7 @@ def build(label: str, setting: FlightSetting, settings: LabelSettings | None = N
 # ----------------------------------------------------------------------------- user controllers
 PROTOCOL_HELP = (
     "the controller protocol needs a `name` (str), a `rate_hz` (float, Hz, > 0), `reset()` and "
-    "`step(t, measurement, reference, estimate) -> aerolearn.sim.interfaces.ControlOutput` "
+    "`step(t, measurement, reference, estimate) -> aerolearn.interfaces.ControlOutput` "
     "(see docs/experiments.md, 'Plug in a controller')"
 )
 
@@ -880,7 +880,7 @@ def check_controller(ctrl: Any, where: str) -> None:
 class CheckedController:
     """Wraps a user's controller and checks every answer against the protocol.
 
-    A ``step`` that returns anything but a :class:`~aerolearn.sim.interfaces.ControlOutput` with a
+    A ``step`` that returns anything but a :class:`~aerolearn.interfaces.ControlOutput` with a
     finite 4-vector command raises a :class:`ConfigError` that says what the protocol wants.
     """
 
@@ -897,7 +897,7 @@ class CheckedController:
 
     def step(self, t: float, measurement: Any, reference: Any, estimate: Any) -> Any:
         """The wrapped controller's step, checked."""
-        from aerolearn.sim.interfaces import ControlOutput
+        from aerolearn.interfaces import ControlOutput
 
         out = self.inner.step(t, measurement, reference, estimate)
         if not isinstance(out, ControlOutput):

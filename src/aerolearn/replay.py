@@ -49,8 +49,8 @@ import numpy as np
 from aerolearn.atomic import write_text
 from aerolearn.config import from_mapping, load_toml, require, to_mapping
 from aerolearn.errors import ConfigError, LogFormatError
+from aerolearn.log import Log
 from aerolearn.models.params import GRAVITY
-from aerolearn.sim.log import Log
 
 
 class ReplayEstimator(enum.Enum):

@@ -75,7 +75,7 @@ def test_the_hook_shows_docstring_text_as_descriptions():
     html = (
         "<b><code>seed</code></b> (<code>base seed; see :func:`~aerolearn.parallel.derive_seed`"
         '</code>, default: <code>0</code>) – <div class="doc-md-description"></div>'
-        "<p>A :class:<code>~aerolearn.sim.log.Log</code> and :mod:<code>aerolearn.io</code></p>"
+        "<p>A :class:<code>~aerolearn.log.Log</code> and :mod:<code>aerolearn.io</code></p>"
     )
     out = hooks.on_page_content(html)
     assert "– base seed; see <code>derive_seed</code> (default: <code>0</code>)" in out

@@ -6,7 +6,7 @@ import atheris
 
 # coverage is measured in aerolearn and in the parsers the loader relies on (npz, zip)
 with atheris.instrument_imports(include=["aerolearn", "numpy.lib", "zipfile"]):
-    import aerolearn.sim.log  # noqa: F401
+    import aerolearn.log  # noqa: F401
 
 from targets import log_bytes
 

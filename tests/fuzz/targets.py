@@ -2,7 +2,7 @@
 
 ``config_bytes`` feeds bytes to the TOML config loader as a user's ``--config`` file for an
 experiment (:func:`aerolearn.experiments.report.resolve_config`); ``log_bytes`` feeds them to
-:meth:`aerolearn.sim.log.Log.load` as a saved log. Both may only raise
+:meth:`aerolearn.log.Log.load` as a saved log. Both may only raise
 :class:`~aerolearn.errors.AerolearnError` (documented errors); anything else is a crash.
 """
 
@@ -44,7 +44,7 @@ def config_bytes(data: bytes, experiment: str | None = None) -> None:
 def log_bytes(data: bytes) -> None:
     """Load ``data`` as a saved run log."""
     from aerolearn.errors import AerolearnError
-    from aerolearn.sim.log import Log
+    from aerolearn.log import Log
 
     path = _write(data, ".npz")
     try:

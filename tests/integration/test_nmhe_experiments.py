@@ -5,10 +5,10 @@ import pytest
 
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
+from aerolearn.log import TRUTH_NAMES
 from aerolearn.models import rotation_zyx
 from aerolearn.models.dynamics import attitude_from_thrust_vector
 from aerolearn.scenarios import with_profile
-from aerolearn.sim.log import TRUTH_NAMES
 from aerolearn.sim.profile import PlantProfile
 
 CTX = RunContext(seed=0, quick=True, progress=False)

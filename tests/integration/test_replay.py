@@ -35,7 +35,7 @@ def test_replay_nmhe_recovers_px4_hover_thrust(tmp_path):
     assert abs(run["hover_thrust_ls"] - px4) / px4 < 0.05
     for f in ("report.md", "estimates.png", "innovations.png", "flight.png", "commands.png"):
         assert (out / f).is_file()
-    from aerolearn.sim.log import Log
+    from aerolearn.log import Log
 
     lg = Log.load(out / "logs" / "replay-nmhe.npz")
     assert lg.meta["estimate_names"][0] == "hover_thrust"

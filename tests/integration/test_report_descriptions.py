@@ -18,8 +18,8 @@ import pytest
 from aerolearn.experiments import base
 from aerolearn.experiments.flight import FlightConfig
 from aerolearn.experiments.report import run_experiment
+from aerolearn.log import Log
 from aerolearn.sim.disturbances import WindLevel
-from aerolearn.sim.log import Log
 
 
 def _changed(name: str):

@@ -39,7 +39,7 @@ CONTROLLER = '''
 import numpy as np
 
 from aerolearn.models.dynamics import attitude_from_thrust_vector
-from aerolearn.sim.interfaces import ControlOutput
+from aerolearn.interfaces import ControlOutput
 
 
 class LevelPd:

@@ -14,10 +14,10 @@ from aerolearn.control.cascade import (
     attitude_ode,
     combine_rotor_speeds,
 )
+from aerolearn.interfaces import CommandKind, Controller
 from aerolearn.models import GRAVITY, cascade_allocation, load_vehicle, rigid_body_ode
 from aerolearn.models.dynamics import nominal_params
 from aerolearn.references import Hover
-from aerolearn.sim.interfaces import CommandKind, Controller
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -87,7 +87,7 @@ def test_protocol_commands_in_bounds_and_fallback(controller):
 
 def test_rejects_bad_estimate_and_shape(controller):
     from aerolearn.errors import ShapeError
-    from aerolearn.sim.interfaces import EstimateOutput
+    from aerolearn.interfaces import EstimateOutput
 
     ctrl = controller
     ctrl.reset()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from aerolearn.experiments.cascade import band_entry_s, coefficient_errors, switch_times
-from aerolearn.sim.log import TRUTH_NAMES, Log
+from aerolearn.log import TRUTH_NAMES, Log
 
 
 def coefficient_log() -> Log:

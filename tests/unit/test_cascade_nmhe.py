@@ -9,9 +9,9 @@ import pytest
 
 from aerolearn.errors import ShapeError
 from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
+from aerolearn.interfaces import Estimator
 from aerolearn.models import load_vehicle, rigid_body_ode, rk4
 from aerolearn.models.dynamics import nominal_params
-from aerolearn.sim.interfaces import Estimator
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")

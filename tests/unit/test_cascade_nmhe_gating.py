@@ -11,10 +11,10 @@ from aerolearn.control.cascade import CascadeNmpc
 from aerolearn.errors import ConfigError
 from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
 from aerolearn.estimation.gating import InnovationGate
+from aerolearn.interfaces import EstimateOutput
 from aerolearn.models import rigid_body_ode, rk4
 from aerolearn.models.dynamics import nominal_params
 from aerolearn.references import Hover
-from aerolearn.sim.interfaces import EstimateOutput
 
 
 def _fly(est, steps, corrupt=None, t_of=lambda k: 0.01 * k):

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from aerolearn.experiments import metrics
+from aerolearn.interfaces import CommandKind, ComputeTiming, ControlOutput
+from aerolearn.log import Log
 from aerolearn.models import load_vehicle
 from aerolearn.models.trim import hover_trim
 from aerolearn.references.trajectories import Hover
-from aerolearn.sim.interfaces import CommandKind, ComputeTiming, ControlOutput
-from aerolearn.sim.log import Log
 from aerolearn.sim.runner import RunnerConfig, compute_timing, simulate, start_flight
 
 V = load_vehicle("tricopter-3dp")

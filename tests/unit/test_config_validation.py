@@ -18,10 +18,10 @@ from aerolearn.config import (
 from aerolearn.control.nmpc import PositionNmpcConfig
 from aerolearn.control.pid import PidConfig, PidController
 from aerolearn.errors import ConfigError, ParameterError, ShapeError
+from aerolearn.interfaces import ControlOutput
 from aerolearn.models import load_vehicle
 from aerolearn.references import Hover
 from aerolearn.sim.disturbances import PayloadDrop
-from aerolearn.sim.interfaces import ControlOutput
 from aerolearn.sim.runner import simulate
 
 TRI = load_vehicle("tricopter-3dp")

@@ -8,9 +8,9 @@ import pytest
 
 from aerolearn.config import from_mapping
 from aerolearn.experiments.base import RunContext, get
+from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import hover_trim, load_vehicle
 from aerolearn.references import Circle, Hover
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 from aerolearn.sim.runner import (
     ExitStatus,
     FeasibilityWarning,

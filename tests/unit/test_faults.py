@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import CommandKind, ControlOutput, EstimateOutput
 from aerolearn.models import load_vehicle
 from aerolearn.references import Circle
 from aerolearn.sim.disturbances import Effect
@@ -26,7 +27,6 @@ from aerolearn.sim.faults import (
     plant_vehicle,
     solvers_of,
 )
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 from aerolearn.sim.runner import RunnerConfig, simulate
 
 DT = 0.02

@@ -18,9 +18,9 @@ from aerolearn.control.flc_aerial import (
     thesis_aerial_config,
 )
 from aerolearn.errors import ConfigError, ShapeError
+from aerolearn.interfaces import CommandKind, Controller
 from aerolearn.models import GRAVITY, rotation_zyx
 from aerolearn.references.trajectories import Hover
-from aerolearn.sim.interfaces import CommandKind, Controller
 
 M = 1.442
 

@@ -11,9 +11,9 @@ from aerolearn.control.hold import FrozenHold
 from aerolearn.errors import ConfigError
 from aerolearn.estimation.gating import FreezeDetector
 from aerolearn.estimation.nmhe import Nmhe
+from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import GRAVITY
 from aerolearn.references import Hover
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 
 RATE = 50.0
 

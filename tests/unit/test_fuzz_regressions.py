@@ -14,7 +14,7 @@ import pytest
 
 from aerolearn.config import load_toml
 from aerolearn.errors import ConfigError, LogFormatError
-from aerolearn.sim.log import Log
+from aerolearn.log import Log
 
 FUZZ = Path(__file__).parents[1] / "fuzz"
 sys.path.insert(0, str(FUZZ))

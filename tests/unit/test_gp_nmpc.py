@@ -15,9 +15,9 @@ import pytest
 from aerolearn.bench.ocp import CircleReference, measurement12
 from aerolearn.control.gp_nmpc import GpNmpc, GpNmpcConfig, VarianceUse, chapter5_nmpc
 from aerolearn.control.nmpc import InputReference, PositionNmpc
+from aerolearn.interfaces import Controller
 from aerolearn.learning.gp import DisturbanceMixture, Hyperparameters, MixtureConfig
 from aerolearn.models import GRAVITY, rk4, translational_ode
-from aerolearn.sim.interfaces import Controller
 
 MASS = 1.442
 ROOT = Path(__file__).resolve().parents[2]

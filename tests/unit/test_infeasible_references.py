@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import load_vehicle
 from aerolearn.references import Circle, FigureEight, Hover, MoveToSetpoint, SlantedCircle
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 from aerolearn.sim.runner import simulate
 
 TRI = load_vehicle("tricopter-3dp")

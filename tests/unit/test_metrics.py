@@ -11,8 +11,8 @@ import pytest
 
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import metrics
+from aerolearn.log import TRUTH_NAMES, Log
 from aerolearn.references import Circle
-from aerolearn.sim.log import TRUTH_NAMES, Log
 
 
 def make_log(

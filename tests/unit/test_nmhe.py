@@ -7,9 +7,9 @@ import pytest
 
 from aerolearn.errors import ConfigError, ShapeError
 from aerolearn.estimation.nmhe import Nmhe, NmheConfig
+from aerolearn.interfaces import Estimator
 from aerolearn.models import GRAVITY, rk4, rotation_zyx, translational_ode
 from aerolearn.ocp import Backend
-from aerolearn.sim.interfaces import Estimator
 
 TRUE = np.array([1.6, 0.7, -0.4])
 

@@ -10,9 +10,9 @@ from test_nmhe import TRUE, _sample
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import ConfigError
 from aerolearn.estimation.nmhe import Nmhe, NmheConfig
+from aerolearn.interfaces import EstimateOutput
 from aerolearn.models import rk4, translational_ode
 from aerolearn.references import Hover
-from aerolearn.sim.interfaces import EstimateOutput
 
 
 def _fly(est, steps, corrupt=None, t_of=lambda k: k / 30):

@@ -9,9 +9,9 @@ from aerolearn.bench.ocp import MASS, CircleReference, bench_config, closed_loop
 from aerolearn.config import ConfigError
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import ShapeError
+from aerolearn.interfaces import CommandKind, Controller, EstimateOutput
 from aerolearn.models import GRAVITY, rk4, translational_ode
 from aerolearn.ocp import Backend, SolveStatus
-from aerolearn.sim.interfaces import CommandKind, Controller, EstimateOutput
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ from matplotlib.figure import Figure
 
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import plots
+from aerolearn.log import TRUTH_NAMES, Log
 from aerolearn.references import Circle
-from aerolearn.sim.log import TRUTH_NAMES, Log
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -11,8 +11,8 @@ import pytest
 from aerolearn.experiments import metrics
 from aerolearn.experiments.base import ExperimentResult, ThesisRow
 from aerolearn.experiments.report import write_report
+from aerolearn.log import TRUTH_NAMES, Log
 from aerolearn.references import Circle
-from aerolearn.sim.log import TRUTH_NAMES, Log
 
 
 def planted_log(at_bound: float, fallbacks: int = 0, slow_steps: int = 0) -> Log:

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from aerolearn.errors import ConfigError, ParameterError, ShapeError
+from aerolearn.interfaces import CommandKind, ControlOutput
+from aerolearn.log import Log
 from aerolearn.models import GRAVITY, hover_trim, load_vehicle, nominal_params, rigid_body_ode
 from aerolearn.references import Hover
 from aerolearn.sim.disturbances import (
@@ -24,8 +26,6 @@ from aerolearn.sim.disturbances import (
     ground_effect_ratio,
     thesis_fans,
 )
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
-from aerolearn.sim.log import Log
 from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
 from aerolearn.sim.runner import ExitStatus, RunnerConfig, simulate
 from aerolearn.sim.sensors import DropoutMode, SensorConfig

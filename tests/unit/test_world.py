@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import load_vehicle
 from aerolearn.models.params import GRAVITY
 from aerolearn.references import Circle, Hover
 from aerolearn.scenarios import FlightConfig, Scenario, scenario_from_mapping
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 from aerolearn.sim.profile import (
     SENSING,
     VALUES,

@@ -27,9 +27,9 @@ import numpy as np
 from aerolearn.atomic import write_text
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import BackendUnavailableError
+from aerolearn.interfaces import RefSample
 from aerolearn.models import GRAVITY, rk4, rotation_zyx, translational_ode
 from aerolearn.ocp import Backend
-from aerolearn.references.base import RefSample
 
 MASS = 1.442
 X0 = np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])

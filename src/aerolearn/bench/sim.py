@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import load_vehicle
 from aerolearn.references import Hover
 from aerolearn.sim.disturbances import FanGust, GroundEffect, OutdoorWind, PayloadDrop
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
 from aerolearn.sim.plant import PlantConfig
 from aerolearn.sim.runner import RunnerConfig, simulate
 

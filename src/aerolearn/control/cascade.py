@@ -5,7 +5,7 @@ Fig. 3.12: the high-level NMPC (H-NMPC) tracks position with the 6-state transla
 psi*, Fz*]``; the allocation (3.10) turns ``Fz*`` into climb rotor speeds ``Omega*_i`` at the current
 tilt ``mu``; the low-level NMPC (L-NMPC) tracks ``[phi*, theta*, psi*, 0, 0, 0]`` with the rotor
 commands ``[Omega+_1, Omega+_2, Omega+_3, mu+]``. The command to the plant is
-(:class:`~aerolearn.sim.interfaces.CommandKind` ``ACTUATORS``)::
+(:class:`~aerolearn.interfaces.CommandKind` ``ACTUATORS``)::
 
     Omega_i = sqrt(Omega*_i^2 + Omega+_i^2),   mu = mu+          (see combine_rotor_speeds)
 
@@ -47,6 +47,13 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require, require_positive
 from aerolearn.errors import ShapeError
+from aerolearn.interfaces import (
+    CommandKind,
+    ControlOutput,
+    EstimateOutput,
+    Reference,
+    state_measurement,
+)
 from aerolearn.models import (
     GRAVITY,
     VehicleParams,
@@ -67,8 +74,6 @@ from aerolearn.ocp import (
     tracking_ocp,
 )
 from aerolearn.ocp.solver import ClosesSolvers
-from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 #: L-NMPC thrust reference split (thesis u^r): rotor speeds (rad/s) and tilt (rad)
 THESIS_U_REF_LOW = (595.0, 605.0, 544.0, 0.173)
@@ -193,7 +198,7 @@ class CascadeNmpcConfig:
 
 
 class CascadeNmpc(ClosesSolvers):
-    """Cascade H-NMPC/L-NMPC (thesis §3.4.2.2), a :class:`aerolearn.sim.interfaces.Controller`."""
+    """Cascade H-NMPC/L-NMPC (thesis §3.4.2.2), a :class:`aerolearn.interfaces.Controller`."""
 
     _solver_attrs = ("high", "low")
 

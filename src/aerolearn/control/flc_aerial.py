@@ -3,9 +3,9 @@
 Three second-order loops of :mod:`aerolearn.control.flc` (one per world axis x, y, z) compute a
 desired world acceleration, which is inverted into the attitude-thrust command
 ``[phi_des, theta_des, psi_des, F_z]``
-(:attr:`~aerolearn.sim.interfaces.CommandKind.ATTITUDE_THRUST`) for the low-level attitude loop.
+(:attr:`~aerolearn.interfaces.CommandKind.ATTITUDE_THRUST`) for the low-level attitude loop.
 The controller runs at ``rate_hz`` (100 Hz in the thesis) and implements the
-:class:`~aerolearn.sim.interfaces.Controller` protocol.
+:class:`~aerolearn.interfaces.Controller` protocol.
 
 How the errors are formed (a documented departure from the letter of (4.34)-(4.36))
 ------------------------------------------------------------------------------------
@@ -54,9 +54,14 @@ from aerolearn.control.flc import (
     _validate_common,
     validate_axis,
 )
+from aerolearn.interfaces import (
+    CommandKind,
+    ControlOutput,
+    EstimateOutput,
+    Reference,
+    state_measurement,
+)
 from aerolearn.models import GRAVITY
-from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 __all__ = [
     "INFO_KEYS",

@@ -50,18 +50,18 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.control.nmpc import InputReference, PositionNmpc, PositionNmpcConfig
-from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
-from aerolearn.learning.prior import GpPrior, residual_force
-from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
-from aerolearn.ocp.solver import ClosesSolvers
-from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import (
+from aerolearn.interfaces import (
     OFFLOOP_WAIT_KEY,
     ComputeTiming,
     ControlOutput,
     EstimateOutput,
+    Reference,
     state_measurement,
 )
+from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+from aerolearn.learning.prior import GpPrior, residual_force
+from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
+from aerolearn.ocp.solver import ClosesSolvers
 
 #: thesis ch.5 weights (§5.4.2); W_N = 1.5 W_x
 W_X_CH5 = (25.0, 25.0, 30.0, 1.5, 1.5, 1.3)
@@ -170,7 +170,7 @@ class GpNmpcConfig:
 
 
 class GpNmpc(ClosesSolvers):
-    """GP-NMPC (thesis §5.4) implementing :class:`aerolearn.sim.interfaces.Controller`.
+    """GP-NMPC (thesis §5.4) implementing :class:`aerolearn.interfaces.Controller`.
 
     Parameters
     ----------

@@ -35,10 +35,15 @@ import numpy as np
 
 from aerolearn.config import require, require_positive
 from aerolearn.estimation.gating import FREEZE_GROUPS, FreezeDetector
+from aerolearn.interfaces import (
+    CommandKind,
+    ControlOutput,
+    EstimateOutput,
+    Reference,
+    state_measurement,
+)
 from aerolearn.models import GRAVITY, to_translational
 from aerolearn.models.dynamics import attitude_from_thrust_vector
-from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 _POS, _VEL, _ATT, _RATES = (list(FREEZE_GROUPS).index(n) for n in FREEZE_GROUPS)
 
@@ -75,7 +80,7 @@ class FrozenHold:
 
     Parameters
     ----------
-    inner : the controller (a :class:`~aerolearn.sim.interfaces.Controller`)
+    inner : the controller (a :class:`~aerolearn.interfaces.Controller`)
     mass : its nominal mass, kg (the hold's mass until an estimator's trusted ``m`` arrives)
     phi_trim : the vehicle's hover-trim roll, rad (a tricopter's tail rotor tilt)
     bounds : (lower, upper) of the command ``[phi, theta, psi, F_z]`` (None: unbounded)

@@ -38,12 +38,17 @@ import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
+from aerolearn.interfaces import (
+    CommandKind,
+    ControlOutput,
+    EstimateOutput,
+    Reference,
+    state_measurement,
+)
 from aerolearn.models import GRAVITY, to_translational, translational_ode
 from aerolearn.models.dynamics import attitude_from_thrust_vector
 from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
 from aerolearn.ocp.solver import ClosesSolvers
-from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 
 class InputReference(enum.Enum):
@@ -183,7 +188,7 @@ class PositionNmpcConfig:
 
 
 class PositionNmpc(ClosesSolvers):
-    """Position NMPC (thesis §3.4.1.2) implementing :class:`aerolearn.sim.interfaces.Controller`."""
+    """Position NMPC (thesis §3.4.1.2) implementing :class:`aerolearn.interfaces.Controller`."""
 
     #: extra info keys beyond :data:`aerolearn.ocp.INFO_KEYS`
     EXTRA_KEYS = ("param_rejected", "fallback_count", "overrun", "overruns")

@@ -16,10 +16,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from aerolearn.config import require, require_number, require_positive, require_weights
+from aerolearn.interfaces import (
+    CommandKind,
+    ControlOutput,
+    EstimateOutput,
+    Reference,
+    state_measurement,
+)
 from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
 from aerolearn.models.params import GRAVITY, VehicleParams
-from aerolearn.references.base import Reference
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput, state_measurement
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,7 @@ class PidConfig:
 
 
 class PidController:
-    """Cascaded PID position controller (satisfies :class:`aerolearn.sim.interfaces.Controller`).
+    """Cascaded PID position controller (satisfies :class:`aerolearn.interfaces.Controller`).
 
     Parameters
     ----------

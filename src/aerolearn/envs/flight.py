@@ -75,14 +75,13 @@ from gymnasium import spaces as gym_spaces
 
 from aerolearn.config import as_enum, from_mapping, require
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import CommandKind, ControlOutput, RefSample
+from aerolearn.log import Log
 from aerolearn.models.dynamics import STATE_NAMES, rotation_zyx
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.models.trim import hover_trim
 from aerolearn.references import Hover
-from aerolearn.references.base import RefSample
 from aerolearn.scenarios import FlightConfig, Scenario, resolve, scenario_from_mapping
-from aerolearn.sim.interfaces import CommandKind, ControlOutput
-from aerolearn.sim.log import Log
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import (
     ControllerEvent,
@@ -645,7 +644,7 @@ class FlightEnv(gym.Env):
 
     # ---------------------------------------------------------------------- helpers
     def flight_log(self) -> Log:
-        """The episode so far as an aerolearn :class:`~aerolearn.sim.log.Log` (one row per step:
+        """The episode so far as an aerolearn :class:`~aerolearn.log.Log` (one row per step:
         true and measured state, reference, command), for :mod:`aerolearn.experiments` metrics and
         plots; ``meta`` as :func:`~aerolearn.sim.runner.simulate` writes it."""
         if self._flight is None:

@@ -70,11 +70,11 @@ from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.errors import ShapeError
 from aerolearn.estimation.gating import InnovationGate, check_gating
 from aerolearn.estimation.window import solve_window
+from aerolearn.interfaces import EstimateOutput
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode, rk4
 from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.ocp.solver import ClosesSolvers
-from aerolearn.sim.interfaces import EstimateOutput
 
 #: names of the estimated parameters
 NAMES = ("KF", "Ktau")
@@ -189,7 +189,7 @@ def _rk4_step(ode: ca.Function) -> ca.Function:
 
 
 class CascadeNmhe(ClosesSolvers):
-    """12-state NMHE of ``K_F, K_tau`` (§3.4.2.2), a :class:`aerolearn.sim.interfaces.Estimator`."""
+    """12-state NMHE of ``K_F, K_tau`` (§3.4.2.2), a :class:`aerolearn.interfaces.Estimator`."""
 
     def __init__(
         self,

@@ -52,10 +52,10 @@ from aerolearn.config import (
 from aerolearn.errors import ShapeError
 from aerolearn.estimation.gating import InnovationGate, check_gating
 from aerolearn.estimation.window import solve_window
+from aerolearn.interfaces import EstimateOutput
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
 from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.solver import ClosesSolvers
-from aerolearn.sim.interfaces import EstimateOutput
 
 _PRIOR = {"m": 1.85, "Fx": 0.1, "Fy": 0.1}
 _W_ARRIVAL = {"m": 0.0316, "Fx": 0.1, "Fy": 0.1}
@@ -136,7 +136,7 @@ def velocity_ode() -> ca.Function:
 
 
 class Nmhe(ClosesSolvers):
-    """NMHE (thesis §3.4.1.2) implementing :class:`aerolearn.sim.interfaces.Estimator`."""
+    """NMHE (thesis §3.4.1.2) implementing :class:`aerolearn.interfaces.Estimator`."""
 
     def __init__(self, config: NmheConfig | None = None, name: str = "nmhe") -> None:
         self.config = c = config or NmheConfig()

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from aerolearn.errors import UnknownExperimentError
-from aerolearn.sim.interfaces import ComputeTiming
-from aerolearn.sim.log import Log
+from aerolearn.interfaces import ComputeTiming
+from aerolearn.log import Log
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class RunContext:
         work beside the report (the tuning sessions' ``sessions.sqlite``) may pick it up from there
         once the checkpoints of a finished run are gone
     compute : how every flight of the run times its controller
-        (:class:`~aerolearn.sim.interfaces.ComputeTiming`; ``aerolearn run --realtime``:
+        (:class:`~aerolearn.interfaces.ComputeTiming`; ``aerolearn run --realtime``:
         ``REALTIME``); :func:`aerolearn.experiments.report.run_experiment` flies
         :meth:`Experiment.run` inside :func:`aerolearn.sim.runner.compute_timing` with it, so an
         experiment need not pass it on

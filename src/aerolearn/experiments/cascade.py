@@ -35,6 +35,7 @@ from aerolearn.experiments.base import (
     versus,
 )
 from aerolearn.experiments.flight import check_labels
+from aerolearn.log import Log
 from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
@@ -42,7 +43,6 @@ from aerolearn.recipes import Built, compute_latency
 from aerolearn.references import Square
 from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
-from aerolearn.sim.log import Log
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import CASCADE_NOISE

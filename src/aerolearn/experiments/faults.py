@@ -50,6 +50,7 @@ from aerolearn.experiments.base import (
     register,
 )
 from aerolearn.experiments.flight import fly_built
+from aerolearn.log import Log
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import (
@@ -62,7 +63,6 @@ from aerolearn.recipes import (
 )
 from aerolearn.scenarios import mass_range, resolve
 from aerolearn.sim.faults import Fault, FaultKind, applies, inject
-from aerolearn.sim.log import Log
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import RunnerConfig
 

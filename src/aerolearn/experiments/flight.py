@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import Reference
+from aerolearn.log import Log
 from aerolearn.models.params import VehicleParams
 from aerolearn.recipes import (
     KNOWN_LABELS,
@@ -23,10 +25,8 @@ from aerolearn.recipes import (
     build,
     check_labels,
 )
-from aerolearn.references.base import Reference
 from aerolearn.scenarios import FlightConfig, Scenario, mass_range
 from aerolearn.sim.disturbances import Disturbance
-from aerolearn.sim.log import Log
 from aerolearn.sim.runner import RunnerConfig, simulate
 
 

@@ -39,13 +39,13 @@ from aerolearn.experiments.base import (
     versus,
 )
 from aerolearn.experiments.flight import FlightConfig, check_labels, error_run, fly
+from aerolearn.log import Log
 from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import GpOptions, LabelSettings, LearningOptions, NmheParams, NmpcWeights
 from aerolearn.references.paths import WallSurvey
 from aerolearn.scenarios import Scenario
 from aerolearn.sim.disturbances import OutdoorWind
-from aerolearn.sim.log import Log
 from aerolearn.sim.runner import initial_state
 
 #: Fig. 5.4 (cm): Euclidean mean error of NMPC, NMHE-NMPC, GP-NMPC; per-axis errors

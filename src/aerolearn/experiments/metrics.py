@@ -1,4 +1,4 @@
-"""Run metrics as pure functions of a :class:`~aerolearn.sim.log.Log`.
+"""Run metrics as pure functions of a :class:`~aerolearn.log.Log`.
 
 Every metric reads the *true* state (``log.state``), never the measurement (which may contain NaN
 dropouts), and takes an optional evaluation ``window = (t0, t1)`` in s selecting the rows with
@@ -23,8 +23,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from aerolearn.errors import ConfigError
-from aerolearn.references.base import Reference
-from aerolearn.sim.log import Log
+from aerolearn.interfaces import Reference
+from aerolearn.log import Log
 
 Window = tuple[float, float] | None
 
@@ -286,7 +286,7 @@ def compute_summary(log: Log, window: Window = None) -> dict[str, Any] | None:
     Returns
     -------
     dict or None (a log without the runner's timing columns)
-        ``mode`` (``declared``/``realtime``, :class:`~aerolearn.sim.interfaces.ComputeTiming`),
+        ``mode`` (``declared``/``realtime``, :class:`~aerolearn.interfaces.ComputeTiming`),
         ``declared_ms`` (the declared latency, ms), ``median_ms``, ``p99_ms``, ``max_ms``
         (measured wall time of ``controller.step`` less its off-loop wait, ms; None where no
         step was timed), ``late_per_1000`` (per 1,000 controller events: steps whose command

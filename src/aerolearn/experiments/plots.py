@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 from aerolearn.atomic import atomic_open
 from aerolearn.errors import ConfigError
 from aerolearn.experiments.metrics import euclidean_error
-from aerolearn.sim.log import Log
+from aerolearn.log import Log
 
 #: resolution of :func:`save`, dots per inch
 DPI = 150

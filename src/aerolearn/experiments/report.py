@@ -43,9 +43,9 @@ from aerolearn.experiments.base import (
     failed_runs,
     get,
 )
+from aerolearn.interfaces import ComputeTiming
 from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
-from aerolearn.sim.interfaces import ComputeTiming
 from aerolearn.sim.runner import compute_timing
 
 #: metric keys shown in the report's main table

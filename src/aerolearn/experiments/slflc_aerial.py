@@ -54,6 +54,7 @@ from aerolearn.experiments.flight import (
 from aerolearn.experiments.sensitivity import Assumption, sensitivity
 from aerolearn.experiments.sensitivity import notes as sensitivity_notes
 from aerolearn.experiments.studies import StudyGroup, level_study
+from aerolearn.log import Log
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import FlcOptions, LabelSettings
@@ -67,7 +68,6 @@ from aerolearn.sim.disturbances import (
     ground_effect_ratio,
     thesis_fans,
 )
-from aerolearn.sim.log import Log
 from aerolearn.sim.runner import initial_state
 
 # ================================================================================================

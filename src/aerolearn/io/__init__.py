@@ -1,7 +1,7 @@
 """Flight logs from outside aerolearn: PX4 ULog files and a documented CSV/Parquet layout.
 
 :func:`load_flight_log` picks the reader by the file's suffix (``.ulg``; ``.csv``; ``.parquet``;
-``.npz`` is an aerolearn log) and returns a :class:`~aerolearn.sim.log.Log` in aerolearn's frames on
+``.npz`` is an aerolearn log) and returns a :class:`~aerolearn.log.Log` in aerolearn's frames on
 one uniform time base. See ``docs/logs.md``.
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 from aerolearn.errors import LogFormatError
 from aerolearn.io.timebase import LogWarning
-from aerolearn.sim.log import Log
+from aerolearn.log import Log
 
 __all__ = ["LogWarning", "load_flight_log"]
 

@@ -35,8 +35,8 @@ import numpy as np
 from aerolearn.config import require
 from aerolearn.errors import LogFormatError
 from aerolearn.io.timebase import LogWarning
+from aerolearn.log import Log
 from aerolearn.models.params import GRAVITY
-from aerolearn.sim.log import Log
 
 #: command kind of simulator logs whose command is ``[phi, theta, psi, F_z]`` (rad, N)
 NEWTON_KIND = "attitude-thrust"

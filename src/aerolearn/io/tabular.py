@@ -25,7 +25,7 @@ column                          unit    meaning
 ==============================  ======  ===================================================
 
 Columns not listed here are an error (a typo would otherwise be dropped silently).
-:func:`write_table` writes a :class:`~aerolearn.sim.log.Log` in this layout (e.g. a converted
+:func:`write_table` writes a :class:`~aerolearn.log.Log` in this layout (e.g. a converted
 ULog), :func:`read_table` reads it back. Parquet needs ``pyarrow`` (``pip install aerolearn[logs]``).
 """
 
@@ -40,7 +40,7 @@ import numpy as np
 from aerolearn.atomic import atomic_open
 from aerolearn.errors import LogFormatError
 from aerolearn.io.timebase import assemble_log, check_timestamps, gap_mask
-from aerolearn.sim.log import Log
+from aerolearn.log import Log
 
 #: required columns, in the order :func:`write_table` writes them
 REQUIRED_COLUMNS = (

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerolearn.errors import LogFormatError
-from aerolearn.sim.log import Log
+from aerolearn.log import Log
 
 
 class LogWarning(UserWarning):

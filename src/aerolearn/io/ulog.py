@@ -1,4 +1,4 @@
-"""Read a PX4 ULog flight log (with pyulog) into an aerolearn :class:`~aerolearn.sim.log.Log`.
+"""Read a PX4 ULog flight log (with pyulog) into an aerolearn :class:`~aerolearn.log.Log`.
 
 A replay needs seven quantities; each has a source in PX4 >= 1.13 and older ones
 (:data:`QUANTITIES`, the first source the log has wins):
@@ -57,9 +57,9 @@ from aerolearn.io.timebase import (
     gap_mask,
     resample,
 )
+from aerolearn.log import Log
 from aerolearn.models.dynamics import rotation_zyx
 from aerolearn.models.params import GRAVITY
-from aerolearn.sim.log import Log
 
 
 @dataclass(frozen=True)

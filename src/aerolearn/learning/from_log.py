@@ -41,7 +41,7 @@ from aerolearn.learning.gp import (
     fit_hyperparameters,
 )
 from aerolearn.learning.prior import GpPrior, residual_force
-from aerolearn.sim.log import Log
+from aerolearn.log import Log
 
 AXES = ("x", "y", "z")
 

@@ -71,7 +71,7 @@ def _compute_mode() -> str | None:
 
 def _with_compute(fn: Callable[[T], R], mode: str, item: T) -> R:
     """``fn(item)`` inside ``compute_timing(mode)`` (a Ray task carries the caller's timing)."""
-    from aerolearn.sim.interfaces import ComputeTiming
+    from aerolearn.interfaces import ComputeTiming
     from aerolearn.sim.runner import compute_timing
 
     with compute_timing(ComputeTiming(mode)):

@@ -8,7 +8,7 @@ one from a configuration table.
 
 from __future__ import annotations
 
-from aerolearn.references.base import Reference, RefSample
+from aerolearn.interfaces import Reference, RefSample
 from aerolearn.references.factory import REFERENCE_CLASSES, ReferenceKind, reference_from_config
 from aerolearn.references.filters import FilteredVelocity, filtered_velocity
 from aerolearn.references.paths import Square, WallSurvey

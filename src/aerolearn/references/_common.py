@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from aerolearn.errors import ConfigError, ShapeError
-from aerolearn.references.base import RefSample
+from aerolearn.interfaces import RefSample
 
 Kinematics = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -139,7 +139,7 @@ def as_times(t: np.ndarray | float) -> np.ndarray:
 
 
 class _TimedReference:
-    """Mix-in implementing the :class:`~aerolearn.references.base.Reference` protocol.
+    """Mix-in implementing the :class:`~aerolearn.interfaces.Reference` protocol.
 
     Subclasses have ``duration`` (s; a dataclass field, or a plain attribute set in
     ``__post_init__`` where it is derived from other fields, so that it never appears in a config

@@ -8,7 +8,7 @@ from typing import Any
 
 from aerolearn.config import from_mapping
 from aerolearn.errors import ConfigError
-from aerolearn.references.base import Reference
+from aerolearn.interfaces import Reference
 from aerolearn.references.filters import filtered_velocity
 from aerolearn.references.paths import Square, WallSurvey
 from aerolearn.references.trajectories import (

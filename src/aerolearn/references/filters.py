@@ -15,6 +15,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import Reference, RefSample
 from aerolearn.references._common import (
     _TimedReference,
     as_times,
@@ -22,7 +23,6 @@ from aerolearn.references._common import (
     check_positive,
     set_field,
 )
-from aerolearn.references.base import Reference, RefSample
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def filtered_velocity(reference: Reference, tau: float = 0.1, dt: float = 0.01) 
 
     Parameters
     ----------
-    reference : any :class:`~aerolearn.references.base.Reference`
+    reference : any :class:`~aerolearn.interfaces.Reference`
     tau : first-order filter time constant, s
     dt : differentiation step, s
 

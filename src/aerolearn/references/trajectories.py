@@ -1,6 +1,6 @@
 """The thesis's reference trajectories as frozen, validated dataclasses.
 
-Every class implements :class:`~aerolearn.references.base.Reference`: ``duration`` (s),
+Every class implements :class:`~aerolearn.interfaces.Reference`: ``duration`` (s),
 ``evaluate(t)`` and ``window(t0, dt, n)``. Velocities and accelerations are the analytic time
 derivatives of the position. Before ``t_start`` (where a class has one) and after ``duration`` the
 position is held at its boundary value with zero velocity and acceleration. Invalid values raise
@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import MAX_REFERENCE_SPEED_M_S
 from aerolearn.references._common import (
     Kinematics,
     _TimedReference,
@@ -46,7 +47,6 @@ from aerolearn.references._common import (
     set_field,
     smoothstep,
 )
-from aerolearn.references.base import MAX_REFERENCE_SPEED_M_S
 
 TWO_PI = 2.0 * math.pi
 

@@ -47,8 +47,8 @@ import numpy as np
 from aerolearn.atomic import write_text
 from aerolearn.config import dumps_toml, from_mapping, load_toml, require, to_mapping
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import Reference
 from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
-from aerolearn.references.base import Reference
 from aerolearn.references.factory import REFERENCE_CLASSES, ReferenceKind, reference_from_config
 from aerolearn.sim import disturbances as dist
 from aerolearn.sim.lowlevel import LowLevelConfig

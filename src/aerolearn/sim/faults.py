@@ -41,10 +41,9 @@ from typing import Any
 import numpy as np
 
 from aerolearn.config import require
+from aerolearn.interfaces import CommandKind, ControlOutput, EstimateOutput, Reference, RefSample
 from aerolearn.models.params import VehicleParams
-from aerolearn.references.base import Reference, RefSample
 from aerolearn.sim.disturbances import Disturbance, Effect
-from aerolearn.sim.interfaces import CommandKind, ControlOutput, EstimateOutput
 
 
 class FaultKind(enum.Enum):
@@ -269,7 +268,7 @@ class FaultyController:
 
     Parameters
     ----------
-    inner : any :class:`~aerolearn.sim.interfaces.Controller`
+    inner : any :class:`~aerolearn.interfaces.Controller`
     fault : the flight's fault
     hover_thrust : the vehicle's hover thrust, N (saturation of an attitude-thrust command)
     hover_omega : the vehicle's hover rotor speed, rad/s (saturation of an actuator command)

@@ -55,11 +55,8 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.errors import ConfigError, ShapeError
-from aerolearn.models.params import GRAVITY, VehicleParams
-from aerolearn.progress import progress_bar
-from aerolearn.references.base import MAX_REFERENCE_SPEED_M_S, Reference, RefSample
-from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect, merge_static
-from aerolearn.sim.interfaces import (
+from aerolearn.interfaces import (
+    MAX_REFERENCE_SPEED_M_S,
     OFFLOOP_WAIT_KEY,
     CommandKind,
     ComputeTiming,
@@ -67,8 +64,13 @@ from aerolearn.sim.interfaces import (
     ControlOutput,
     EstimateOutput,
     Estimator,
+    Reference,
+    RefSample,
 )
-from aerolearn.sim.log import TRUTH_NAMES, Log
+from aerolearn.log import TRUTH_NAMES, Log
+from aerolearn.models.params import GRAVITY, VehicleParams
+from aerolearn.progress import progress_bar
+from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect, merge_static
 from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
 from aerolearn.sim.sensors import Sensor, SensorConfig
 
@@ -413,7 +415,7 @@ class _Effects:
         vec[6:9] = eff.torque
 
     def truth(self) -> tuple[float, ...]:
-        """The logged true values, in the order of :data:`~aerolearn.sim.log.TRUTH_NAMES`."""
+        """The logged true values, in the order of :data:`~aerolearn.log.TRUTH_NAMES`."""
         e = self.eff
         return (e.mass, *e.force, e.KF, e.Ktau)
 
@@ -520,7 +522,7 @@ class ControllerEvent:
     ----------
     k : plant tick of the event
     t : time, s
-    measurement : the measured 12-state (see :mod:`aerolearn.sim.interfaces`)
+    measurement : the measured 12-state (see :mod:`aerolearn.interfaces`)
     ref : the reference at ``t``
     """
 
@@ -929,7 +931,7 @@ def simulate(
     Parameters
     ----------
     vehicle : the true vehicle (the plant's parameters)
-    controller, estimator : objects satisfying the protocols of :mod:`aerolearn.sim.interfaces`
+    controller, estimator : objects satisfying the protocols of :mod:`aerolearn.interfaces`
     reference : what the controller tracks (logged beside the state)
     duration : flight time, s
     x0 : initial 12-state (default: at rest at the reference's start)

@@ -7,7 +7,7 @@ It saves to one ``.npz`` and has a content hash (:meth:`FlightDataset.hash`) tha
 carry.
 
 Flight logs (:func:`dataset_from_log`, :func:`from_logs`): any aerolearn
-:class:`~aerolearn.sim.log.Log` — a simulator log, or a PX4 ULog / CSV / Parquet flight log in the
+:class:`~aerolearn.log.Log` — a simulator log, or a PX4 ULog / CSV / Parquet flight log in the
 layout of ``docs/logs.md`` read by :mod:`aerolearn.io` — resampled to 50 Hz, with the
 normalized thrust converted to newtons (``docs/learn-from-log.md``).
 
@@ -179,7 +179,7 @@ def dataset_from_log(
     airborne: bool | None = None,
     use_meas: bool = False,
 ) -> tuple[FlightDataset, list[str]]:
-    """The 50 Hz dataset of one aerolearn :class:`~aerolearn.sim.log.Log`, and notes on it.
+    """The 50 Hz dataset of one aerolearn :class:`~aerolearn.log.Log`, and notes on it.
 
     Any log works: a simulator log with attitude-thrust commands (N), or a flight log read by
     :func:`aerolearn.io.load_flight_log` (ULog, CSV/Parquet: normalized thrust, converted with
@@ -231,7 +231,7 @@ def from_logs(
     chunk_s: float = 0.0,
     min_s: float = 1.0,
 ) -> tuple[FlightDataset, list[str]]:
-    """One dataset of several flight logs (paths or :class:`~aerolearn.sim.log.Log` objects).
+    """One dataset of several flight logs (paths or :class:`~aerolearn.log.Log` objects).
 
     Each log is read with :func:`aerolearn.io.load_flight_log` (``.ulg``, ``.csv``,
     ``.parquet``, ``.npz``) and converted by :func:`dataset_from_log` (same parameters); errors
@@ -286,7 +286,7 @@ class _Excited:
         self.rng = np.random.default_rng(self.seed)
 
     def step(self, t, measurement, reference, estimate):
-        from aerolearn.sim.interfaces import ControlOutput
+        from aerolearn.interfaces import ControlOutput
 
         out = self.inner.step(t, measurement, reference, estimate)
         cmd = np.clip(
@@ -307,7 +307,7 @@ def training_flight(
     nmpc=None,
 ):
     """Flight ``index`` of :func:`collect_flights` (its parameters): the
-    :class:`~aerolearn.sim.log.Log` of the ch. 6 NMPC flown in ``world``
+    :class:`~aerolearn.log.Log` of the ch. 6 NMPC flown in ``world``
     (:func:`~aerolearn.sim.profile.resolve_world`: its mismatches as disturbances, its
     measurement given to the controller; ``meta["plant"]`` says which). ``nmpc``: a
     :class:`~aerolearn.tuning.episodes.TunedNmpc` of ``vehicle`` to reuse (None: one is built).

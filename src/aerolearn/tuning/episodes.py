@@ -29,9 +29,9 @@ import numpy as np
 
 from aerolearn.config import as_enum, require
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
+from aerolearn.interfaces import Reference, RefSample
 from aerolearn.models.params import GRAVITY, VehicleParams, load_vehicle
 from aerolearn.ocp import Backend
-from aerolearn.references.base import Reference, RefSample
 from aerolearn.references.trajectories import (
     Hover,
     MoveToSetpoint,

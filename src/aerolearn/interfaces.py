@@ -1,4 +1,9 @@
-"""Small protocols through which the runner drives controllers and estimators.
+"""The protocol types every layer shares: references, controllers, estimators and their outputs.
+
+This module is in the foundation layer (see ``docs/architecture.md``): it imports only
+:mod:`aerolearn.errors` and NumPy, so the models, references, controllers, estimators and the
+simulator can all import it. A :class:`Reference` is any time-parametrised trajectory with a
+``duration``, ``evaluate`` and ``window`` (:mod:`aerolearn.references` implements it).
 
 The simulator imports no controller or estimator: anything that satisfies :class:`Controller` or
 :class:`Estimator` can be flown. Data passed through the loop is typed:
@@ -29,7 +34,44 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from aerolearn.errors import ShapeError
-from aerolearn.references.base import Reference
+
+#: no multirotor flies at the speed of sound (its rotor tips would be supersonic long before), m/s;
+#: a reference asking for it is refused before any flight
+MAX_REFERENCE_SPEED_M_S = 343.0
+
+
+@dataclass(frozen=True)
+class RefSample:
+    """A reference evaluated at ``n`` times.
+
+    Attributes
+    ----------
+    t : (n,) s
+    pos : (n, 3) world position, m
+    vel : (n, 3) world velocity, m/s
+    acc : (n, 3) world acceleration, m/s^2
+    yaw : (n,) rad
+    """
+
+    t: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    yaw: np.ndarray
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """A time-parametrised reference trajectory."""
+
+    #: total duration of the reference, s
+    duration: float
+
+    def evaluate(self, t: np.ndarray | float) -> RefSample:
+        """Evaluate at times ``t`` (s); scalars give ``n = 1``."""
+
+    def window(self, t0: float, dt: float, n: int) -> RefSample:
+        """Evaluate at ``t0 + k*dt`` for ``k = 0..n-1`` (a predictive controller's horizon)."""
 
 
 class CommandKind(enum.Enum):
