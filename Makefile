@@ -30,11 +30,13 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow --timeout=3600
 
-# ruff, then mypy (basic mode, unreachable-code warnings; configured in pyproject.toml)
+# ruff, mypy (basic mode, unreachable-code warnings) and the layers contract (import-linter);
+# all three are configured in pyproject.toml
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	PYTHONPATH=src $(BIN)/lint-imports --no-cache
 
 format: $(STAMP)
 	$(BIN)/ruff format .

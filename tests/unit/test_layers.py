@@ -1,0 +1,82 @@
+"""The layers contract (pyproject.toml, ``[tool.importlinter]``) holds, and it catches an upward import.
+
+The checker runs on a copy of the package so that an import can be added to it deliberately: a
+controller importing the experiments layer, at the top of a module and inside a function (the
+contract counts function-local imports as well).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("importlinter")
+
+ROOT = Path(__file__).resolve().parents[2]
+LINT = "import sys; from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"
+
+
+def _copy(tmp_path: Path) -> Path:
+    """The package's sources and the project file, copied under ``tmp_path``."""
+    shutil.copytree(
+        ROOT / "src" / "aerolearn",
+        tmp_path / "src" / "aerolearn",
+        ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.c", "*.o"),
+    )
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    return tmp_path
+
+
+def _lint(tree: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(tree / "src")}
+    return subprocess.run(
+        [sys.executable, "-c", LINT, "--no-cache", "--config", str(tree / "pyproject.toml")],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_the_package_keeps_its_layers(tmp_path):
+    out = _lint(_copy(tmp_path))
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "Contracts: 2 kept, 0 broken." in out.stdout
+
+
+def test_a_controller_importing_the_experiments_breaks_the_layers(tmp_path):
+    tree = _copy(tmp_path)
+    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
+    pid.write_text(pid.read_text() + "\nfrom aerolearn.experiments import metrics  # noqa\n")
+    out = _lint(tree)
+    assert out.returncode == 1, out.stdout
+    assert "aerolearn.control is not allowed to import aerolearn.experiments" in out.stdout
+    assert "aerolearn.control.pid -> aerolearn.experiments.metrics" in out.stdout
+
+
+def test_a_function_local_upward_import_counts(tmp_path):
+    tree = _copy(tmp_path)
+    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
+    pid.write_text(
+        pid.read_text()
+        + "\n\ndef _late():\n    from aerolearn.replay import replay\n\n    return replay\n"
+    )
+    out = _lint(tree)
+    assert out.returncode == 1, out.stdout
+    assert "aerolearn.control.pid -> aerolearn.replay" in out.stdout
+
+
+def test_a_controller_reaching_into_the_simulator_breaks_its_contract(tmp_path):
+    # the layers alone would allow it (sim is below control); the second contract does not
+    tree = _copy(tmp_path)
+    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
+    pid.write_text(pid.read_text() + "\nfrom aerolearn.sim import plant  # noqa\n")
+    out = _lint(tree)
+    assert out.returncode == 1, out.stdout
+    assert "aerolearn.control.pid -> aerolearn.sim.plant" in out.stdout
