@@ -9,7 +9,8 @@ import pytest
 
 from aerolearn.cli import main
 from aerolearn.errors import LogFormatError
-from aerolearn.replay import ReplayConfig, ReplayEstimator, airborne_span, replay
+from aerolearn.io.spans import airborne_span
+from aerolearn.replay import ReplayConfig, ReplayEstimator, replay
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = Path(os.environ.get("AEROLEARN_SHARED_DATA", REPO.parent / "shared" / "data"))

@@ -18,7 +18,7 @@ is proportional to the force (PX4 linearizes its thrust curve with ``THR_MDL_FAC
 purpose; with ``THR_MDL_FAC = 0`` and fixed-pitch propellers the force is closer to quadratic in the
 motor command and ``F_max`` is only a local, hover-point slope). :class:`ThrustModel` says where
 ``m``, ``T_h`` or ``F_max`` come from; by default ``T_h`` is the least-squares fit of the logged
-accelerometer over the airborne part (:func:`aerolearn.replay.hover_thrust_ls`), else the
+accelerometer over the airborne part (:func:`aerolearn.io.spans.hover_thrust_ls`), else the
 autopilot's own estimate, else PX4's ``MPC_THR_HOVER`` parameter.
 
 The thrust column used is ``ctrl["thrust"]`` (PX4's ``vehicle_thrust_setpoint``, the thrust the
@@ -34,6 +34,7 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.errors import LogFormatError
+from aerolearn.io.spans import airborne_span, hover_thrust_ls, resample_log
 from aerolearn.io.timebase import LogWarning
 from aerolearn.log import Log
 from aerolearn.models.params import GRAVITY
@@ -73,8 +74,6 @@ def log_hover_thrust(log: Log, min_height_m: float = 0.15) -> tuple[float, str]:
     ``MPC_THR_HOVER`` (``meta["source"]``). Raises :class:`~aerolearn.errors.LogFormatError`
     naming what is missing when none is available.
     """
-    from aerolearn.replay import airborne_span, hover_thrust_ls
-
     thrust = _normalized_thrust(log)
     if "acc_z" in log.ctrl:
         try:
@@ -194,7 +193,7 @@ def learning_segments(
     log : any aerolearn log (simulator, or a flight log of :func:`aerolearn.io.load_flight_log`)
     rate_hz : sample rate of the segments, Hz (states interpolated linearly, commands held)
     thrust : how a normalized thrust becomes newtons (recorded flights; :class:`ThrustModel`)
-    airborne : keep only the longest airborne part (:func:`aerolearn.replay.airborne_span`:
+    airborne : keep only the longest airborne part (:func:`aerolearn.io.spans.airborne_span`:
         not landed and above the start's height); None: when the log has a land detector
         column (``ctrl["landed"]``, a recorded flight), else keep every sample (a flight that
         starts in the air, as a simulator's does, has no ground part to cut)
@@ -209,8 +208,6 @@ def learning_segments(
         naming what is missing: no attitude-thrust command, no thrust scale, no airborne part,
         no segment of ``min_samples`` samples.
     """
-    from aerolearn.replay import airborne_span, resample_log
-
     if len(log) < 2:
         raise LogFormatError(f"the log has {len(log)} sample(s); learning needs at least 2")
     cmd, how = attitude_thrust_commands(log, thrust)
