@@ -10,6 +10,9 @@ becomes a :class:`~aerolearn.errors.DiskFullError` naming the file.
 :func:`file_lock` is an advisory ``fcntl.flock`` lock on a lock file, released by the kernel when
 its holder ends (no stale locks): the solver cache serializes compiles of one key with it, and a
 run holds its output directory with it.
+
+:func:`jsonable` turns a result (NumPy scalars and arrays, tuples, non-finite floats) into what
+:func:`json.dumps` writes as standard JSON, for the JSON artefacts written here.
 """
 
 from __future__ import annotations
@@ -17,15 +20,18 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import math
 import os
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 from aerolearn.errors import DiskFullError, OutputBusyError
 
-__all__ = ["atomic_open", "file_lock", "write_bytes", "write_text"]
+__all__ = ["atomic_open", "file_lock", "jsonable", "write_bytes", "write_text"]
 
 _FULL = {errno.ENOSPC, errno.EDQUOT}
 
@@ -127,3 +133,23 @@ def file_lock(path: str | Path, *, blocking: bool = True, holder: str = "") -> I
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:
         os.close(fd)
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with every part standard JSON can hold: mappings with string keys, lists, plain numbers.
+
+    Dicts become dicts with ``str`` keys, lists and tuples lists, NumPy scalars and arrays Python
+    numbers and (nested) lists, and a non-finite float ``None`` (JSON has no NaN or infinity);
+    anything else is returned as it is. Units are those of ``x``.
+    """
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

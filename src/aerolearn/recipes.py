@@ -47,9 +47,11 @@ from typing import Any, Protocol
 import numpy as np
 
 from aerolearn.config import require, require_positive, require_vector
+from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
 from aerolearn.control.nmpc import InputReference
 from aerolearn.errors import ConfigError
+from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.ocp.problem import Backend
 from aerolearn.sim.runner import ThrustBoundWarning
@@ -852,6 +854,40 @@ def build(label: str, setting: FlightSetting, settings: LabelSettings | None = N
         built.controller, vehicle.mass, float(hover_trim(vehicle).phi), built.command_bounds
     )
     return replace(built, controller=hold)
+
+
+#: the run labels of the cascade H-/L-NMPC of thesis §3.4.2 (with ``-nmhe``: and its 12-state
+#: NMHE), which command the rotors; they fly the Talon tricopter (``nmhe/cascade-square``)
+CASCADE_LABELS = ("cascade", "cascade-nmhe")
+
+
+def build_cascade(
+    label: str, vehicle: VehicleParams, backend: Backend, use_state_estimate: bool = False
+) -> Built:
+    """The cascade controller (and, for ``cascade-nmhe``, its NMHE) of ``label`` for ``vehicle``.
+
+    ``backend`` is the OCP backend of the three solvers; ``use_state_estimate``: ``cascade-nmhe``
+    feeds back the NMHE's filtered state. The bounds are the L-NMPC's rotor bounds (rad/s) and the
+    NMHE's coefficient bounds; the latency is :data:`COMPUTE_LATENCY`'s.
+    """
+    require(label in CASCADE_LABELS, "label", f"expected one of {CASCADE_LABELS}, got {label!r}")
+    learn = label == "cascade-nmhe"
+    latency = compute_latency(label)
+    ctrl = CascadeNmpc(
+        vehicle,
+        CascadeNmpcConfig(backend=backend, use_state_estimate=learn and use_state_estimate),
+        name=label,
+    )
+    est = CascadeNmhe(CascadeNmheConfig(backend=backend), vehicle=vehicle) if learn else None
+    return Built(
+        ctrl,
+        estimator=est,
+        command_bounds=([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu]),
+        estimate_bounds=dict(est.bounds) if est else {},
+        backend=backend.value,
+        compute_latency_s=latency.seconds,
+        compute_latency_source=latency.source,
+    )
 
 
 # ----------------------------------------------------------------------------- user controllers

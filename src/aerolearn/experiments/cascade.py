@@ -23,8 +23,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from aerolearn.config import require
-from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
-from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
 from aerolearn.experiments import metrics
 from aerolearn.experiments.base import (
     Experiment,
@@ -39,7 +37,7 @@ from aerolearn.log import Log
 from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
-from aerolearn.recipes import Built, compute_latency
+from aerolearn.recipes import CASCADE_LABELS, build_cascade
 from aerolearn.references import Square
 from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
@@ -47,7 +45,7 @@ from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import CASCADE_NOISE
 
-LABELS = ("cascade", "cascade-nmhe")
+LABELS = CASCADE_LABELS
 #: §3.4.2.3: mean absolute errors x, y, z and mean Euclidean error (m), with NMHE
 THESIS_ERRORS = (0.2204, 0.1202, 0.2639, 0.4278)
 #: §3.4.2.3: L-NMPC mean absolute attitude errors phi, theta, psi (deg)
@@ -258,31 +256,10 @@ def cascade_scenario(cfg: CascadeSquareConfig) -> Scenario:
     )
 
 
-def build_cascade(label: str, cfg: CascadeSquareConfig, vehicle: VehicleParams) -> Built:
-    """The cascade controller (and, for ``cascade-nmhe``, its NMHE) of ``label`` for ``vehicle``."""
-    learn = label == "cascade-nmhe"
-    latency = compute_latency(label)
-    ctrl = CascadeNmpc(
-        vehicle,
-        CascadeNmpcConfig(backend=cfg.backend, use_state_estimate=learn and cfg.use_state_estimate),
-        name=label,
-    )
-    est = CascadeNmhe(CascadeNmheConfig(backend=cfg.backend), vehicle=vehicle) if learn else None
-    return Built(
-        ctrl,
-        estimator=est,
-        command_bounds=([float(v) for v in ctrl.lbu], [float(v) for v in ctrl.ubu]),
-        estimate_bounds=dict(est.bounds) if est else {},
-        backend=cfg.backend.value,
-        compute_latency_s=latency.seconds,
-        compute_latency_source=latency.source,
-    )
-
-
 def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
     """One seeded flight of run label ``label``."""
     vehicle = flown_vehicle(cfg)
-    built = build_cascade(label, cfg, vehicle)
+    built = build_cascade(label, vehicle, cfg.backend, cfg.use_state_estimate)
     scenario = cascade_scenario(cfg)
     ref = scenario.reference
     world = scenario.flight.resolve_world(vehicle)

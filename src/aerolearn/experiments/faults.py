@@ -28,6 +28,7 @@ saturation) and exceptions.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import warnings
@@ -39,8 +40,9 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from aerolearn.atomic import write_text
+from aerolearn.atomic import jsonable, write_text
 from aerolearn.config import require
+from aerolearn.experiments import cascade as cas
 from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import (
     Experiment,
@@ -52,13 +54,16 @@ from aerolearn.experiments.base import (
 from aerolearn.experiments.flight import fly_built
 from aerolearn.log import Log
 from aerolearn.models import GRAVITY
+from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import (
+    CASCADE_LABELS,
     FlightSetting,
     GpOptions,
     LabelSettings,
     LearningOptions,
     build,
+    build_cascade,
     check_labels,
 )
 from aerolearn.scenarios import mass_range, resolve
@@ -67,7 +72,6 @@ from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import RunnerConfig
 
 #: the cascade's labels (:mod:`aerolearn.experiments.cascade`)
-CASCADE_LABELS = ("cascade", "cascade-nmhe")
 
 #: channel groups a sensor fault may hit (name -> state indices)
 CHANNEL_GROUPS = {
@@ -425,9 +429,6 @@ def frozen_detections(log: Log) -> dict[str, int]:
 def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfig, dict]:
     """Vehicle, built controller, reference, x0, duration, disturbances, runner, simulate kwargs."""
     if job.label in CASCADE_LABELS:
-        from aerolearn.experiments import cascade as cas
-        from aerolearn.ocp import Backend, acados_available
-
         ccfg = cas.CascadeSquareConfig(
             controllers=(job.label,), laps=job.cascade_laps, profile=job.profile
         )
@@ -435,7 +436,7 @@ def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfi
             ccfg = replace(ccfg, backend=Backend.CASADI_RTI)
         vehicle = cas.flown_vehicle(ccfg)
         scen = cas.cascade_scenario(ccfg)
-        built = cas.build_cascade(job.label, ccfg, vehicle)
+        built = build_cascade(job.label, vehicle, ccfg.backend, ccfg.use_state_estimate)
         ref = scen.reference
         world = scen.flight.resolve_world(vehicle)
         runner = RunnerConfig(sensors=world.sensors)
@@ -756,9 +757,7 @@ class FaultCampaign(Experiment):
                         continue
                     t_fl = cfg.flight_time
                     if lab in CASCADE_LABELS:
-                        from aerolearn.experiments.cascade import CascadeSquareConfig
-
-                        t_fl = CascadeSquareConfig(laps=cfg.cascade_laps).reference().duration
+                        t_fl = cas.CascadeSquareConfig(laps=cfg.cascade_laps).reference().duration
                     fault = draw_fault(
                         kind, np.random.default_rng(seed), t_fl, cfg, force_bound, seed
                     )
@@ -852,11 +851,7 @@ class FaultCampaign(Experiment):
                 }
         out_dir = Path(ctx.out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        import json
-
-        from aerolearn.experiments.report import _jsonable
-
-        write_text(out_dir / "fault_runs.json", json.dumps(_jsonable(per_run), indent=1) + "\n")
+        write_text(out_dir / "fault_runs.json", json.dumps(jsonable(per_run), indent=1) + "\n")
         figures = {"survival": survival_figure(table, labels)}
         if per_run:
             figures["excursion"] = excursion_figure(per_run)

@@ -30,9 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from aerolearn.atomic import file_lock, write_text
+from aerolearn.atomic import file_lock, jsonable, write_text
 from aerolearn.config import from_mapping, load_toml, merge, to_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.experiments import metrics, plots, sensitivity
@@ -66,20 +64,6 @@ def resolve_config(name: str, config_file: str | Path | None = None, quick: bool
     if quick:
         cfg = exp.quick_config(cfg)
     return cfg
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _one_repeat(job: tuple[str, dict, int, bool, str]) -> ExperimentResult:
@@ -616,9 +600,7 @@ def write_report(
         },
         "notes": notes,
     }
-    write_text(
-        out_dir / "metrics.json", json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n"
-    )
+    write_text(out_dir / "metrics.json", json.dumps(jsonable(doc), indent=2, sort_keys=True) + "\n")
 
     lines = [f"# {name}", "", description, "", plant_sentence(plant), ""]
     cmd = (
@@ -675,7 +657,7 @@ def write_report(
             "## Experiment-specific metrics",
             "",
             "```json",
-            json.dumps(_jsonable(result.extra), indent=2),
+            json.dumps(jsonable(result.extra), indent=2),
             "```",
             "",
         ]
