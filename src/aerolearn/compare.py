@@ -19,6 +19,7 @@ from typing import Any
 
 from aerolearn.atomic import write_text
 from aerolearn.errors import ConfigError
+from aerolearn.experiments.plots import save
 
 #: at most this many metrics are drawn in the figure (the table has them all)
 MAX_FIGURE_METRICS = 12
@@ -181,6 +182,5 @@ def compare(dirs: list[str | Path], out: str | Path | None = None) -> tuple[str,
     fig = figure(cols)
     if fig is None:
         return text, None
-    from aerolearn.experiments.plots import save
 
     return text, save(fig, o / "compare.png")

@@ -47,12 +47,27 @@ from typing import Any, Protocol
 import numpy as np
 
 from aerolearn.config import require, require_positive, require_vector
+from aerolearn.control import gp_nmpc
 from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
-from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
-from aerolearn.control.nmpc import InputReference
+from aerolearn.control.flc import FlcMode
+from aerolearn.control.flc_aerial import (
+    AerialFlc,
+    AerialFlcConfig,
+    ThesisCase,
+    thesis_aerial_config,
+)
+from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
+from aerolearn.control.hold import FrozenHold
+from aerolearn.control.nmpc import InputReference, PositionNmpc, PositionNmpcConfig
+from aerolearn.control.pid import PidConfig, PidController
 from aerolearn.errors import ConfigError
 from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
+from aerolearn.estimation.nmhe import Nmhe, NmheConfig
+from aerolearn.interfaces import ControlOutput
+from aerolearn.learning.gp import KernelKind, MixtureConfig
 from aerolearn.models.params import GRAVITY, VehicleParams
+from aerolearn.models.trim import hover_trim
+from aerolearn.ocp import acados_available
 from aerolearn.ocp.problem import Backend
 from aerolearn.sim.runner import ThrustBoundWarning
 
@@ -73,8 +88,6 @@ THESIS_NMHE_FORCE = 4.0
 @functools.cache
 def default_backend() -> tuple[Backend, str | None]:
     """acados wherever it loads, else casadi-rti with the reason (checked once per process)."""
-    from aerolearn.ocp import acados_available
-
     ok, why = acados_available()
     if ok:
         return Backend.ACADOS, None
@@ -499,8 +512,6 @@ class PidRecipe:
 
     def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
         """:class:`aerolearn.control.pid.PidController` at the vehicle's take-off mass."""
-        from aerolearn.control.pid import PidConfig, PidController
-
         cfg = PidConfig(mass=setting.vehicle.mass)
         cfg = replace(cfg, max_tilt_deg=settings.tilt(cfg.max_tilt_deg))
         return Built(PidController(cfg, name=label), command_bounds=cfg.bounds())
@@ -529,9 +540,6 @@ class FlcRecipe:
 
     def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
         """The aerial FLC of :mod:`aerolearn.control.flc_aerial` with the experiment's options."""
-        from aerolearn.control.flc import FlcMode
-        from aerolearn.control.flc_aerial import AerialFlc, thesis_aerial_config
-
         mode = {
             FlcKind.FLC: FlcMode.FLC,
             FlcKind.FLC_I: FlcMode.FLC_I,
@@ -574,17 +582,12 @@ class NmpcRecipe:
 
     def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
         """NMPC (and NMHE) for the flown vehicle; see the module docstring for the rules."""
-        from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
-        from aerolearn.models.trim import hover_trim
-
         opt = settings.learning
         vehicle = setting.vehicle
         backend, why = opt.resolved_backend()
         notes: tuple[str, ...] = () if why is None else (why,)
         weights: dict[str, Any] = {}
         if opt.nmpc_weights is NmpcWeights.THESIS_5:
-            from aerolearn.control.gp_nmpc import W_N_CH5, W_U_CH5, W_X_CH5
-
             weights = {"W_x": W_X_CH5, "W_u": W_U_CH5, "W_N": W_N_CH5}
         low_mass, bound_mass, cap, cap_note = nmpc_thrust_bounds(setting)
         if cap_note is not None:
@@ -610,7 +613,6 @@ class NmpcRecipe:
         bounds[0][2], bounds[1][2] = -np.pi, np.pi
         if not self.with_nmhe:
             return Built(ctrl, command_bounds=bounds, notes=notes, backend=backend.value)
-        from aerolearn.estimation.nmhe import Nmhe, NmheConfig
 
         names = opt.nmhe_params.names
         mass_bounds, warning = opt.nmhe_mass_bounds(setting)
@@ -645,9 +647,6 @@ class GpNmpcRecipe:
 
     def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
         """:class:`aerolearn.control.gp_nmpc.GpNmpc` for the flown vehicle (bounds (5.21))."""
-        from aerolearn.control import gp_nmpc
-        from aerolearn.learning.gp import KernelKind, MixtureConfig
-
         opt, gp = settings.learning, settings.gp
         vehicle = setting.vehicle
         backend, why = opt.resolved_backend()
@@ -655,8 +654,6 @@ class GpNmpcRecipe:
         if settings.tilt_max_deg is not None:
             extra["tilt_max_deg"] = float(settings.tilt_max_deg)
         if opt.nmpc_weights is NmpcWeights.THESIS_3_6:
-            from aerolearn.control.nmpc import PositionNmpcConfig
-
             d = PositionNmpcConfig()
             extra |= {"W_x": d.W_x, "W_u": d.W_u, "W_N": d.W_N}
         cfg = gp_nmpc.GpNmpcConfig(
@@ -846,8 +843,6 @@ def build(label: str, setting: FlightSetting, settings: LabelSettings | None = N
         return built
     lat = compute_latency(label)
     built = replace(built, compute_latency_s=lat.seconds, compute_latency_source=lat.source)
-    from aerolearn.control.hold import FrozenHold
-    from aerolearn.models.trim import hover_trim
 
     vehicle = setting.vehicle
     hold = FrozenHold(
@@ -933,8 +928,6 @@ class CheckedController:
 
     def step(self, t: float, measurement: Any, reference: Any, estimate: Any) -> Any:
         """The wrapped controller's step, checked."""
-        from aerolearn.interfaces import ControlOutput
-
         out = self.inner.step(t, measurement, reference, estimate)
         if not isinstance(out, ControlOutput):
             raise ConfigError(

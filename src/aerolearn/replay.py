@@ -47,9 +47,15 @@ import numpy as np
 from aerolearn.atomic import write_text
 from aerolearn.config import from_mapping, load_toml, require, to_mapping
 from aerolearn.errors import ConfigError, LogFormatError
+from aerolearn.estimation.nmhe import Nmhe, NmheConfig, velocity_ode
+from aerolearn.experiments import plots
+from aerolearn.experiments.base import ExperimentResult
+from aerolearn.experiments.report import write_report
+from aerolearn.io import load_flight_log
 from aerolearn.io.spans import airborne_span, hover_thrust_ls, resample_log
 from aerolearn.log import Log
-from aerolearn.models.params import GRAVITY
+from aerolearn.models.dynamics import rk4, to_translational
+from aerolearn.models.params import GRAVITY, load_vehicle, vehicle_from_toml
 
 
 class ReplayEstimator(enum.Enum):
@@ -113,8 +119,6 @@ class ReplayResult:
 
 
 def _run_nmhe(cfg: ReplayConfig, air: Log) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    from aerolearn.estimation.nmhe import Nmhe, NmheConfig
-
     nm = Nmhe(
         NmheConfig(
             M=cfg.M,
@@ -144,9 +148,6 @@ def velocity_innovations(air: Log, hover: np.ndarray, f_xy: np.ndarray, dt: floa
     The model is the normalized translational model of the module docstring with the estimates
     ``hover`` (n,) and ``f_xy`` (n, 2) of step ``k``; the last row is NaN-free zero-padded.
     """
-    from aerolearn.estimation.nmhe import velocity_ode
-    from aerolearn.models.dynamics import rk4, to_translational
-
     F = rk4(velocity_ode(), dt, steps=2)
     v = np.array([to_translational(x)[3:6] for x in air.meas])
     out = np.zeros((len(air), 3))
@@ -181,8 +182,6 @@ def replay(
     ``vehicle`` (a vehicle TOML file or a shipped vehicle name) adds the thrust at full command in
     newtons, ``mass * g / T_h``. See the module docstring for what is estimated.
     """
-    from aerolearn.io import load_flight_log
-
     cfg = config or ReplayConfig()
     # the loader's warnings are held until the log is known to hold a flight: a log that cannot
     # be replayed gets its one error message alone
@@ -267,8 +266,6 @@ def replay(
         metrics["relative_difference"] = (metrics["hover_thrust"] - px4) / px4
     metrics["thrust_to_weight"] = 1.0 / metrics["hover_thrust"]
     if vehicle is not None:
-        from aerolearn.models.params import load_vehicle, vehicle_from_toml
-
         v = (
             vehicle_from_toml(str(vehicle))
             if Path(str(vehicle)).suffix == ".toml"
@@ -384,10 +381,6 @@ def write_replay_report(
     ``metrics.json`` follows the layout of :mod:`aerolearn.experiments.report` (``runs`` holds one
     run, the estimator's label) and repeats ``hover_thrust`` and ``px4_hover_thrust`` at the top.
     """
-    from aerolearn.experiments import plots
-    from aerolearn.experiments.base import ExperimentResult
-    from aerolearn.experiments.report import write_report
-
     out = Path(out_dir)
     label = result.log.meta["label"]
     res = ExperimentResult(runs={label: result.metrics}, figures=result.figures, notes=result.notes)

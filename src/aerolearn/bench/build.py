@@ -22,8 +22,13 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from aerolearn.atomic import write_text
+from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
+from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import BackendUnavailableError
-from aerolearn.ocp import Backend, OcpDescription
+from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
+from aerolearn.estimation.nmhe import Nmhe, NmheConfig
+from aerolearn.models import load_vehicle
+from aerolearn.ocp import Backend, OcpDescription, build_solver
 
 #: the shipped OCPs, in report order
 SHIPPED = ("nmpc", "nmhe", "cascade-hnmpc", "cascade-lnmpc", "cascade-nmhe")
@@ -42,34 +47,23 @@ def shipped_description(name: str, horizon: int | None = None) -> OcpDescription
     """
     from dataclasses import replace
 
-    from aerolearn.models import load_vehicle
-
     if name == "nmpc":
-        from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
-
         cfg = PositionNmpcConfig(backend=Backend.IPOPT)
         if horizon is not None:
             cfg = replace(cfg, N=horizon)
         return PositionNmpc(cfg).desc
     if name == "nmhe":
-        from aerolearn.estimation.nmhe import Nmhe, NmheConfig
-
         cfg = NmheConfig(backend=Backend.IPOPT)
         if horizon is not None:
             cfg = replace(cfg, M=horizon + 1)
         return Nmhe(cfg).desc
     if name in ("cascade-hnmpc", "cascade-lnmpc"):
-        from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
-        from aerolearn.estimation.cascade_nmhe import CascadeNmheConfig
-
         cfg = CascadeNmpcConfig(backend=Backend.IPOPT)
         if horizon is not None:
             cfg = replace(cfg, N_high=horizon, N_low=horizon)
         ctrl = CascadeNmpc(load_vehicle(CascadeNmheConfig().vehicle), cfg)
         return ctrl.desc_high if name == "cascade-hnmpc" else ctrl.desc_low
     if name == "cascade-nmhe":
-        from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
-
         cfg = CascadeNmheConfig(backend=Backend.IPOPT)
         if horizon is not None:
             cfg = replace(cfg, M=horizon + 1)
@@ -138,8 +132,6 @@ def build_once(name: str, backend: Backend, cache: str, horizon: int | None = No
     peak resident memory of the largest compiler process seen (MB; 0 when nothing was compiled;
     sampled every 10 ms, see :class:`_PeakRss`).
     """
-    from aerolearn.ocp import build_solver
-
     os.environ["AEROLEARN_CACHE"] = cache
     desc = shipped_description(name, horizon)
     probe = _PeakRss()

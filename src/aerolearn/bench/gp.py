@@ -42,7 +42,14 @@ from pathlib import Path
 import numpy as np
 
 from aerolearn.atomic import write_text
+from aerolearn.bench.ocp import measurement12
+from aerolearn.control.gp_nmpc import GpNmpc, GpNmpcConfig, chapter5_nmpc
 from aerolearn.errors import BackendUnavailableError
+from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+from aerolearn.models import GRAVITY, rk4, translational_ode
+from aerolearn.ocp import Backend
+from aerolearn.references.paths import WallSurvey
+from aerolearn.sim.disturbances import OutdoorWind
 
 MASS_M100 = 3.8
 HORIZON_STEPS = 16
@@ -58,9 +65,6 @@ def _stats(ms: list[float]) -> dict[str, float]:
 
 
 def _filled_mixture(seed: int = 0):
-    from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
-    from aerolearn.sim.disturbances import OutdoorWind
-
     wind = OutdoorWind()
     rng = np.random.default_rng(seed)
     wind.reset(rng, 200.0)
@@ -111,14 +115,6 @@ def mixture_bench(iterations: int = 300) -> dict:
 
 def gp_nmpc_bench(backend: str, duration: float, long_s: float) -> dict:
     """The whole GP-NMPC step in a closed loop on ``backend`` (see the module docstring)."""
-    from aerolearn.bench.ocp import measurement12
-    from aerolearn.control.gp_nmpc import GpNmpc, GpNmpcConfig, chapter5_nmpc
-    from aerolearn.learning.gp import MixtureConfig
-    from aerolearn.models import GRAVITY, rk4, translational_ode
-    from aerolearn.ocp import Backend
-    from aerolearn.references.paths import WallSurvey
-    from aerolearn.sim.disturbances import OutdoorWind
-
     warnings.simplefilter("ignore")
     try:
         cfg = GpNmpcConfig(

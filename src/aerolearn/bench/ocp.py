@@ -27,6 +27,7 @@ import numpy as np
 from aerolearn.atomic import write_text
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import BackendUnavailableError
+from aerolearn.estimation.nmhe import Nmhe, NmheConfig
 from aerolearn.interfaces import RefSample
 from aerolearn.models import GRAVITY, rk4, rotation_zyx, translational_ode
 from aerolearn.ocp import Backend
@@ -207,8 +208,6 @@ def dompc_closed_loop(duration: float) -> dict:
 
 def nmhe_bench(log: dict, backend: Backend) -> dict:
     """Step times of the §3.4.1.2 NMHE (``M = 40``, 30 Hz) fed with a closed-loop log."""
-    from aerolearn.estimation.nmhe import Nmhe, NmheConfig
-
     est = Nmhe(NmheConfig(backend=backend))
     X, U = log["_X"], log["_U"]
     every = round(100 / est.rate_hz)

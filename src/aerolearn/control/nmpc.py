@@ -36,7 +36,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from aerolearn.config import from_mapping, load_toml, require
+from aerolearn.config import (
+    from_mapping,
+    load_toml,
+    require,
+    require_int,
+    require_number,
+    require_positive,
+    require_vector,
+    require_weights,
+)
 from aerolearn.errors import ShapeError
 from aerolearn.interfaces import (
     CommandKind,
@@ -124,14 +133,6 @@ class PositionNmpcConfig:
     delay_s: float = 0.0
 
     def __post_init__(self) -> None:
-        from aerolearn.config import (
-            require_int,
-            require_number,
-            require_positive,
-            require_vector,
-            require_weights,
-        )
-
         require_int(self.N, "N", 1)
         require_positive(self.Ts, "Ts", "s")
         require_int(self.rk4_steps, "rk4_steps", 1)

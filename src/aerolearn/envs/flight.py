@@ -254,6 +254,8 @@ def experiment_scenario(name: str, config: str | Path | None = None) -> Scenario
     ``config`` is a configuration TOML as ``aerolearn run NAME --config FILE`` reads it (overlaid
     on the experiment's defaults); the experiment must be an aerial one (with a ``scenario``).
     """
+    # lazy: the experiments layer (every experiment, the report writer, matplotlib) is loaded only
+    # for this lookup, not by every environment (e.g. each worker of a vectorised PPO run)
     from aerolearn.experiments.base import get
     from aerolearn.experiments.report import resolve_config
 

@@ -222,7 +222,9 @@ def register(cls: type[Experiment]) -> type[Experiment]:
 
 
 def _load_all() -> None:
-    # importing the package imports every experiment module, which registers them
+    # The registry's one late import (a deliberate cycle): the catalog imports every experiment
+    # module, each of which imports this module to register itself, so it cannot be imported here
+    # at the top; the first lookup loads it.
     import aerolearn.experiments.catalog  # noqa: F401
 
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from aerolearn.errors import ConfigError
+from aerolearn.experiments import metrics
 from aerolearn.interfaces import Reference
 from aerolearn.log import Log
 from aerolearn.models.params import VehicleParams
@@ -146,8 +147,6 @@ def fly_scenario(
 
 def learning_metrics(log: Log, transient_s: float = 3.0) -> dict[str, Any]:
     """Estimation summary and estimator solve times of ``log`` (empty without an estimator)."""
-    from aerolearn.experiments import metrics
-
     out: dict[str, Any] = {}
     if log.estimate.shape[1]:
         out["estimation"] = metrics.estimation_summary(log, None, transient_s)
@@ -208,8 +207,6 @@ def fly_labels(
         controller, say) has no log and the row of :func:`error_run`; the others still fly. A
         :class:`~aerolearn.errors.ConfigError` is raised as it is.
     """
-    from aerolearn.experiments import metrics
-
     logs: dict[str, Log] = {}
     runs: dict[str, dict[str, Any]] = {}
     for label in labels:

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from aerolearn.errors import ConfigError
+from aerolearn.experiments import metrics
 from aerolearn.experiments.base import RunContext
-from aerolearn.experiments.flight import ERROR_STATUS
+from aerolearn.experiments.flight import ERROR_STATUS, fly_scenario
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import LabelSettings
 from aerolearn.scenarios import Scenario
@@ -85,9 +86,6 @@ def fly_study_flight(job: StudyFlight) -> dict[str, Any]:
     """Fly ``job``; its Euclidean (window, steady state) and z errors (m), its exit status and
     ``error`` (None; for a controller that raised, its message, NaN errors and the status
     ``error``)."""
-    from aerolearn.experiments import metrics
-    from aerolearn.experiments.flight import fly_scenario
-
     try:
         log = fly_scenario(
             job.label, job.scenario, job.seed, job.settings, meta={"experiment": job.experiment}
@@ -144,7 +142,6 @@ def level_study(
     Returns ``runs`` (``"label@level"`` -> aggregated metrics), the raw per-repeat values
     ``{metric: {level: {label: [...]}}}`` and the exit statuses in the same layout.
     """
-    from aerolearn.experiments import metrics
 
     def make_job(i: int, label: str, seed: int) -> StudyFlight:
         g = groups[i]

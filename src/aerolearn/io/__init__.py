@@ -10,7 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from aerolearn.errors import LogFormatError
+from aerolearn.io.tabular import read_table
 from aerolearn.io.timebase import LogWarning
+from aerolearn.io.ulog import read_ulog
 from aerolearn.log import Log
 
 __all__ = ["LogWarning", "load_flight_log"]
@@ -25,12 +27,8 @@ def load_flight_log(path: str | Path, rate_hz: float = 50.0) -> Log:
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".ulg":
-        from aerolearn.io.ulog import read_ulog
-
         return read_ulog(p, rate_hz=rate_hz)
     if suffix in (".csv", ".parquet"):
-        from aerolearn.io.tabular import read_table
-
         return read_table(p)
     if suffix == ".npz":
         if not p.is_file():

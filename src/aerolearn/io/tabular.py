@@ -41,6 +41,7 @@ from aerolearn.atomic import atomic_open
 from aerolearn.errors import LogFormatError
 from aerolearn.io.timebase import assemble_log, check_timestamps, gap_mask
 from aerolearn.log import Log
+from aerolearn.models.dynamics import rotation_zyx
 
 #: required columns, in the order :func:`write_table` writes them
 REQUIRED_COLUMNS = (
@@ -176,8 +177,6 @@ def log_columns(log: Log, max_thrust_N: float | None = None) -> dict[str, np.nda
     and ``hover_thrust_ref = m g / max_thrust_N`` when its meta has the weight
     (``meta["hover_thrust"]``, N); ``max_thrust_N`` is then required.
     """
-    from aerolearn.models.dynamics import rotation_zyx
-
     sim = log.meta.get("command_kind") == "attitude-thrust" and "thrust" not in log.ctrl
     if sim and not (max_thrust_N and max_thrust_N > 0):
         raise LogFormatError(

@@ -19,6 +19,7 @@ import numpy as np
 
 from aerolearn.errors import LogFormatError
 from aerolearn.log import Log
+from aerolearn.models.dynamics import rotation_zyx
 
 
 class LogWarning(UserWarning):
@@ -162,8 +163,6 @@ def assemble_log(
     velocity ``R^T v``); ``truth`` and ``estimate`` are empty; the references repeat the
     estimated state (a recorded flight has no aerolearn reference; ``meta["reference"]`` says so).
     """
-    from aerolearn.models.dynamics import rotation_zyx
-
     n = len(t)
     R = rotation_zyx(euler[:, 0], euler[:, 1], euler[:, 2])  # (3, 3, n)
     vel_b = np.einsum("jin,nj->ni", R, np.asarray(vel_world, dtype=float))

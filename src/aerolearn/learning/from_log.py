@@ -35,6 +35,7 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.errors import LogFormatError
+from aerolearn.io.learning import ThrustModel, learning_segments
 from aerolearn.learning.gp import (
     DisturbanceMixture,
     MixtureConfig,
@@ -42,6 +43,7 @@ from aerolearn.learning.gp import (
 )
 from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.log import Log
+from aerolearn.models import rk4, to_translational, translational_ode
 
 AXES = ("x", "y", "z")
 
@@ -86,9 +88,6 @@ def disturbance_targets(
     use_meas : the measured state (what the controller sees) rather than the true state
     airborne : keep only the airborne part (None: when the log has a land detector column)
     """
-    from aerolearn.io.learning import ThrustModel, learning_segments
-    from aerolearn.models import rk4, to_translational, translational_ode
-
     require(mass_kg > 0, "mass_kg", "must be positive (kg)")
     thrust = thrust or ThrustModel(mass_kg=mass_kg)
     data = learning_segments(log, rate_hz, thrust, airborne=airborne, use_meas=use_meas)

@@ -9,6 +9,8 @@ See ``docs/ocp.md``.
 
 from __future__ import annotations
 
+from aerolearn.errors import BackendUnavailableError, ConfigError
+from aerolearn.ocp.acados import AcadosOptions, AcadosSolver, load_acados
 from aerolearn.ocp.builders import covariance_weight, mhe_ocp, tracking_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.ocp.info import INFO_KEYS, SolveInfo, SolveStatus
@@ -40,9 +42,6 @@ __all__ = [
 
 def acados_available() -> tuple[bool, str]:
     """Whether the acados backend can be used, and why not."""
-    from aerolearn.errors import BackendUnavailableError
-    from aerolearn.ocp.acados import load_acados
-
     try:
         load_acados()
     except BackendUnavailableError as exc:
@@ -65,8 +64,6 @@ def build_solver(
     BackendUnavailableError
         if the backend (acados) cannot be loaded.
     """
-    from aerolearn.errors import ConfigError
-
     try:
         backend = Backend(backend)
     except ValueError:
@@ -77,6 +74,5 @@ def build_solver(
         return CasadiRtiSolver(desc, CasadiRtiOptions(**mode))
     if backend is Backend.IPOPT:
         return IpoptSolver(desc)
-    from aerolearn.ocp.acados import AcadosOptions, AcadosSolver
 
     return AcadosSolver(desc, AcadosOptions(**mode))

@@ -19,7 +19,9 @@ import numpy as np
 
 from aerolearn.atomic import atomic_open
 from aerolearn.errors import ConfigError
+from aerolearn.interfaces import ComputeTiming
 from aerolearn.progress import progress_bar
+from aerolearn.sim.runner import compute_timing, compute_timing_override
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -63,17 +65,12 @@ def _ray_init(workers: int, address: str | None) -> Any:
 
 def _compute_mode() -> str | None:
     """The computation timing an enclosing :func:`aerolearn.sim.runner.compute_timing` sets."""
-    from aerolearn.sim.runner import compute_timing_override
-
     mode = compute_timing_override()
     return None if mode is None else mode.value
 
 
 def _with_compute(fn: Callable[[T], R], mode: str, item: T) -> R:
     """``fn(item)`` inside ``compute_timing(mode)`` (a Ray task carries the caller's timing)."""
-    from aerolearn.interfaces import ComputeTiming
-    from aerolearn.sim.runner import compute_timing
-
     with compute_timing(ComputeTiming(mode)):
         return fn(item)
 
