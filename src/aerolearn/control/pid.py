@@ -23,7 +23,7 @@ from aerolearn.interfaces import (
     Reference,
     state_measurement,
 )
-from aerolearn.models.dynamics import attitude_from_thrust_vector, rotation_zyx
+from aerolearn.models.dynamics import attitude_from_thrust_vector, body_to_world_velocity
 from aerolearn.models.params import GRAVITY, VehicleParams
 
 
@@ -140,7 +140,7 @@ class PidController:
                 self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0)
             )
         ref = reference.evaluate(t)
-        pos, vel = x[0:3], rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
+        pos, vel = x[0:3], body_to_world_velocity(x)
         e_pos = ref.pos[0] - pos
         v_sp = np.asarray(c.kp_pos) * e_pos + ref.vel[0]
         e_vel = v_sp - vel

@@ -77,7 +77,7 @@ from aerolearn.config import as_enum, from_mapping, require
 from aerolearn.errors import ConfigError
 from aerolearn.interfaces import CommandKind, ControlOutput, RefSample
 from aerolearn.log import Log
-from aerolearn.models.dynamics import STATE_NAMES, rotation_zyx
+from aerolearn.models.dynamics import STATE_NAMES, body_to_world_velocity, rotation_zyx
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.models.trim import hover_trim
 from aerolearn.references import Hover
@@ -691,7 +691,7 @@ class FlightEnv(gym.Env):
         obs = np.empty(len(OBSERVATION_NAMES))
         obs[0:12] = meas
         obs[12:15] = ref.pos[0] - meas[0:3]
-        v_world = rotation_zyx(meas[6], meas[7], meas[8]) @ meas[3:6]
+        v_world = body_to_world_velocity(meas)
         obs[15:18] = ref.vel[0] - v_world
         obs[18:21] = ref.acc[0]
         obs[21] = _wrap(float(ref.yaw[0]) - float(meas[8]))
@@ -704,7 +704,7 @@ class FlightEnv(gym.Env):
     def _errors(x: np.ndarray, ref: RefSample) -> tuple[float, float]:
         """True position error (m) and world velocity error (m/s)."""
         ep = float(np.linalg.norm(x[0:3] - ref.pos[0]))
-        v = rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
+        v = body_to_world_velocity(x)
         return ep, float(np.linalg.norm(v - ref.vel[0]))
 
     def _tracking(self) -> dict[str, float]:

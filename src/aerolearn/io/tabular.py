@@ -41,7 +41,7 @@ from aerolearn.atomic import atomic_open
 from aerolearn.errors import LogFormatError
 from aerolearn.io.timebase import assemble_log, check_timestamps, gap_mask
 from aerolearn.log import Log
-from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.dynamics import body_to_world_velocity
 
 #: required columns, in the order :func:`write_table` writes them
 REQUIRED_COLUMNS = (
@@ -185,8 +185,7 @@ def log_columns(log: Log, max_thrust_N: float | None = None) -> dict[str, np.nda
         )
 
     s = log.state
-    R = rotation_zyx(s[:, 6], s[:, 7], s[:, 8])  # (3, 3, n)
-    v_world = np.einsum("ijn,nj->ni", R, s[:, 3:6])
+    v_world = body_to_world_velocity(s)
     cols: dict[str, np.ndarray] = {"t": log.t}
     for i, k in enumerate(("x", "y", "z")):
         cols[k] = s[:, i]

@@ -182,8 +182,19 @@ def rk4(f: ca.Function, dt: float, steps: int = 1, name: str = "rk4") -> ca.Func
 
 
 def body_to_world_velocity(x12: np.ndarray) -> np.ndarray:
-    """World-frame velocity (3,) of a 12-state vector (m/s)."""
-    return rotation_zyx(x12[6], x12[7], x12[8]) @ x12[3:6]
+    """World-frame velocity (m/s) of a 12-state ``(12,)`` -> ``(3,)``, or of states ``(n, 12)`` ->
+    ``(n, 3)``: ``R_EB(phi, theta, psi) @ [u, v, w]`` (body velocity in m/s, ZYX Euler angles in rad).
+
+    The one home of this rotation for NumPy states (the controllers, disturbances, faults,
+    environments and log writers call it). A batch is rotated at once (every row's
+    :func:`rotation_zyx` as arrays, contracted with :func:`numpy.einsum`: the same arithmetic, in
+    the same order, as writing out the three products); one state goes through the matrix product
+    of its rotation, which may round differently, by at most about 1e-15 m/s.
+    """
+    x = np.asarray(x12, dtype=float)
+    if x.ndim == 1:
+        return rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
+    return np.einsum("ijn,nj->ni", rotation_zyx(x[:, 6], x[:, 7], x[:, 8]), x[:, 3:6])
 
 
 def to_translational(x12: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerolearn.config import require, require_finite
-from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.dynamics import body_to_world_velocity
 from aerolearn.models.params import VehicleParams
 
 #: air density, kg/m^3
@@ -326,7 +326,7 @@ class FanGust(Disturbance):
         return (0.0, 0.0, 0.0) if out is None else (out[0], out[1], out[2])
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
-        vw = (rotation_zyx(x[6], x[7], x[8]) @ x[3:6]).tolist()
+        vw = body_to_world_velocity(x).tolist()
         wx, wy, wz = self._wind(t, float(x[0]), float(x[1]), float(x[2]))
         rx, ry, rz = wx - vw[0], wy - vw[1], wz - vw[2]
         c = 0.5 * AIR_DENSITY * self.cda * math.sqrt(rx * rx + ry * ry + rz * rz)

@@ -42,7 +42,7 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.interfaces import CommandKind, ControlOutput, EstimateOutput, Reference, RefSample
-from aerolearn.models.dynamics import rotation_zyx
+from aerolearn.models.dynamics import body_to_world_velocity
 from aerolearn.models.params import VehicleParams
 from aerolearn.sim.disturbances import Disturbance, Effect
 
@@ -438,7 +438,7 @@ class LinearDrag(Disturbance):
         require(self.coefficient >= 0, "LinearDrag.coefficient", "must be >= 0 (N s/m)")
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
-        eff.force -= self.coefficient * (rotation_zyx(x[6], x[7], x[8]) @ x[3:6])
+        eff.force -= self.coefficient * body_to_world_velocity(x)
 
 
 def plant_vehicle(vehicle: VehicleParams, fault: Fault) -> VehicleParams:
