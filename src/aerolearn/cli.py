@@ -296,11 +296,11 @@ def _cmd_learn_gp(args: argparse.Namespace) -> int:
     if args.mass:
         mass = float(args.mass)
     else:
-        from aerolearn.tuning.tuner import vehicle_of
+        from aerolearn.models import resolve_vehicle
 
         name = args.vehicle or log.meta.get("vehicle")
         try:
-            mass = vehicle_of(str(name)).mass
+            mass = resolve_vehicle(str(name)).mass
         except AerolearnError:
             raise ConfigError(
                 f"learn-gp: the nominal model needs the vehicle's mass: give --vehicle or --mass "

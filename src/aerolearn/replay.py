@@ -55,7 +55,7 @@ from aerolearn.io import load_flight_log
 from aerolearn.io.spans import airborne_span, hover_thrust_ls, resample_log
 from aerolearn.log import Log
 from aerolearn.models.dynamics import rk4, to_translational
-from aerolearn.models.params import GRAVITY, load_vehicle, vehicle_from_toml
+from aerolearn.models.params import GRAVITY, resolve_vehicle
 
 
 class ReplayEstimator(enum.Enum):
@@ -266,11 +266,7 @@ def replay(
         metrics["relative_difference"] = (metrics["hover_thrust"] - px4) / px4
     metrics["thrust_to_weight"] = 1.0 / metrics["hover_thrust"]
     if vehicle is not None:
-        v = (
-            vehicle_from_toml(str(vehicle))
-            if Path(str(vehicle)).suffix == ".toml"
-            else load_vehicle(str(vehicle))
-        )
+        v = resolve_vehicle(vehicle)
         metrics["vehicle"] = v.name
         metrics["max_thrust_N"] = v.mass * GRAVITY / metrics["hover_thrust"]
     out_log = Log(

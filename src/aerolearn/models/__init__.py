@@ -21,6 +21,7 @@ from aerolearn.models.params import (
     VehicleParams,
     available_vehicles,
     load_vehicle,
+    resolve_vehicle,
     vehicle_from_toml,
 )
 from aerolearn.models.trim import Trim, hover_trim
@@ -42,6 +43,7 @@ __all__ = [
     "hover_trim",
     "load_vehicle",
     "nominal_params",
+    "resolve_vehicle",
     "rigid_body_ode",
     "rk4",
     "rotation_zyx",

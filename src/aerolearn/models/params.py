@@ -273,3 +273,18 @@ def vehicle_from_toml(path: str | Path, **overrides: Any) -> VehicleParams:
     data.pop("world", None)
     data.setdefault("name", Path(path).stem)
     return from_mapping(VehicleParams, data, where=str(path))
+
+
+def resolve_vehicle(name_or_path: str | Path, **overrides: Any) -> VehicleParams:
+    """A vehicle parameter set by shipped name (``quad-micro``) or from a TOML file path.
+
+    A path ending in ``.toml``, or naming an existing file, is read by :func:`vehicle_from_toml`;
+    anything else is a shipped name for :func:`load_vehicle` (an unknown one raises
+    :class:`ConfigError` with the available names). ``overrides`` (e.g. ``mass`` in kg) replace
+    fields before validation. The one name-or-path lookup of the package (scenarios, the replay,
+    the command line).
+    """
+    text = str(name_or_path)
+    if text.endswith(".toml") or Path(text).is_file():
+        return vehicle_from_toml(text, **overrides)
+    return load_vehicle(text, **overrides)

@@ -48,7 +48,7 @@ from aerolearn.atomic import write_text
 from aerolearn.config import dumps_toml, from_mapping, load_toml, require, to_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.interfaces import Reference
-from aerolearn.models.params import VehicleParams, load_vehicle, vehicle_from_toml
+from aerolearn.models.params import VehicleParams, resolve_vehicle
 from aerolearn.references.factory import REFERENCE_CLASSES, ReferenceKind, reference_from_config
 from aerolearn.sim import disturbances as dist
 from aerolearn.sim.lowlevel import LowLevelConfig
@@ -147,9 +147,7 @@ class FlightConfig:
     def load_vehicle(self) -> VehicleParams:
         """The true vehicle (a shipped name or a vehicle TOML), with the mass override."""
         overrides = {} if self.mass is None else {"mass": self.mass}
-        if self.vehicle.endswith(".toml"):
-            return vehicle_from_toml(self.vehicle, **overrides)
-        return load_vehicle(self.vehicle, **overrides)
+        return resolve_vehicle(self.vehicle, **overrides)
 
 
 class DisturbanceKind(enum.Enum):
