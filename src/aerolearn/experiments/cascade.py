@@ -367,7 +367,7 @@ class CascadeSquareExperiment(Experiment):
         }
         if all(lab in runs for lab in LABELS):
             a, b = (runs[lab]["euclidean_error_mean_m"] for lab in LABELS)
-            extra["euclidean_improvement_pct"] = 100.0 * (1.0 - b / a)
+            extra["euclidean_improvement_pct"] = metrics.improvement_pct(a, b)
         notes = [
             "Actuator command: Omega_i = sqrt(Omega*_i^2 + Omega+_i^2) (thrusts add; a sum of "
             "speeds would give ~2 m g at the references).",

@@ -235,16 +235,18 @@ def fly_labels(
 def improvement(
     runs: Mapping[str, Mapping[str, Any]], key: str, base: str, learned: str
 ) -> tuple[float, float] | None:
-    """``(base - learned, 100 (base - learned) / base)`` of metric ``key`` (units of the metric, %).
+    """``(base - learned, 100 (base - learned) / base)`` of metric ``key`` (units of the metric, %;
+    :func:`~aerolearn.experiments.metrics.improvement_pct`).
 
-    None unless both labels ran and the base value is non-zero.
+    None unless both labels ran and the base value is positive.
     """
     if base not in runs or learned not in runs or not runs[base].get(key):
         return None
     if runs[learned].get(key) is None:  # the learned label raised (see error_run)
         return None
     a, b = float(runs[base][key]), float(runs[learned][key])
-    return a - b, 100.0 * (a - b) / a
+    pct = metrics.improvement_pct(a, b)
+    return None if pct is None else (a - b, pct)
 
 
 def section_errors(log: Log, sections: Sequence[tuple[float, float]]) -> dict[str, float]:

@@ -311,12 +311,6 @@ def axis_errors_figure(logs: dict[str, Log]) -> Figure:
     return fig
 
 
-def _pct(a: float | None, b: float | None) -> float | None:
-    if a is None or b is None or a <= 0:
-        return None
-    return 100.0 * (1.0 - b / a)
-
-
 def _fmt_pct(x: float | None) -> str:
     return "–" if x is None else f"{x:.1f} %"
 
@@ -347,14 +341,14 @@ def _thesis_rows(runs: dict[str, dict[str, Any]]) -> list[ThesisRow]:
         ThesisRow(
             "GP-NMPC improvement over NMPC (target >= 20 %)",
             "35.6 %",
-            _fmt_pct(_pct(e("nmpc"), e("gp-nmpc"))),
+            _fmt_pct(metrics.improvement_pct(e("nmpc"), e("gp-nmpc"))),
         )
     )
     rows.append(
         ThesisRow(
             "GP-NMPC improvement over NMHE-NMPC (target >= 10 %)",
             "23 %",
-            _fmt_pct(_pct(e("nmpc-nmhe"), e("gp-nmpc"))),
+            _fmt_pct(metrics.improvement_pct(e("nmpc-nmhe"), e("gp-nmpc"))),
         )
     )
     if "nmpc-nmhe_thesis-ur" in runs:
@@ -362,7 +356,7 @@ def _thesis_rows(runs: dict[str, dict[str, Any]]) -> list[ThesisRow]:
             ThesisRow(
                 "GP-NMPC improvement over the thesis's NMHE-NMPC (u_r(4) = 1.2 m g - 2 F_z)",
                 "23 %",
-                _fmt_pct(_pct(e("nmpc-nmhe_thesis-ur"), e("gp-nmpc"))),
+                _fmt_pct(metrics.improvement_pct(e("nmpc-nmhe_thesis-ur"), e("gp-nmpc"))),
             )
         )
     if "gp-nmpc_pp" in runs:
@@ -714,7 +708,7 @@ class QuarrySwitchExperiment(Experiment):
             ThesisRow(
                 "improvement after the switch",
                 "22.2 % (real flight, calmer day)",
-                _fmt_pct(_pct(after["nmpc"], after["gp-nmpc"])),
+                _fmt_pct(metrics.improvement_pct(after["nmpc"], after["gp-nmpc"])),
             ),
         ]
         notes = [
@@ -778,7 +772,7 @@ def sweep_figure(grid: dict[str, np.ndarray], f_m, periods, base: str) -> Figure
     """Heat map of GP-NMPC's improvement over ``base`` (%) on the f_m x T grid."""
     fig = plots._new(1, height=4.0, width=6.0)
     ax = fig.subplots()
-    imp = 100.0 * (1.0 - grid["gp-nmpc"] / grid[base])
+    imp = metrics.improvement_pct(grid[base], grid["gp-nmpc"])
     lim = float(np.nanmax(np.abs(imp))) if np.isfinite(imp).any() else 1.0
     im = ax.imshow(imp, origin="lower", cmap="RdBu", vmin=-lim, vmax=lim, aspect="auto")
     for i in range(len(f_m)):
@@ -846,7 +840,7 @@ class WindSweepExperiment(Experiment):
                     figures[f"improvement_vs_{base}"] = sweep_figure(
                         grid, cfg.f_m, cfg.periods, base
                     )
-                    imp = 100 * (1 - grid["gp-nmpc"] / grid[base])
+                    imp = metrics.improvement_pct(grid[base], grid["gp-nmpc"])
                     i, j = np.unravel_index(np.nanargmin(imp), imp.shape)
                     rows.append(
                         ThesisRow(

@@ -39,6 +39,22 @@ _OK_CODES = (0.0, 1.0)
 
 
 # ------------------------------------------------------------------------------------------ helpers
+def improvement_pct(base: Any, learned: Any) -> Any:
+    """How much smaller ``learned`` is than ``base``, in %: ``100 (base - learned) / base``.
+
+    The one improvement figure of the reports (a learned controller's error against its
+    baseline's; the units of the two cancel). Arrays (e.g. a sweep's grid) are taken elementwise
+    as they are; for scalars the result is None when either value is missing (None) or ``base``
+    is not positive (no relative improvement can be stated).
+    """
+    if isinstance(base, np.ndarray) or isinstance(learned, np.ndarray):
+        b, x = np.asarray(base, dtype=float), np.asarray(learned, dtype=float)
+        return 100.0 * (b - x) / b
+    if base is None or learned is None or not base > 0:
+        return None
+    return 100.0 * (float(base) - float(learned)) / float(base)
+
+
 def _select(log: Log, window: Window) -> Log:
     if window is None:
         sub = log

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from aerolearn.config import require
-from aerolearn.experiments import plots
+from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import (
     Experiment,
     ExperimentResult,
@@ -94,7 +94,7 @@ def _table_rows(case: str, runs: dict[str, dict[str, Any]], z: bool = True) -> l
         ),
         ThesisRow(
             f"case {case}: Euclidean improvement",
-            _pct(100 * (1 - e1 / e0)),
+            _pct(metrics.improvement_pct(e0, e1)),
             _pct(_improvement(runs, "euclidean_error_mean_m")),
         ),
     ]
@@ -110,7 +110,7 @@ def _table_rows(case: str, runs: dict[str, dict[str, Any]], z: bool = True) -> l
             ),
             ThesisRow(
                 f"case {case}: z improvement",
-                _pct(100 * (1 - z1 / z0)),
+                _pct(metrics.improvement_pct(z0, z1)),
                 _pct(_improvement(runs, "z_error_mean_m")),
             ),
         ]

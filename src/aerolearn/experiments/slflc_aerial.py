@@ -32,7 +32,7 @@ from aerolearn.control.flc import (
     FlcMode,
 )
 from aerolearn.control.flc_aerial import AerialFlcConfig, ThesisCase
-from aerolearn.experiments import plots
+from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import (
     Experiment,
     ExperimentResult,
@@ -172,7 +172,7 @@ def _comparison_rows(
         imp = _improvement(runs, key)
         if imp is not None:
             ours += f" (improvement {100 * imp[0]:.2f} cm, {imp[1]:.1f} %)"
-        t_imp = 100.0 * (t_flc - t_sl) / t_flc
+        t_imp = metrics.improvement_pct(t_flc, t_sl)
         rows.append(
             ThesisRow(
                 f"{key} [m] FLC / SL-FLC",
