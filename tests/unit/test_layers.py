@@ -44,6 +44,14 @@ def _lint(tree: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+def _lint_with(tmp_path: Path, code: str) -> subprocess.CompletedProcess[str]:
+    """The checker's run on a copy of the package whose control/pid.py ends with ``code``."""
+    tree = _copy(tmp_path)
+    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
+    pid.write_text(pid.read_text() + code)
+    return _lint(tree)
+
+
 def test_the_package_keeps_its_layers(tmp_path):
     out = _lint(_copy(tmp_path))
     assert out.returncode == 0, out.stdout + out.stderr
@@ -51,32 +59,21 @@ def test_the_package_keeps_its_layers(tmp_path):
 
 
 def test_a_controller_importing_the_experiments_breaks_the_layers(tmp_path):
-    tree = _copy(tmp_path)
-    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
-    pid.write_text(pid.read_text() + "\nfrom aerolearn.experiments import metrics  # noqa\n")
-    out = _lint(tree)
+    out = _lint_with(tmp_path, "\nfrom aerolearn.experiments import metrics  # noqa\n")
     assert out.returncode == 1, out.stdout
     assert "aerolearn.control is not allowed to import aerolearn.experiments" in out.stdout
     assert "aerolearn.control.pid -> aerolearn.experiments.metrics" in out.stdout
 
 
 def test_a_function_local_upward_import_counts(tmp_path):
-    tree = _copy(tmp_path)
-    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
-    pid.write_text(
-        pid.read_text()
-        + "\n\ndef _late():\n    from aerolearn.replay import replay\n\n    return replay\n"
-    )
-    out = _lint(tree)
+    code = "\n\ndef _late():\n    from aerolearn.replay import replay\n\n    return replay\n"
+    out = _lint_with(tmp_path, code)
     assert out.returncode == 1, out.stdout
     assert "aerolearn.control.pid -> aerolearn.replay" in out.stdout
 
 
 def test_a_controller_reaching_into_the_simulator_breaks_its_contract(tmp_path):
     # the layers alone would allow it (sim is below control); the second contract does not
-    tree = _copy(tmp_path)
-    pid = tree / "src" / "aerolearn" / "control" / "pid.py"
-    pid.write_text(pid.read_text() + "\nfrom aerolearn.sim import plant  # noqa\n")
-    out = _lint(tree)
+    out = _lint_with(tmp_path, "\nfrom aerolearn.sim import plant  # noqa\n")
     assert out.returncode == 1, out.stdout
     assert "aerolearn.control.pid -> aerolearn.sim.plant" in out.stdout
