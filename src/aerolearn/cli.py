@@ -19,6 +19,9 @@ from pathlib import Path
 from aerolearn.atomic import write_text
 from aerolearn.errors import AerolearnError, ConfigError, OutputError
 
+# Each command imports what it runs inside its function (start-up: ``aerolearn --help`` or a
+# usage error loads no experiment, solver or matplotlib); these are the CLI's only late imports.
+
 #: ``aerolearn`` exit statuses (see the module docstring)
 EXIT_OK, EXIT_NOTHING_FOUND, EXIT_ERROR, EXIT_RUNS_FAILED, EXIT_OUTPUT = 0, 1, 2, 3, 4
 
