@@ -145,6 +145,7 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from aerolearn.experiments.report import run_experiment
     from aerolearn.sim.interfaces import ComputeTiming
+    from aerolearn.sim.profile import PlantProfile
 
     if getattr(args, "scenario", None):
         if args.name not in (None, "scenario"):
@@ -169,6 +170,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             compute=ComputeTiming.REALTIME
             if getattr(args, "realtime", False)
             else ComputeTiming.DECLARED,
+            beside=PlantProfile(args.beside) if getattr(args, "beside", None) else None,
         )
     finally:
         if config is not None and config != args.config:
@@ -176,10 +178,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"report: {report.resolve()}")
     doc = json.loads((report.parent / "metrics.json").read_text())
     _print_headline(doc)
-    failed = doc.get("failed_runs") or {}
+    failed = dict(doc.get("failed_runs") or {})
+    total = len(doc["runs"])
+    beside = doc.get("beside")
+    if beside:  # --beside: the runs on the other profile count too
+        prof = beside["profile"]
+        failed |= {f"{lab} on {prof}": why for lab, why in beside["failed_runs"].items()}
+        total += len(beside["runs"])
+        print(f"beside ({prof}): {(report.parent / beside['report']).resolve()}")
     if not failed:
         return EXIT_OK
-    line = f"{len(failed)} of {len(doc['runs'])} runs did not pass: " + "; ".join(
+    line = f"{len(failed)} of {total} runs did not pass: " + "; ".join(
         f"{label} ({why})" for label, why in failed.items()
     )
     if getattr(args, "allow_failures", False):
@@ -404,6 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("flight", "ideal"),
         help="the simulated world of every flight (default: the configuration's, 'flight'; "
         "'aerolearn show profile' lists its values)",
+    )
+    r.add_argument(
+        "--beside",
+        choices=("flight", "ideal"),
+        help="also fly the experiment on this plant profile (same seed and settings) and show "
+        "its numbers beside this run's in the report's thesis table (thesis | ours | ours on "
+        "PROFILE); its own report goes to OUT/beside-PROFILE",
     )
     r.add_argument("--no-progress", action="store_true", help="hide progress bars")
     r.add_argument(

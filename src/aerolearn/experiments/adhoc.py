@@ -16,7 +16,8 @@ from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext,
 from aerolearn.experiments.flight import check_labels, fly_labels
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import FlcOptions, LabelSettings, LearningOptions
-from aerolearn.scenarios import resolve
+from aerolearn.scenarios import resolve, with_profile
+from aerolearn.sim.profile import PlantProfile
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,8 @@ class ScenarioRunConfig:
     learning : overrides of the NMPC/NMHE recipes
     flc : overrides of the FLC recipes
     quick_seconds : flight time of a ``--quick`` run, s
+    profile : the plant profile every flight flies in (:class:`~aerolearn.sim.profile.PlantProfile`;
+        ``--profile``); None: the scenario file's own (``[flight] profile``, default ``flight``)
     """
 
     scenario: str = "circle"
@@ -38,6 +41,7 @@ class ScenarioRunConfig:
     learning: LearningOptions = field(default_factory=LearningOptions)
     flc: FlcOptions = field(default_factory=FlcOptions)
     quick_seconds: float = 8.0
+    profile: PlantProfile | None = None
 
     def __post_init__(self) -> None:
         check_labels(self.controllers)
@@ -57,6 +61,8 @@ class ScenarioExperiment(Experiment):
     def run(self, cfg: ScenarioRunConfig, ctx: RunContext) -> ExperimentResult:
         """Fly every label on the scenario; standard metrics only."""
         scenario = resolve(cfg.scenario)
+        if cfg.profile is not None:
+            scenario = with_profile(scenario, cfg.profile)
         notes = [f"Scenario: {scenario.name} ({cfg.scenario})."]
         if ctx.quick:
             scenario = replace(scenario, duration=min(scenario.flight_time, cfg.quick_seconds))

@@ -63,6 +63,8 @@ class ThesisRow:
     quantity: str
     thesis: str
     ours: str
+    #: ours on the other plant profile (``aerolearn run --beside``), None when not flown
+    beside: str | None = None
 
 
 @dataclass
@@ -78,6 +80,9 @@ class ExperimentResult:
     extra : experiment-specific metrics for ``metrics.json``
     thesis : rows comparing the thesis's numbers with ours
     notes : free-text remarks printed in the report
+    beside : the same experiment flown on another plant profile (``aerolearn run --beside``):
+        ``profile``, ``report`` (its own report, relative to this one), ``runs`` (its metrics
+        summaries) and ``failed_runs``; None when not flown
     """
 
     runs: dict[str, dict[str, Any]]
@@ -86,6 +91,7 @@ class ExperimentResult:
     extra: dict[str, Any] = field(default_factory=dict)
     thesis: list[ThesisRow] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    beside: dict[str, Any] | None = None
 
 
 class FailurePolicy(enum.Enum):

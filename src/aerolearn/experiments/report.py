@@ -45,7 +45,9 @@ from aerolearn.experiments.base import (
 )
 from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
+from aerolearn.scenarios import with_profile
 from aerolearn.sim.interfaces import ComputeTiming
+from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import compute_timing
 
 #: metric keys shown in the report's main table
@@ -105,8 +107,17 @@ def run_experiment(
     progress: bool = True,
     resume: bool = False,
     compute: ComputeTiming = ComputeTiming.DECLARED,
+    beside: PlantProfile | None = None,
 ) -> Path:
     """Run experiment ``name`` and write its report into ``out``; returns the report's path.
+
+    ``beside`` (``aerolearn run --beside ideal``) flies the same experiment, seed, repeats and
+    settings once more with every plant profile set to ``beside``
+    (:func:`aerolearn.scenarios.with_profile`), writes that run's own report into
+    ``out/beside-<profile>/``, and adds its numbers as a column of this report's thesis table
+    (thesis | ours on this run's world | ours on ``beside``) and a results table of its own. An
+    experiment that flies no plant, or whose configuration already flies ``beside``, is refused
+    before anything flies.
 
     ``compute`` times the controller of every flight of the run (``REALTIME``: each step's
     measured wall time, ``aerolearn run --realtime``; ``DECLARED``: each label's declared
@@ -125,6 +136,7 @@ def run_experiment(
         raise ConfigError(f"repeats must be >= 1, got {repeats}")
     exp = get(name)
     cfg = resolve_config(name, config_file, quick)
+    other_cfg = None if beside is None else beside_config(name, cfg, beside)
     out_dir = Path(out) if out else Path("runs") / name.replace("/", "-")
     out_dir.mkdir(parents=True, exist_ok=True)
     with (
@@ -146,7 +158,24 @@ def run_experiment(
             progress,
             resume,
             compute,
+            (beside, other_cfg) if beside is not None else None,
         )
+
+
+def beside_config(name: str, cfg: Any, profile: PlantProfile) -> Any:
+    """The configuration ``cfg`` of experiment ``name`` with every plant profile set to
+    ``profile``, for ``aerolearn run --beside``; raises :class:`~aerolearn.errors.ConfigError`
+    (naming ``--beside``) when that changes nothing: the experiment flies no plant, or already
+    flies ``profile`` everywhere."""
+    other = with_profile(cfg, profile)
+    if with_profile(cfg, PlantProfile.FLIGHT) == with_profile(cfg, PlantProfile.IDEAL):
+        raise ConfigError(f"--beside: the experiment {name!r} flies no plant")
+    if other == cfg:
+        raise ConfigError(
+            f"--beside {profile.value}: the configuration of {name!r} already flies "
+            f"{profile.value!r}; fly it on the other profile, or use --profile"
+        )
+    return other
 
 
 def _run_locked(
@@ -162,8 +191,79 @@ def _run_locked(
     progress: bool,
     resume: bool,
     compute: ComputeTiming = ComputeTiming.DECLARED,
+    beside: tuple[PlantProfile, Any] | None = None,
 ) -> Path:
-    """:func:`run_experiment` once it holds the output directory's lock."""
+    """:func:`run_experiment` once it holds the output directory's lock (``beside``: the other
+    profile and the configuration that flies it)."""
+    args = (seed, quick, repeats, workers, address, progress, resume, compute)
+    result = _fly(exp, name, cfg, out_dir, *args)
+    if beside is not None:
+        profile, other_cfg = beside
+        sub = out_dir / f"beside-{profile.value}"
+        other = _fly(exp, name, other_cfg, sub, *args)
+        write_report(
+            name,
+            exp.describe(other_cfg),
+            other_cfg,
+            other,
+            sub,
+            seed=seed,
+            quick=quick,
+            repeats=repeats,
+            policy=exp.failure_policy,
+        )
+        shutil.rmtree(sub / "checkpoints", ignore_errors=True)
+        result = _with_beside(result, other, profile, sub.name, exp.failure_policy)
+    write_report(
+        name,
+        exp.describe(cfg),
+        cfg,
+        result,
+        out_dir,
+        seed=seed,
+        quick=quick,
+        repeats=repeats,
+        policy=exp.failure_policy,
+    )
+    shutil.rmtree(out_dir / "checkpoints", ignore_errors=True)
+    return out_dir / "report.md"
+
+
+def _with_beside(
+    result: ExperimentResult,
+    other: ExperimentResult,
+    profile: PlantProfile,
+    sub: str,
+    policy: FailurePolicy,
+) -> ExperimentResult:
+    """``result`` with ``other`` (the same experiment on ``profile``, reported in ``sub``) as its
+    thesis table's extra column (matched by quantity) and its ``beside`` record."""
+    ours_there = {r.quantity: r.ours for r in other.thesis}
+    thesis = [replace(r, beside=ours_there.get(r.quantity, "–")) for r in result.thesis]
+    record = {
+        "profile": profile.value,
+        "report": f"{sub}/report.md",
+        "runs": other.runs,
+        "failed_runs": failed_runs(other.runs, policy),
+    }
+    return replace(result, thesis=thesis, beside=record)
+
+
+def _fly(
+    exp: Any,
+    name: str,
+    cfg: Any,
+    out_dir: Path,
+    seed: int,
+    quick: bool,
+    repeats: int,
+    workers: int,
+    address: str | None,
+    progress: bool,
+    resume: bool,
+    compute: ComputeTiming,
+) -> ExperimentResult:
+    """Fly ``exp`` with ``cfg`` (and its repeats, aggregated); checkpoints under ``out_dir``."""
     ckpt = out_dir / "checkpoints"
     if ckpt.exists() and not resume:
         shutil.rmtree(ckpt)
@@ -214,19 +314,7 @@ def _run_locked(
                 title=f"{name}: {repeats} repeats",
             )
         result = replace(result, runs=agg)
-    write_report(
-        name,
-        exp.describe(cfg),
-        cfg,
-        result,
-        out_dir,
-        seed=seed,
-        quick=quick,
-        repeats=repeats,
-        policy=exp.failure_policy,
-    )
-    shutil.rmtree(ckpt, ignore_errors=True)
-    return out_dir / "report.md"
+    return result
 
 
 def _standard_figures(result: ExperimentResult) -> dict[str, Any]:
@@ -570,6 +658,27 @@ def plant_sentence(plant: Mapping[str, Any] | None) -> str:
     )
 
 
+def _beside_lines(beside: Mapping[str, Any]) -> list[str]:
+    """The report's section on the same experiment flown on the other profile."""
+    prof, runs = beside["profile"], beside["runs"]
+    lines = [
+        f"## The same flights on `{prof}`",
+        "",
+        f"The same experiment, seed, repeats and settings, with every plant profile `{prof}` "
+        f"(`--beside {prof}`); its own report: [{beside['report']}]({beside['report']}).",
+        "",
+    ]
+    lines += _tracking_table(runs) if _is_tracking(runs) else _scalar_table(runs)
+    failed = beside.get("failed_runs") or {}
+    if failed:
+        lines += [
+            f"**{len(failed)} of {len(runs)} runs on `{prof}` did not pass:** "
+            + "; ".join(f"{_cell(lab)} ({_cell(why)})" for lab, why in failed.items()),
+            "",
+        ]
+    return lines
+
+
 def write_report(
     name: str,
     description: str,
@@ -608,7 +717,9 @@ def write_report(
         "failed_runs": failed,
         "extra": result.extra,
         "thesis": [
-            {"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours} for r in result.thesis
+            {"quantity": r.quantity, "thesis": r.thesis, "ours": r.ours}
+            | ({} if r.beside is None else {"beside": r.beside})
+            for r in result.thesis
         ],
         "reliability": {
             label: r if "metrics" not in r else metrics.flat_reliability(r)
@@ -616,6 +727,8 @@ def write_report(
         },
         "notes": notes,
     }
+    if result.beside is not None:
+        doc["beside"] = result.beside
     write_text(
         out_dir / "metrics.json", json.dumps(_jsonable(doc), indent=2, sort_keys=True) + "\n"
     )
@@ -652,11 +765,26 @@ def write_report(
                 "below are not comparable.**",
                 "",
             ]
-        lines += ["| quantity | thesis | ours |", "|---|---|---|"]
-        lines += [
-            f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |" for r in result.thesis
-        ]
+        if result.beside is None:
+            lines += ["| quantity | thesis | ours |", "|---|---|---|"]
+            lines += [
+                f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} |"
+                for r in result.thesis
+            ]
+        else:
+            here = (plant or {}).get("profile", "this run")
+            lines += [
+                f"| quantity | thesis | ours on `{here}` | ours on `{result.beside['profile']}` |",
+                "|---|---|---|---|",
+            ]
+            lines += [
+                f"| {_cell(r.quantity)} | {_cell(r.thesis)} | {_cell(r.ours)} | "
+                f"{_cell(r.beside or '–')} |"
+                for r in result.thesis
+            ]
         lines.append("")
+    if result.beside is not None:
+        lines += _beside_lines(result.beside)
     if isinstance(result.extra.get("survival_table"), list):
         lines += [
             "## Survival (runs ok of N; bold: below 9 of 10)",

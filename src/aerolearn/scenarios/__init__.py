@@ -36,6 +36,8 @@ import dataclasses
 import enum
 import math
 import re
+import types
+import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -415,17 +417,19 @@ def check_physical(scenario: Scenario) -> None:
 def with_profile(config: Any, profile: PlantProfile) -> Any:
     """A copy of the configuration dataclass ``config`` in which every plant profile is
     ``profile``: each :class:`FlightConfig`'s and each field of type
-    :class:`~aerolearn.sim.profile.PlantProfile`, at any depth (other values are kept)."""
+    :class:`~aerolearn.sim.profile.PlantProfile` (or ``PlantProfile | None``, where None
+    means "the scenario's own"), at any depth (other values are kept)."""
     if isinstance(config, FlightConfig):
         return dataclasses.replace(config, profile=profile)
     if not dataclasses.is_dataclass(config) or isinstance(config, type):
         return config
     changes: dict[str, Any] = {}
+    optional = _optional_profile_fields(type(config))
     for f in dataclasses.fields(config):
         if not f.init:
             continue
         v = getattr(config, f.name)
-        if isinstance(v, PlantProfile):
+        if isinstance(v, PlantProfile) or (v is None and f.name in optional):
             changes[f.name] = profile
         elif isinstance(v, Scenario):
             changes[f.name] = dataclasses.replace(v, flight=with_profile(v.flight, profile))
@@ -434,6 +438,17 @@ def with_profile(config: Any, profile: PlantProfile) -> Any:
             if new is not v:
                 changes[f.name] = new
     return dataclasses.replace(config, **changes) if changes else config
+
+
+def _optional_profile_fields(cls: type) -> frozenset[str]:
+    """Names of the fields of dataclass ``cls`` typed ``PlantProfile | None``."""
+    hints = typing.get_type_hints(cls)
+    return frozenset(
+        name
+        for name, hint in hints.items()
+        if typing.get_origin(hint) in (typing.Union, types.UnionType)
+        and set(typing.get_args(hint)) == {PlantProfile, type(None)}
+    )
 
 
 def shipped_scenarios() -> list[str]:
