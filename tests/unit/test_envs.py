@@ -247,8 +247,10 @@ def test_an_episode_flown_with_pid_commands_is_the_runners_pid_flight():
         disturbances=(*sc.disturbances, *env.world.disturbances),
         config=sc.flight.runner_config(env.vehicle),
         seed=5,
+        compute_latency_s=env.action_latency_s,
     )
     assert env.world.profile.value == "flight" and env.world.disturbances
+    assert env.action_latency_s > 0  # the agent's actions apply after its computation time
     np.testing.assert_array_equal(got.state, ref.state)
     np.testing.assert_array_equal(got.meas, ref.meas)
     np.testing.assert_array_equal(got.command[:-1], ref.command[:-1])
@@ -444,3 +446,24 @@ def test_reward_follows_its_documented_terms():
         RewardConfig(termination=0.5)
     with pytest.raises(ConfigError, match=r"start\.tilt_deg"):
         FlightEnv(start={"tilt_deg": 60.0})
+
+
+def test_the_agents_computation_time_delays_its_actions():
+    """An action applies ``ceil(latency / tick)`` ticks after the measurement it answers."""
+    from aerolearn.envs import POLICY_LATENCY_S
+    from aerolearn.errors import ConfigError
+
+    def fly(latency):
+        env = gym.make("aerolearn/Hover-v0", duration=0.5, profile="ideal", **latency).unwrapped
+        env.reset(seed=3)
+        for k in range(25):
+            env.step(np.array([0.0, 0.0, 0.0, 1.0 if k % 5 == 0 else -1.0], dtype=np.float32))
+        return env.flight_log()
+
+    now, late = fly({"action_latency_s": 0.0}), fly({})
+    assert POLICY_LATENCY_S > 0
+    # the same episode, but the vertical speed answers the thrust steps a tick later
+    assert not np.array_equal(now.state, late.state)
+    np.testing.assert_array_equal(now.command, late.command)
+    with pytest.raises(ConfigError, match="action_latency_s"):
+        gym.make("aerolearn/Hover-v0", action_latency_s=0.05)  # a whole 20 ms period

@@ -97,6 +97,11 @@ from aerolearn.sim.runner import (
 
 #: the vehicle every environment flies unless ``vehicle=`` names another (a 0.89 kg quadrotor)
 DEFAULT_VEHICLE = "quad-micro"
+#: the agent's default computation time, s: Stable-Baselines3's PPO ``MlpPolicy`` (two hidden
+#: layers of 64) answering one observation with ``predict`` took 0.245 ms (median of 500, one
+#: torch thread) on aerolearn's 2-core development machine; a command applies one plant tick
+#: after its measurement, not in the same tick
+POLICY_LATENCY_S = 0.25e-3
 
 #: names of the observation's entries (see the module docstring for units)
 OBSERVATION_NAMES: tuple[str, ...] = (
@@ -334,6 +339,10 @@ class FlightEnv(gym.Env):
     start : :class:`StartSpread` (or a table of its fields): the random start about the
         scenario's start; None: no spread
     reward : :class:`RewardConfig` or a table of its fields
+    action_latency_s : the agent's computation time, s: an action answering the measurement of
+        tick ``k`` applies at tick ``k + ceil(latency / tick)`` (plus the world's actuator delay),
+        as a controller's command does in :func:`~aerolearn.sim.runner.simulate` (default
+        :data:`POLICY_LATENCY_S`, a small MLP policy's inference; 0: the action applies at once)
     render_mode : None or ``"rgb_array"`` (a top view: reference, path flown, vehicle)
 
     Notes
@@ -364,6 +373,7 @@ class FlightEnv(gym.Env):
         floor_m: float = 0.1,
         start: StartSpread | Mapping[str, Any] | None = None,
         reward: RewardConfig | Mapping[str, Any] | None = None,
+        action_latency_s: float = POLICY_LATENCY_S,
         render_mode: str | None = None,
     ):
         if experiment is not None:
@@ -394,6 +404,13 @@ class FlightEnv(gym.Env):
             math.isfinite(max_error_m) and max_error_m > 0, "max_error_m", "must be positive (m)"
         )
         require(math.isfinite(floor_m), "floor_m", "must be a finite height (m)")
+        require(
+            isinstance(action_latency_s, int | float)
+            and math.isfinite(action_latency_s)
+            and 0 <= action_latency_s < 1.0 / control_rate_hz,
+            "action_latency_s",
+            f"must be a time in [0, {1.0 / control_rate_hz:g}) s (below one decision period)",
+        )
         if duration is not None:
             require(math.isfinite(duration) and duration > 0, "duration", "must be positive (s)")
         if isinstance(reward, Mapping):
@@ -411,6 +428,8 @@ class FlightEnv(gym.Env):
         self.duration = float(duration if duration is not None else sc.flight_time)
         self.max_error_m = float(max_error_m)
         self.floor_m = float(floor_m)
+        #: the agent's computation time, s (see ``action_latency_s``)
+        self.action_latency_s = float(action_latency_s)
         # the disturbances keep their per-run realisation: this environment's own copies
         self._disturbances = copy.deepcopy((*sc.disturbances, *self.world.disturbances))
         self._agent = _Agent(float(control_rate_hz))
@@ -525,6 +544,7 @@ class FlightEnv(gym.Env):
             disturbances=self._disturbances,
             config=self.runner_config,
             seed=ep_seed,
+            compute_latency_s=self.action_latency_s,
         )
         self._loop = self._flight.events()
         ev = next(self._loop, None)
