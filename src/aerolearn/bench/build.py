@@ -54,26 +54,26 @@ def shipped_description(name: str, horizon: int | None = None) -> OcpDescription
     if name == "nmhe":
         from aerolearn.estimation.nmhe import Nmhe, NmheConfig
 
-        cfg = NmheConfig(backend=Backend.IPOPT)
+        mcfg = NmheConfig(backend=Backend.IPOPT)
         if horizon is not None:
-            cfg = replace(cfg, M=horizon + 1)
-        return Nmhe(cfg).desc
+            mcfg = replace(mcfg, M=horizon + 1)
+        return Nmhe(mcfg).desc
     if name in ("cascade-hnmpc", "cascade-lnmpc"):
         from aerolearn.control.cascade import CascadeNmpc, CascadeNmpcConfig
         from aerolearn.estimation.cascade_nmhe import CascadeNmheConfig
 
-        cfg = CascadeNmpcConfig(backend=Backend.IPOPT)
+        ccfg = CascadeNmpcConfig(backend=Backend.IPOPT)
         if horizon is not None:
-            cfg = replace(cfg, N_high=horizon, N_low=horizon)
-        ctrl = CascadeNmpc(load_vehicle(CascadeNmheConfig().vehicle), cfg)
+            ccfg = replace(ccfg, N_high=horizon, N_low=horizon)
+        ctrl = CascadeNmpc(load_vehicle(CascadeNmheConfig().vehicle), ccfg)
         return ctrl.desc_high if name == "cascade-hnmpc" else ctrl.desc_low
     if name == "cascade-nmhe":
         from aerolearn.estimation.cascade_nmhe import CascadeNmhe, CascadeNmheConfig
 
-        cfg = CascadeNmheConfig(backend=Backend.IPOPT)
+        ecfg = CascadeNmheConfig(backend=Backend.IPOPT)
         if horizon is not None:
-            cfg = replace(cfg, M=horizon + 1)
-        return CascadeNmhe(cfg).desc
+            ecfg = replace(ecfg, M=horizon + 1)
+        return CascadeNmhe(ecfg).desc
     raise ValueError(f"unknown OCP {name!r}; expected one of {', '.join(SHIPPED)}")
 
 

@@ -24,14 +24,14 @@ import os
 import time
 import tracemalloc
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from aerolearn import recipes
 from aerolearn.models import load_vehicle
 from aerolearn.ocp import Backend
-from aerolearn.references import Circle
+from aerolearn.references import Circle, Reference
 from aerolearn.sim.disturbances import FanGust
 from aerolearn.sim.runner import RunnerConfig, simulate
 
@@ -143,7 +143,8 @@ def run_long_benchmark(
         log = simulate(
             vehicle,
             probe,
-            Circle(radius=1.0, speed=0.5),
+            # Circle.duration is Optional until __post_init__ resolves it from the laps
+            cast(Reference, Circle(radius=1.0, speed=0.5)),
             duration,
             estimator=built.estimator,
             disturbances=(FanGust(),),

@@ -21,6 +21,7 @@ import warnings
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -63,6 +64,16 @@ class CircleReference:
         return self.evaluate(t0 + dt * np.arange(n))
 
 
+@runtime_checkable
+class _TimesItself(Protocol):
+    """A solver that reports its own solve time (acados' ``time_tot``)."""
+
+    @property
+    def time_tot_ms(self) -> float:
+        """The last solve's own time, ms."""
+        ...
+
+
 def bench_config(backend: Backend) -> PositionNmpcConfig:
     """The benchmark's NMPC configuration on ``backend``."""
     return PositionNmpcConfig(
@@ -86,15 +97,15 @@ def closed_loop(backend: Backend, duration: float) -> dict:
     x = X0.copy()
     u = np.array([0.0, 0.0, 0.0, MASS * GRAVITY])
     X, U, step_ms, fb_ms, wall_ms, status, tot_ms = [], [], [], [], [], [], []
-    own_time = hasattr(ctrl.solver, "time_tot_ms")
+    timer = ctrl.solver if isinstance(ctrl.solver, _TimesItself) else None
     for k in range(n):
         t = k * 0.01
         meas = measurement12(x, u)
         t0 = time.perf_counter()
         out = ctrl.step(t, meas, ref, None)
         wall_ms.append((time.perf_counter() - t0) * 1e3)
-        if own_time:
-            tot_ms.append(ctrl.solver.time_tot_ms)
+        if timer is not None:
+            tot_ms.append(timer.time_tot_ms)
         u = out.command
         step_ms.append(out.info["solve_time_ms"])
         fb_ms.append(out.info["time_feedback_ms"])
@@ -102,14 +113,14 @@ def closed_loop(backend: Backend, duration: float) -> dict:
         X.append(x.copy())
         U.append(u.copy())
         x = np.asarray(plant(x, u, p)).ravel()
-    X, U = np.array(X), np.array(U)
-    err = np.linalg.norm(X[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
+    Xa, Ua = np.array(X), np.array(U)
+    err = np.linalg.norm(Xa[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
     return (
-        _stats(step_ms, fb_ms, wall_ms, err, U, ctrl, status)
+        _stats(step_ms, fb_ms, wall_ms, err, Ua, ctrl, status)
         | _own_time(step_ms, tot_ms)
         | {
-            "_X": X,
-            "_U": U,
+            "_X": Xa,
+            "_U": Ua,
         }
     )
 
@@ -200,9 +211,9 @@ def dompc_closed_loop(duration: float) -> dict:
         X.append(xk.copy())
         U.append(uk.copy())
         xk = np.asarray(plant(xk, uk, np.array([MASS, 0, 0, 0]))).ravel()
-    X, U = np.array(X), np.array(U)
-    err = np.linalg.norm(X[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
-    return _stats(step_ms, step_ms, step_ms, err, U, ctrl, [0] * n)
+    Xa, Ua = np.array(X), np.array(U)
+    err = np.linalg.norm(Xa[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
+    return _stats(step_ms, step_ms, step_ms, err, Ua, ctrl, [0] * n)
 
 
 def nmhe_bench(log: dict, backend: Backend) -> dict:
@@ -215,7 +226,7 @@ def nmhe_bench(log: dict, backend: Backend) -> dict:
     samples = list(range(0, len(X), every))
     times: list[float] = []
     tot: list[float] = []
-    own_time = hasattr(est.solver, "time_tot_ms")
+    timer = est.solver if isinstance(est.solver, _TimesItself) else None
     i = 0
     # only full-window solves count; a short (quick) log is fed again until 60 solves are timed
     while len(times) < max(60, len(samples) - est.config.M - 5) and i < 20 * len(samples) + 200:
@@ -223,8 +234,8 @@ def nmhe_bench(log: dict, backend: Backend) -> dict:
         out = est.update(i * every * 0.01, measurement12(X[k], U[k]), U[k])
         if out.info["ready"] > 0.5:
             times.append(out.info["solve_time_ms"])
-            if own_time:
-                tot.append(est.solver.time_tot_ms)
+            if timer is not None:
+                tot.append(timer.time_tot_ms)
         i += 1
     times, tot = times[5:], tot[5:]
     return {

@@ -36,8 +36,9 @@ class RefSample:
 class Reference(Protocol):
     """A time-parametrised reference trajectory."""
 
-    #: total duration of the reference, s
-    duration: float
+    @property
+    def duration(self) -> float:
+        """Total duration of the reference, s (a field or a value derived at construction)."""
 
     def evaluate(self, t: np.ndarray | float) -> RefSample:
         """Evaluate at times ``t`` (s); scalars give ``n = 1``."""

@@ -90,7 +90,7 @@ def reference_from_config(
             raise ConfigError(f"reference.kind: {kind!r} is not one of {allowed}") from None
     table = dict(params or {})
     tau = table.pop(FILTER_KEY, None)
-    ref = from_mapping(REFERENCE_CLASSES[kind], table, where=f"reference.{kind.value}")
+    ref: Reference = from_mapping(REFERENCE_CLASSES[kind], table, where=f"reference.{kind.value}")
     if tau is not None:
         if isinstance(tau, bool) or not isinstance(tau, int | float):
             raise ConfigError(f"reference.{FILTER_KEY}: expected a number, got {tau!r}")

@@ -12,7 +12,8 @@ takes ``L / speed + ramp`` s (the ramp is shortened to ``L / speed`` on short se
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -89,6 +90,9 @@ class Square(_TimedReference):
     clockwise : visit the corners clockwise
     """
 
+    if TYPE_CHECKING:  # set in __post_init__ (a derived value, not a dataclass field)
+        _path: _Polyline = field(init=False, repr=False, compare=False)
+
     side: float = 1.5
     center: tuple[float, float] = (0.0, 0.0)
     z: float = 1.0
@@ -154,6 +158,9 @@ class WallSurvey(_TimedReference):
     ramp : speed ramp time at each end of each segment, s
     t_start : time the motion starts, s
     """
+
+    if TYPE_CHECKING:  # set in __post_init__ (a derived value, not a dataclass field)
+        _path: _Polyline = field(init=False, repr=False, compare=False)
 
     speed: float = 0.5
     wall_distance: float = 4.5

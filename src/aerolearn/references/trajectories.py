@@ -273,7 +273,7 @@ def random_setpoints(
     if np.any(lo >= hi) or np.any(p < lo) or np.any(p > hi):
         raise ConfigError("low/high: need low < high with start inside the box")
     rng = np.random.default_rng(seed)
-    out = [tuple(float(v) for v in p)]
+    out: list[tuple[float, float, float]] = [(float(p[0]), float(p[1]), float(p[2]))]
     for i in range(1, n):
         for _ in range(10_000):
             d = rng.normal(size=3)
@@ -283,8 +283,8 @@ def random_setpoints(
         else:
             raise ConfigError(f"low/high: box too small to place setpoint {i} {dmin}-{dmax} m away")
         p = q
-        out.append(tuple(float(v) for v in p))
-    return tuple(out)  # type: ignore[return-value]
+        out.append((float(p[0]), float(p[1]), float(p[2])))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -337,6 +337,7 @@ def _circle_phase(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Angle, rate, angular acceleration of a circle flown at ``ref.speed`` with ramps."""
     sign = -1.0 if ref.clockwise else 1.0
+    assert ref.duration is not None  # resolved from laps in __post_init__
     s, ds, dds = ramp_profile(t - ref.t_start, ref.duration - ref.t_start, ref.speed, ref.ramp)
     return (
         ref.start_angle + sign * s / radius,
@@ -670,6 +671,7 @@ class FigureEight(_TimedReference):
 
     def _kinematics(self, t: np.ndarray) -> Kinematics:
         w = TWO_PI / self.period
+        assert self.duration is not None  # resolved from laps in __post_init__
         phi, dphi, ddphi = ramp_profile(
             t - self.t_start, self.duration - self.t_start, w, self.ramp
         )
