@@ -14,6 +14,7 @@ import errno
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from aerolearn.atomic import write_text
@@ -126,8 +127,8 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
     if args.controllers:
         data["controllers"] = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if scenario:
-        path = Path(scenario)
-        data["scenario"] = str(path.resolve()) if path.exists() else scenario
+        given = Path(scenario)
+        data["scenario"] = str(given.resolve()) if given.exists() else scenario
     if profile:
         from aerolearn.config import merge
         from aerolearn.experiments.base import get
@@ -233,6 +234,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    format_table: Callable[[dict], str]  # each benchmark's own (their parameter names differ)
     if args.what == "sim":
         from aerolearn.bench.sim import format_table, run_sim_benchmark
 

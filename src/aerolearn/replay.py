@@ -229,7 +229,7 @@ def _run_nmhe(cfg: ReplayConfig, air: Log) -> tuple[np.ndarray, dict[str, np.nda
             M=cfg.M,
             rate_hz=cfg.rate_hz,
             estimate=("m", "Fx", "Fy"),
-            mass_bounds=tuple(cfg.hover_thrust_bounds),
+            mass_bounds=(cfg.hover_thrust_bounds[0], cfg.hover_thrust_bounds[1]),
             force_bound=cfg.force_bound,
         ),
         name="replay-nmhe",
@@ -356,6 +356,7 @@ def replay(
             "within a few samples; the median absolute innovation is the typical size"
         )
     else:
+        assert h_ls is not None  # the ls estimator: acc_z was required above
         hover = np.full(n, h_ls)
         ready = np.ones(n, dtype=bool)
         a_dist = np.zeros((n, 2))

@@ -67,7 +67,7 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -177,8 +177,8 @@ class RewardConfig:
                 f"reward.{f.name}",
                 "must be a finite number",
             )
-        for f in ("position", "velocity", "action_rate"):
-            require(getattr(self, f) >= 0, f"reward.{f}", "must be >= 0")
+        for name in ("position", "velocity", "action_rate"):
+            require(getattr(self, name) >= 0, f"reward.{name}", "must be >= 0")
         require(
             self.termination >= 1,
             "reward.termination",
@@ -261,6 +261,7 @@ def experiment_scenario(name: str, config: str | Path | None = None) -> Scenario
     exp = get(name)
     make = getattr(exp, "scenario", None)
     require(callable(make), "experiment", f"{name!r} flies no scenario (not an aerial experiment)")
+    assert make is not None  # callable, as required above
     return make(resolve_config(name, config))
 
 
@@ -345,7 +346,12 @@ class FlightEnv(gym.Env):
     for their default duration; pass ``max_episode_steps=`` to ``gym.make`` with a longer one.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    # gymnasium's Env declares metadata an instance attribute (so no ClassVar); each instance
+    # replaces it in __init__, the class's dict is never mutated
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
+    #: both spaces are boxes (set in ``__init__``)
+    action_space: gym_spaces.Box
+    observation_space: gym_spaces.Box
 
     def __init__(
         self,
@@ -659,7 +665,7 @@ class FlightEnv(gym.Env):
             self.runner_config,
             int(self.episode_seed or 0),
             self.duration,
-            (self.command_low, self.command_high),
+            (self.command_low.tolist(), self.command_high.tolist()),
             None,
             {"scenario": self.scenario.name, "source": "aerolearn.envs"},
         )

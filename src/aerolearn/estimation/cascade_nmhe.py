@@ -62,6 +62,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, overload
 
 import casadi as ca
 import numpy as np
@@ -73,7 +74,7 @@ from aerolearn.estimation.window import solve_window
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode, rk4
 from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
-from aerolearn.ocp.solver import ClosesSolvers
+from aerolearn.ocp.solver import ClosesSolvers, OcpSolver
 from aerolearn.sim.interfaces import EstimateOutput
 
 #: names of the estimated parameters
@@ -227,7 +228,7 @@ class CascadeNmhe(ClosesSolvers):
         if Backend(c.backend) is Backend.CASADI_RTI:
             # casadi's HPIPM (mode "speed") often stops at its iteration limit on this QP
             qp = CasadiRtiOptions(qp_solver=QpSolver(c.casadi_qp))
-            self.solver = CasadiRtiSolver(self.desc, qp)
+            self.solver: OcpSolver = CasadiRtiSolver(self.desc, qp)
         else:
             self.solver = build_solver(self.desc, c.backend, c.hpipm_mode)
         self._predict = _rk4_step(scaled_rigid_body(v))
@@ -252,6 +253,16 @@ class CascadeNmhe(ClosesSolvers):
         self.xhat = np.zeros(12)
         self._primed = False
         self._gate.restarted()
+
+    @overload
+    def innovation(
+        self, t: float, z: np.ndarray, command: np.ndarray, predicted: Literal[False] = False
+    ) -> float: ...
+
+    @overload
+    def innovation(
+        self, t: float, z: np.ndarray, command: np.ndarray, predicted: Literal[True]
+    ) -> tuple[float, np.ndarray]: ...
 
     def innovation(
         self, t: float, z: np.ndarray, command: np.ndarray, predicted: bool = False

@@ -39,6 +39,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, overload
 
 import casadi as ca
 import numpy as np
@@ -199,6 +200,14 @@ class Nmhe(ClosesSolvers):
         self.estimate = self.prior_p.copy()
         self._primed = False
         self._gate.restarted()  # it must settle again before the gate rejects anything
+
+    @overload
+    def innovation(self, t: float, z: np.ndarray, predicted: Literal[False] = False) -> float: ...
+
+    @overload
+    def innovation(
+        self, t: float, z: np.ndarray, predicted: Literal[True]
+    ) -> tuple[float, np.ndarray]: ...
 
     def innovation(
         self, t: float, z: np.ndarray, predicted: bool = False

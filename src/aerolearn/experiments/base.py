@@ -14,11 +14,14 @@ import enum
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from aerolearn.errors import UnknownExperimentError
 from aerolearn.sim.interfaces import ComputeTiming
 from aerolearn.sim.log import Log
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 
 @dataclass(frozen=True)
@@ -168,7 +171,7 @@ class Experiment(abc.ABC):
     #: one-line description for ``aerolearn list``
     description: ClassVar[str]
     #: frozen dataclass of the configuration; every field has a default
-    config_cls: ClassVar[type]
+    config_cls: ClassVar[type[DataclassInstance]]
 
     def default_config(self) -> Any:
         """The full default configuration."""

@@ -305,7 +305,7 @@ def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool 
             "plant": world.meta(),
             "compute_latency_source": built.compute_latency_source,
         },
-        initial_command=np.zeros(4),
+        initial_command=[0.0, 0.0, 0.0, 0.0],
         progress=progress,
         compute_latency_s=built.compute_latency_s,
     )

@@ -240,7 +240,7 @@ def draw_fault(
     sign = float(rng.choice((-1.0, 1.0)))
     group = CHANNEL_GROUPS[str(rng.choice(list(CHANNEL_GROUPS)))]
     azimuth = u(0.0, 2.0 * math.pi)
-    base = {"kind": kind, "onset_s": onset, "duration_s": duration, "seed": seed}
+    base: dict[str, Any] = {"kind": kind, "onset_s": onset, "duration_s": duration, "seed": seed}
     k = FaultKind
     if kind is k.NONE:
         return Fault(k.NONE, seed=seed)
@@ -366,10 +366,10 @@ def run_summary(log: Log, settle_s: float = 0.0, onset_s: float = 0.0) -> dict[s
     est_fb = 0
     if "fallback" in log.est:
         est_fb = int(np.sum(np.asarray(log.est["fallback"], dtype=float) > 0.5))
-    at_bound = [
+    fractions = [
         metrics.estimate_at_bound_fraction(log, n) for n in log.meta.get("estimate_names") or []
     ]
-    at_bound = [v for v in at_bound if v is not None and math.isfinite(v)]
+    at_bound = [v for v in fractions if v is not None and math.isfinite(v)]
     return {
         "status": log.meta.get("exit_status"),
         "exit_time_s": float(log.meta.get("exit_time", math.nan)),
@@ -637,7 +637,7 @@ def excursion_figure(per_run: list[dict[str, Any]]) -> Figure:
     ax.set_yscale("log")
     for t in ax.get_xticklabels():
         t.set_rotation(30)
-        t.set_ha("right")
+        t.set_horizontalalignment("right")
     return fig
 
 

@@ -330,12 +330,12 @@ def _thesis_rows(runs: dict[str, dict[str, Any]]) -> list[ThesisRow]:
     rows = []
     for lab, val in THESIS_EUCLIDEAN.items():
         rows.append(ThesisRow(f"Euclidean mean error {lab} [cm]", f"{val}", _cm(runs, lab)))
-    for lab, val in THESIS_AXES.items():
+    for lab, per_axis in THESIS_AXES.items():
         ours = runs.get(lab, {}).get("abs_error_mean_m")
         rows.append(
             ThesisRow(
                 f"|x|, |y|, |z| mean error {lab} [cm]",
-                ", ".join(f"{v}" for v in val),
+                ", ".join(f"{v}" for v in per_axis),
                 "–" if ours is None else ", ".join(f"{100 * v:.2f}" for v in ours),
             )
         )
@@ -847,13 +847,13 @@ class WindSweepExperiment(Experiment):
                         grid, cfg.f_m, cfg.periods, base
                     )
                     imp = 100 * (1 - grid["gp-nmpc"] / grid[base])
-                    i, j = np.unravel_index(np.nanargmin(imp), imp.shape)
+                    wi, wj = np.unravel_index(np.nanargmin(imp), imp.shape)
                     rows.append(
                         ThesisRow(
                             f"GP-NMPC vs {base}: cells won / all, worst cell",
                             "weakest at f_m = 1 N, T = 2 s",
-                            f"{int(np.sum(imp > 0))}/{imp.size}, worst {imp[i, j]:.1f} % at "
-                            f"f_m = {cfg.f_m[i]:g} N, T = {cfg.periods[j]:g} s",
+                            f"{int(np.sum(imp > 0))}/{imp.size}, worst {imp[wi, wj]:.1f} % at "
+                            f"f_m = {cfg.f_m[wi]:g} N, T = {cfg.periods[wj]:g} s",
                         )
                     )
         return ExperimentResult(

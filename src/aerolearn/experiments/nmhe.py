@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -42,7 +42,13 @@ from aerolearn.experiments.studies import StudyGroup, level_study
 from aerolearn.models import GRAVITY, VehicleKind, VehicleParams, hover_trim
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import LabelSettings, LearningOptions
-from aerolearn.references import Circle, SinusoidalHover, SlantedCircle, TwoHeightCircle
+from aerolearn.references import (
+    Circle,
+    Reference,
+    SinusoidalHover,
+    SlantedCircle,
+    TwoHeightCircle,
+)
 from aerolearn.scenarios import Scenario, start_ramp_s
 from aerolearn.sim.disturbances import (
     FanGust,
@@ -98,7 +104,7 @@ def _table_rows(case: str, runs: dict[str, dict[str, Any]], z: bool = True) -> l
             _pct(_improvement(runs, "euclidean_error_mean_m")),
         ),
     ]
-    if z and z0 is not None:
+    if z and z0 is not None and z1 is not None:
         rows += [
             ThesisRow(
                 f"case {case}: z error NMPC [cm]", f"{z0}", _cm(runs, "nmpc", "z_error_mean_m")
@@ -245,7 +251,7 @@ class PayloadDropExperiment(Experiment):
         return Scenario(
             name=f"circle with {drop_count(cfg.drops)} (thesis §3.4.1.3 case 1)",
             flight=cfg.flight,
-            reference=ref,
+            reference=cast(Reference, ref),  # the circle's duration is given (laps derived)
             disturbances=(PayloadDrop(times=times, drops=cfg.drops),),
             duration=duration,
             x0=(0.0, 0.0, cfg.z),
@@ -387,7 +393,9 @@ class GroundEffectExperiment(Experiment):
             LabelSettings(learning=cfg.learning),
             ctx.progress,
         )
-        sections = scenario.reference.low_sections()
+        ref = scenario.reference
+        assert isinstance(ref, TwoHeightCircle)  # self.scenario flies a two-height circle
+        sections = ref.low_sections()
         for label, log in logs.items():
             runs[label] |= section_errors(log, sections)
         vehicle = cfg.flight.load_vehicle()
@@ -565,9 +573,11 @@ class LevelStudyConfig:
 
 def _level_scenario(kind: str, level: int, cfg: LevelStudyConfig) -> tuple[Scenario, Any]:
     """Level ``level`` of the payload or wind study, and its evaluation window."""
+    ref: Reference
     if kind == "payload":
         drop = sum(PAYLOAD_DROPS[: level + 1])
-        ref = Circle(radius=1.5, speed=1.0, z=1.5, duration=cfg.duration, ramp=start_ramp_s(1.0))
+        circle = Circle(radius=1.5, speed=1.0, z=1.5, duration=cfg.duration, ramp=start_ramp_s(1.0))
+        ref = cast(Reference, circle)  # its duration is given (the laps derived)
         dist: tuple = (PayloadDrop(times=(cfg.duration / 4,), drops=(drop,)),)
         window = (cfg.duration / 4, cfg.duration)
     else:
@@ -592,7 +602,11 @@ class _LevelStudy(Experiment):
         groups = []
         for i, lv in enumerate(self.levels):
             sc, window = _level_scenario(self.kind, i, cfg)
-            groups.append(StudyGroup(lv, lambda seed, sc=sc: sc, window))
+
+            def scenario_of(seed: int, sc: Scenario = sc) -> Scenario:
+                return sc
+
+            groups.append(StudyGroup(lv, scenario_of, window))
         settings = LabelSettings(learning=cfg.learning)
         _, raw, statuses = level_study(
             self.name, groups, cfg.controllers, cfg.repeats, ctx, lambda label: settings

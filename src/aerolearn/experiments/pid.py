@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from aerolearn.config import require
 from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, register, versus
 from aerolearn.experiments.flight import FlightConfig, check_labels, fly_labels
 from aerolearn.parallel import derive_seed
-from aerolearn.references import Circle
+from aerolearn.references import Circle, Reference
 from aerolearn.scenarios import Scenario, start_ramp_s
 
 
@@ -75,7 +76,10 @@ class PidCircle(Experiment):
                 start_ramp_s(cfg.speed), 0.5 * cfg.laps * 2 * math.pi * cfg.radius / cfg.speed
             ),
         )
-        return Scenario(name="circle without disturbances", flight=cfg.flight, reference=ref)
+        # the circle's duration is resolved from its laps at construction
+        return Scenario(
+            name="circle without disturbances", flight=cfg.flight, reference=cast(Reference, ref)
+        )
 
     def run(self, cfg: PidCircleConfig, ctx: RunContext) -> ExperimentResult:
         scenario = self.scenario(cfg)

@@ -127,7 +127,7 @@ def commands(logs: Mapping[str, Log]) -> Figure:
     first = runs[0][1]
     m = first.command.shape[1]
     fig = _new(m, height=2.0)
-    axes = np.atleast_1d(fig.subplots(m, 1, sharex=True))
+    axes = fig.subplots(m, 1, sharex=True, squeeze=False)[:, 0]
     for label, log, c in runs:
         for i, ax in enumerate(axes):
             if i < log.command.shape[1]:

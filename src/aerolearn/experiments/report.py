@@ -413,8 +413,8 @@ def _reliability_table(rel: dict[str, Any]) -> list[str]:
             )
             rows += 1
     out = [*lines, ""] if rows else []
-    at = [(label, _worst_at_bound(r)) for label, r in rel.items()]
-    at = [(label, w) for label, w in at if w is not None]
+    worst = [(label, _worst_at_bound(r)) for label, r in rel.items()]
+    at = [(label, w) for label, w in worst if w is not None]
     if at:
         out += ["| run | estimate longest at a bound | fraction of the flight |", "|---|---|---|"]
         out += [f"| {label} | {name} | {100 * v:.1f} % |" for label, (name, v) in at]

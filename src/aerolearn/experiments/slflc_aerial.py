@@ -21,7 +21,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -57,7 +57,7 @@ from aerolearn.experiments.studies import StudyGroup, level_study
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import FlcOptions, LabelSettings
-from aerolearn.references import FigureEight, Hover, SinusoidalHover, TwoHeightCircle
+from aerolearn.references import FigureEight, Hover, Reference, SinusoidalHover, TwoHeightCircle
 from aerolearn.scenarios import Scenario, start_ramp_s
 from aerolearn.sim.disturbances import (
     FanGust,
@@ -138,7 +138,8 @@ def flc_trim_disturbance(flight: FlightConfig, seconds: float = 15.0) -> tuple[f
         settings=LabelSettings(flc=FlcOptions(config=cfg)),
     )
     tail = log.t >= 0.75 * seconds
-    return tuple(float(np.mean(log.ctrl[k][tail])) for k in ("d_hat_u", "d_hat_v", "d_hat_w"))
+    d_u, d_v, d_w = (float(np.mean(log.ctrl[k][tail])) for k in ("d_hat_u", "d_hat_v", "d_hat_w"))
+    return d_u, d_v, d_w
 
 
 def _d_hat0(cfg: AerialBaseConfig) -> tuple[float, float, float]:
@@ -323,7 +324,7 @@ class MassVariationExperiment(Experiment):
         return Scenario(
             name="figure-8 with payload drops (thesis §4.5.3 case I)",
             flight=cfg.flight,
-            reference=ref,
+            reference=cast(Reference, ref),  # duration: resolved from laps at construction
             disturbances=(PayloadDrop(times=times, drops=cfg.drops),),
             x0=(0.0, 0.0, cfg.z),
         )
@@ -436,7 +437,9 @@ class GroundEffectExperiment(Experiment):
         """Fly each label, then compare with §4.5.3 case II (also inside the low sections)."""
         scenario = self.scenario(cfg)
         logs, runs, d0 = _fly_all(self.name, cfg, ctx, ThesisCase.GROUND_EFFECT, scenario)
-        low = scenario.reference.low_sections()
+        ref = scenario.reference
+        assert isinstance(ref, TwoHeightCircle)  # self.scenario flies a two-height circle
+        low = ref.low_sections()
         for lab, log in logs.items():
             runs[lab] |= section_errors(log, low)
         thesis = _comparison_rows(
@@ -455,7 +458,7 @@ class GroundEffectExperiment(Experiment):
             thesis.append(ThesisRow("z tracking improvement", "42.27 %", f"{imp[1]:.2f} %"))
         vehicle = cfg.flight.load_vehicle()
         ge = GroundEffect()
-        extra = {
+        extra: dict[str, Any] = {
             "low_sections_s": [list(s) for s in low],
             "ground_effect_model": ge.model.value,
             "thrust_ratio_z_0.15": float(ge.ratio(0.15, vehicle)),
@@ -525,7 +528,9 @@ class GroundEffectExperiment(Experiment):
             if a.key == "K_b":
                 scenario = replace(scenario, disturbances=(GroundEffect(body_factor=value),))
             logs, runs, _ = _fly_all(self.name, c, ctx, ThesisCase.GROUND_EFFECT, scenario)
-            return _ground_figures(logs, runs, scenario.reference.low_sections())
+            ref = scenario.reference
+            assert isinstance(ref, TwoHeightCircle)  # self.scenario flies a two-height circle
+            return _ground_figures(logs, runs, ref.low_sections())
 
         note = (
             "--quick: a shortened flight at 1 m/s; K_b flown at 0.2 only, the speeds not at all."
@@ -626,7 +631,7 @@ class WindHoverExperiment(Experiment):
             flight=cfg.flight,
             reference=_wind_reference(cfg),
             disturbances=(_fan_gust(cfg),),
-            x0=tuple(cfg.point),
+            x0=(cfg.point[0], cfg.point[1], cfg.point[2]),
         )
 
     def run(self, cfg: WindHoverConfig, ctx: RunContext) -> ExperimentResult:
@@ -718,7 +723,7 @@ def _level_study(
                 reference=ref,
                 disturbances=dist_of(seed),
                 duration=duration,
-                x0=tuple(float(v) for v in x0),
+                x0=(float(x0[0]), float(x0[1]), float(x0[2])),
             )
 
         return make

@@ -255,7 +255,7 @@ def learning_segments(
     segs, dropped = [], 0
     for a, b in zip(starts, ends, strict=True):
         if b - a < min_samples:
-            dropped += b - a
+            dropped += int(b - a)
             continue
         st, cm = rs.state[a:b].copy(), rs.command[a:b].copy()
         # yaw continuous within a segment; the yaw command within pi of the yaw

@@ -135,7 +135,7 @@ def read_table(path: str | Path, gap_factor: float = 5.0, min_gap_s: float = 0.2
             )
     t = cols["t"]
     gaps = check_timestamps(f"{p.name} (column t)", t, gap_factor, min_gap_s)
-    motors = sorted((int(_MOTOR.match(c).group(1)), c) for c in cols if _MOTOR.match(c))
+    motors = sorted((int(m.group(1)), c) for c in cols if (m := _MOTOR.match(c)))
     actuators = np.column_stack([cols[c] for _, c in motors]) if motors else np.zeros((len(t), 0))
     ctrl = {"thrust": cols["thrust"], "gap": gap_mask(t, gaps)}
     for c in ("acc_x", "acc_y", "acc_z", "landed"):
@@ -210,6 +210,7 @@ def log_columns(log: Log, max_thrust_N: float | None = None) -> dict[str, np.nda
         for i in range(log.actuators.shape[1]):
             cols[f"motor_{i + 1}"] = log.actuators[:, i]
     elif float(log.meta.get("hover_thrust", 0) or 0) > 0:
+        assert max_thrust_N is not None  # a simulator log: checked above
         cols["hover_thrust_ref"] = np.full(len(log), float(log.meta["hover_thrust"]) / max_thrust_N)
     return cols
 

@@ -142,7 +142,9 @@ def learn_gp_prior(
     for s in np.unique(data.segment):
         xi, t = data.xi[data.segment == s], data.t[data.segment == s]
         for j in range(L + 1, len(xi)):
-            rows_a.append(probe.features(xi[j - L - 1 : j]))
+            a = probe.features(xi[j - L - 1 : j])
+            assert a is not None  # the slice holds L + 1 samples
+            rows_a.append(a)
             rows_y.append(xi[j])
             rows_t.append(t[j])
     if len(rows_y) < 10:

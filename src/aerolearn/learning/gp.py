@@ -344,7 +344,10 @@ class GaussianProcess:
         M1 = lam + S
         c1 = h.signal_var / math.sqrt(np.linalg.det(np.linalg.solve(lam, M1)))
         q = c1 * np.exp(-0.5 * np.einsum("ij,ij->i", d, np.linalg.solve(M1, d.T).T))
-        kp = pp_kernel(np.array([t]), self.t, h)[0] if h.periodic else 0.0
+        kp: np.ndarray | float = 0.0
+        if h.periodic:
+            assert self.t is not None  # required at construction for the periodic kernel
+            kp = pp_kernel(np.array([t]), self.t, h)[0]
         mean = float((q + kp) @ self.beta)
         if not exact_variance:
             return mean, float(self.predict(mu, t)[1][0])
@@ -916,6 +919,7 @@ class DisturbanceMixture:
         K22 = self._kb(A2, A2, self._t2[act], self._t2[act], idx)
         K21 = self._kb(A2, self._A1[idx], self._t2[act], self._t1, idx)
         W = self.config.window
+        assert self.hypers is not None  # the window exists only after set_long_term
         for k, i in enumerate(idx):
             S = K22[k] + np.diag(self._noise[i] + self._jit2[i, act]) - self._C[i, act] @ K21[k].T
             S = 0.5 * (S + S.T)
@@ -1046,6 +1050,7 @@ class DisturbanceMixture:
             for k in range(1, steps):
                 H = np.vstack([H[1:], mean[k - 1]])
                 a = self.features(H)
+                assert a is not None  # H keeps its L + 1 rows
                 if moment_matching:
                     npred = min(k, L)
                     sv[:, 0 : 2 * npred : 2] = vin[:, None]

@@ -72,11 +72,12 @@ def build_solver(
     except ValueError:
         allowed = ", ".join(b.value for b in Backend)
         raise ConfigError(f"backend: {backend!r} is not one of {allowed}") from None
-    mode = {} if hpipm_mode is None else {"hpipm_mode": HpipmMode(hpipm_mode)}
+    mode = None if hpipm_mode is None else HpipmMode(hpipm_mode)
     if backend is Backend.CASADI_RTI:
-        return CasadiRtiSolver(desc, CasadiRtiOptions(**mode))
+        rti = CasadiRtiOptions() if mode is None else CasadiRtiOptions(hpipm_mode=mode)
+        return CasadiRtiSolver(desc, rti)
     if backend is Backend.IPOPT:
         return IpoptSolver(desc)
     from aerolearn.ocp.acados import AcadosOptions, AcadosSolver
 
-    return AcadosSolver(desc, AcadosOptions(**mode))
+    return AcadosSolver(desc, AcadosOptions() if mode is None else AcadosOptions(hpipm_mode=mode))

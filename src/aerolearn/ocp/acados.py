@@ -241,14 +241,19 @@ def hpipm_owner() -> str | None:
     return owner
 
 
+def _casadi_version() -> str:
+    """The version of the imported casadi (read at each call, as the checks below need)."""
+    return ca.__version__  # type: ignore[attr-defined]  # casadi's stubs omit __version__
+
+
 def load_acados() -> SimpleNamespace:
     """Import acados (wheel or official install); raise :class:`BackendUnavailableError`."""
     global _ACADOS
     if _ACADOS is not None:
         return _ACADOS
-    if not ca.__version__.startswith("3.8"):
+    if not _casadi_version().startswith("3.8"):
         raise BackendUnavailableError(
-            f"acados backend: casadi 3.8.x required, found {ca.__version__}"
+            f"acados backend: casadi 3.8.x required, found {_casadi_version()}"
         )
     try:
         import acados as wheel  # the comma-deps-acados wheel
@@ -294,9 +299,9 @@ def load_acados() -> SimpleNamespace:
         raise BackendUnavailableError(
             f"acados backend: acados_template not importable: {exc}"
         ) from None
-    if not ca.__version__.startswith("3.8"):
+    if not _casadi_version().startswith("3.8"):
         raise BackendUnavailableError(
-            f"acados backend: importing acados replaced casadi by {ca.__version__}"
+            f"acados backend: importing acados replaced casadi by {_casadi_version()}"
         )
     _ACADOS = SimpleNamespace(
         AcadosModel=AcadosModel,
@@ -369,6 +374,9 @@ def _build_ocp(desc: OcpDescription, options: AcadosOptions, code_dir: Path, mod
         model.cost_y_expr = d.residual(x, u, p)
         model.cost_y_expr_0 = d.stage_residual_0()(x, u, p)
         model.cost_y_expr_e = d.residual_e(x, p)
+    # the optional fields of OcpDescription are resolved to arrays in its __post_init__
+    assert d.W_0 is not None and d.p0 is not None and d.x_guess is not None
+    assert d.lbx is not None and d.ubx is not None and d.lbu is not None and d.ubu is not None
     cost.W, cost.W_0, cost.W_e = d.W / d.Ts, d.W_0 / d.Ts, d.W_e
     cost.yref, cost.yref_0, cost.yref_e = np.zeros(d.ny), np.zeros(d.ny_0), np.zeros(d.ny_e)
     if d.np:
@@ -560,7 +568,9 @@ def _shim() -> ctypes.CDLL:
 
 
 def _ptr(fn) -> int:
-    return int(ctypes.cast(fn, ctypes.c_void_p).value)
+    address = ctypes.cast(fn, ctypes.c_void_p).value
+    assert address is not None  # a resolved symbol is never NULL (a missing one raises on lookup)
+    return int(address)
 
 
 def _address(value) -> int | None:

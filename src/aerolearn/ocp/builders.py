@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from aerolearn.errors import ConfigError
 from aerolearn.ocp.problem import InitialState, OcpDescription
@@ -40,9 +41,9 @@ def tracking_ocp(
     f: ca.Function,
     N: int,
     Ts: float,
-    W_x: np.ndarray,
-    W_u: np.ndarray,
-    W_N: np.ndarray,
+    W_x: ArrayLike,
+    W_u: ArrayLike,
+    W_N: ArrayLike,
     bounds: tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray | None],
     p0: np.ndarray | None = None,
     rk4_steps: int = 2,
@@ -148,12 +149,12 @@ def mhe_ocp(
     q = ca.SX.sym("q", len(known_idx))
     x, pe = X[:nx], X[nx:]
     u, om = U[:nu], U[nu:]
-    parts = [None] * npar
+    parts: dict[int, ca.SX] = {}  # parameter index -> its symbol (estimated or known)
     for j, i in enumerate(est_idx):
         parts[i] = pe[j]
     for j, i in enumerate(known_idx):
         parts[i] = q[j]
-    pfull = ca.vertcat(*parts)
+    pfull = ca.vertcat(*(parts[i] for i in range(npar)))
     # omega enters as a constant rate omega/Ts over the interval: for dynamics that do not depend
     # on x (the NMHE's velocity model) the RK4 step is then exactly x+ = F(x, u, p) + omega
     fa = ca.Function(

@@ -362,14 +362,16 @@ class _Buffered:
             if a.dtype != np.float64 or a.size != fun.nnz_in(i) or not a.flags.c_contiguous:
                 raise SolverError(f"{fun.name()}: input {name} needs {fun.nnz_in(i)} doubles")
             self.inputs[name] = a
-            self._buf.set_arg(i, memoryview(a))
+            # casadi's stubs require a size argument; numpy's declare the buffer protocol for
+            # Python >= 3.12 only
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, name in enumerate(fun.name_out()):
             a = (outputs or {}).get(name)
             a = np.zeros(fun.nnz_out(i)) if a is None else a
             if a.dtype != np.float64 or a.size != fun.nnz_out(i) or not a.flags.c_contiguous:
                 raise SolverError(f"{fun.name()}: output {name} needs {fun.nnz_out(i)} doubles")
             self.outputs[name] = a
-            self._buf.set_res(i, memoryview(a))
+            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # as set_arg
 
     def __call__(self) -> int:
         """Evaluate; return the function's return code (0: success)."""
@@ -454,7 +456,8 @@ class CasadiRtiSolver(OcpSolver):
 
     def _close_backend(self) -> None:
         """Drop the QP and linearization functions and their buffers (CasADi frees them)."""
-        self._qp = self._lin = self._w = self._Hs = None
+        for name in ("_qp", "_lin", "_w", "_Hs"):
+            self.__dict__.pop(name, None)
 
     def _prepare(self) -> None:
         d = self.desc

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -53,8 +54,8 @@ class IpoptSolver(OcpSolver):
         W0 = ca.SX.sym("W0", d.ny_0, d.ny_0)
         We = ca.SX.sym("We", d.ny_e, d.ny_e)
         F = d.discrete()
-        J = 0
-        g = []
+        J: ca.SX | int = 0  # the cost, a CasADi expression once the first stage is added
+        g: list[ca.SX] = []
         if d.initial_state is InitialState.FIXED:
             g.append(Xs[:, 0] - x0)
         for k in range(N):
@@ -69,8 +70,8 @@ class IpoptSolver(OcpSolver):
         J += 0.5 * ca.dot(r, ca.mtimes(We, r))
         w = ca.veccat(Xs, Us)
         par = ca.veccat(x0, P, Y, y0, ye, W, W0, We)
-        nlp = {"x": w, "f": J, "g": ca.vertcat(*g), "p": par}
-        opts = {
+        nlp: dict[str, ca.SX | int] = {"x": w, "f": J, "g": ca.vertcat(*g), "p": par}
+        opts: dict[str, Any] = {
             "print_time": False,
             "error_on_fail": False,
             "ipopt": {
@@ -90,7 +91,8 @@ class IpoptSolver(OcpSolver):
 
     def _close_backend(self) -> None:
         """Drop the IPOPT ``nlpsol`` function (CasADi frees it and IPOPT's memory)."""
-        self._nlp = self._nlp_def = None
+        for name in ("_nlp", "_nlp_def"):
+            self.__dict__.pop(name, None)
 
     def set_time_limit(self, ms: float | None) -> bool:
         """IPOPT's ``max_wall_time`` (s) becomes ``ms / 1000`` (the ``nlpsol`` is rebuilt once);

@@ -235,6 +235,7 @@ class OcpDescription:
             repr((self.name, self.N, self.Ts, self.rk4_steps, self.initial_state.value)).encode()
         )
         for b in (self.lbx, self.ubx, self.lbu, self.ubu):
+            assert b is not None  # resolved to an array in __post_init__
             h.update(np.isfinite(b).tobytes())
         h.update(extra.encode())
         return h.hexdigest()[:16]

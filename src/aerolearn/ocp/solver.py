@@ -106,6 +106,10 @@ class OcpSolver(abc.ABC):
     # ------------------------------------------------------------------ data
     def _init_data(self) -> None:
         d = self.desc
+        # the optional fields of OcpDescription are resolved to arrays in its __post_init__
+        assert d.p0 is not None and d.W_0 is not None and d.x_guess is not None
+        assert d.u_guess is not None and d.lbx is not None and d.ubx is not None
+        assert d.lbu is not None and d.ubu is not None
         self.yref = np.zeros((d.N, d.ny))
         self.yref_0 = np.zeros(d.ny_0)
         self.yref_e = np.zeros(d.ny_e)
@@ -246,6 +250,7 @@ class OcpSolver(abc.ABC):
         """Forget the iterate and the solver memory; run-time data (refs, weights...) is kept."""
         self._check_open()
         d = self.desc
+        assert d.x_guess is not None and d.u_guess is not None  # resolved in __post_init__
         self.X = np.tile(d.x_guess, (d.N + 1, 1))
         self.U = np.tile(d.u_guess, (d.N, 1))
         self._dirty.add("guess")

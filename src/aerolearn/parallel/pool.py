@@ -91,6 +91,7 @@ class _Checkpoints:
             root.mkdir(parents=True, exist_ok=True)
 
     def _path(self, item: Any) -> Path:
+        assert self.root is not None  # load and store return early without a root
         digest = hashlib.sha256(self.tag + pickle.dumps(item, protocol=4)).hexdigest()[:24]
         return self.root / f"{digest}.pkl"
 

@@ -63,9 +63,10 @@ class LowLevelConfig:
     def gain_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_att, p_rate, i_rate, d_rate), each (3,)."""
         ax = (self.roll, self.pitch, self.yaw)
-        return tuple(
+        p_att, p_rate, i_rate, d_rate = (
             np.array([getattr(g, f) for g in ax]) for f in ("p_att", "p_rate", "i_rate", "d_rate")
         )
+        return p_att, p_rate, i_rate, d_rate
 
 
 def attitude_pid_expr(

@@ -217,7 +217,8 @@ def _compile(att: ca.Function, act: ca.Function):
         }
         wrapper = Path(tmp) / "aerolearn_advance.c"
         wrapper.write_text(_WRAPPER % sizes)
-        digest = hashlib.sha256(gen.read_bytes() + wrapper.read_bytes() + ca.__version__.encode())
+        version = ca.__version__.encode()  # type: ignore[attr-defined]  # casadi's stubs omit it
+        digest = hashlib.sha256(gen.read_bytes() + wrapper.read_bytes() + version)
         so = cache_dir("plant") / f"plant_{digest.hexdigest()[:20]}.so"
         try:
             compile_shared([wrapper], so, include=[Path(tmp)])
