@@ -39,10 +39,10 @@ import functools
 import importlib
 import inspect
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import metadata
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -53,6 +53,10 @@ from aerolearn.errors import ConfigError
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.ocp.problem import Backend
 from aerolearn.sim.runner import ThrustBoundWarning
+
+if TYPE_CHECKING:
+    from aerolearn.references import Reference
+    from aerolearn.sim.interfaces import Controller, ControlOutput, EstimateOutput, Estimator
 
 #: take-off mass of the thesis's 3D-printed tricopter, kg: the vehicle-dependent settings of (3.6)
 #: and (3.7) scale with ``m / THESIS_MASS``
@@ -133,8 +137,8 @@ class Built:
     compute_latency_source : where that number comes from, in plain words
     """
 
-    controller: Any
-    estimator: Any = None
+    controller: Controller
+    estimator: Estimator | None = None
     command_bounds: tuple[list[float], list[float]] | None = None
     estimate_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
@@ -410,6 +414,8 @@ class FlcOptions:
             "expected an AerialFlcConfig",
         )
         require(self.mass is None or self.mass > 0, "flc.mass", "must be positive (kg)")
+        if self.d_hat0 is not None:
+            require_vector(self.d_hat0, 3, "flc.d_hat0")
 
 
 @dataclass(frozen=True)
@@ -482,8 +488,9 @@ class LabelSettings:
 class Recipe(Protocol):
     """A run label's way of building its controller (and estimator) for one flight."""
 
-    #: what the label flies, one line
-    description: str
+    @property
+    def description(self) -> str:
+        """What the label flies, one line (a field of the recipe dataclasses)."""
 
     def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
         """The controller (and estimator) of ``label`` for the flight ``setting``."""
@@ -540,7 +547,9 @@ class FlcRecipe:
         if opt.config is not None:
             cfg = replace(opt.config, mode=mode)
         else:
-            d0 = (0.0, 0.0, 0.0) if opt.d_hat0 is None else tuple(float(v) for v in opt.d_hat0)
+            d0 = (0.0, 0.0, 0.0)
+            if opt.d_hat0 is not None:
+                d0 = (float(opt.d_hat0[0]), float(opt.d_hat0[1]), float(opt.d_hat0[2]))
             cfg = thesis_aerial_config(opt.case, mode=mode, mass=mass, d_hat0=d0)
         if opt.mass is not None:
             cfg = replace(cfg, mass=mass)
@@ -624,7 +633,7 @@ class NmpcRecipe:
             mass_prior=THESIS_NMHE_MASS[2] * mass_scale(vehicle),
         )
         est = Nmhe(ncfg, name="nmhe")
-        est_bounds = {n: tuple(float(b) for b in est.bounds[n]) for n in names}
+        est_bounds = {n: (float(est.bounds[n][0]), float(est.bounds[n][1])) for n in names}
         return Built(
             ctrl,
             estimator=est,
@@ -702,7 +711,9 @@ def register_label(label: str, recipe: Recipe, replace_existing: bool = False) -
     recipe : anything with ``description`` and ``build(label, setting, settings) -> Built``
     replace_existing : allow replacing a registered label
     """
-    require(isinstance(label, str) and label and "," not in label, "label", "a non-empty name")
+    require(
+        isinstance(label, str) and bool(label) and "," not in label, "label", "a non-empty name"
+    )
     if label in _RECIPES and not replace_existing:
         raise ConfigError(f"label {label!r} is already registered")
     if not callable(getattr(recipe, "build", None)):
@@ -888,14 +899,20 @@ class CheckedController:
         check_controller(inner, where)
         self.inner = inner
         self.where = where
-        self.name = inner.name
+        self.name: str = inner.name
         self.rate_hz = float(inner.rate_hz)
 
     def reset(self) -> None:
         """Reset the wrapped controller."""
         self.inner.reset()
 
-    def step(self, t: float, measurement: Any, reference: Any, estimate: Any) -> Any:
+    def step(
+        self,
+        t: float,
+        measurement: np.ndarray,
+        reference: Reference,
+        estimate: EstimateOutput | None,
+    ) -> ControlOutput:
         """The wrapped controller's step, checked."""
         from aerolearn.sim.interfaces import ControlOutput
 
@@ -938,6 +955,7 @@ class ClassRecipe:
 
     def build(self, label: str, setting: FlightSetting, settings: LabelSettings) -> Built:
         """Construct the class for the flown vehicle and wrap it in :class:`CheckedController`."""
+        params: Mapping[str, inspect.Parameter]
         try:
             params = inspect.signature(self.cls).parameters
         except (TypeError, ValueError):

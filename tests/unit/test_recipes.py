@@ -65,3 +65,13 @@ def test_sl_flc_starts_from_zero_disturbance_unless_configured():
     thesis = LabelSettings(flc=FlcOptions(d_hat0=(0.15, -0.02, -0.3)))
     cfg = build("sl-flc", FlightSetting(load_vehicle("tricopter-3dp")), thesis).controller.config
     assert (cfg.x.d_hat0, cfg.y.d_hat0, cfg.z.d_hat0) == (0.15, -0.02, -0.3)
+
+
+@pytest.mark.parametrize("d_hat0", [(0.1, 0.2), (0.1, 0.2, 0.3, 0.4), (0.1, float("nan"), 0.3)])
+def test_flc_options_name_a_d_hat0_that_is_not_three_numbers(d_hat0):
+    # a wrong length used to pass here and fail at build time (a zip ValueError, no key named)
+    from aerolearn.recipes import FlcOptions
+
+    with pytest.raises(ConfigError, match=r"flc\.d_hat0"):
+        FlcOptions(d_hat0=d_hat0)
+    assert FlcOptions(d_hat0=(0.1, 0.2, 0.3)).d_hat0 == (0.1, 0.2, 0.3)

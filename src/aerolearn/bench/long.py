@@ -31,6 +31,7 @@ import numpy as np
 from aerolearn import recipes
 from aerolearn.models import load_vehicle
 from aerolearn.ocp import Backend
+from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references import Circle, Reference
 from aerolearn.sim.disturbances import FanGust
 from aerolearn.sim.runner import RunnerConfig, simulate
@@ -157,8 +158,8 @@ def run_long_benchmark(
         wall = time.perf_counter() - wall0
         if trace:
             tracemalloc.stop()
-    built.controller.close()
-    built.estimator.close()
+    for part in (built.controller, built.estimator):  # nmpc-nmhe: both own OCP solvers
+        cast(ClosesSolvers, part).close()
     by_step = {int(s["step"]): s for s in probe.samples}
     k1, k2 = steps // 10, steps
     s1, s2 = by_step.get(k1, {}), by_step.get(k2, {})
