@@ -383,4 +383,5 @@ class AerialFlc:
     @property
     def d_hat(self) -> tuple[float, float, float]:
         """Current ``[d_hat_u, d_hat_v, d_hat_w]`` (m/s^2; FLC-I: minus the integral action)."""
-        return tuple(lp.compensated for lp in self._loops)  # type: ignore[return-value]
+        lx, ly, lz = self._loops
+        return (lx.compensated, ly.compensated, lz.compensated)

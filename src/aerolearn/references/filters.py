@@ -9,7 +9,8 @@ setpoint stream produces: a smooth velocity that lags the true derivative by abo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.signal import lfilter
@@ -43,6 +44,11 @@ class FilteredVelocity(_TimedReference):
     reference: Reference
     tau: float = 0.1
     dt: float = 0.01
+
+    if TYPE_CHECKING:  # set in __post_init__ (derived values, not dataclass fields)
+        _grid: np.ndarray = field(init=False, repr=False, compare=False)
+        _vel: np.ndarray = field(init=False, repr=False, compare=False)
+        _acc: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.reference, Reference):
@@ -78,9 +84,9 @@ class FilteredVelocity(_TimedReference):
         """
         times = as_times(t)
         base = self.reference.evaluate(times)
-        g = self._grid  # type: ignore[attr-defined]
-        vel = np.column_stack([np.interp(times, g, self._vel[:, i]) for i in range(3)])  # type: ignore[attr-defined]
-        acc = np.column_stack([np.interp(times, g, self._acc[:, i]) for i in range(3)])  # type: ignore[attr-defined]
+        g = self._grid
+        vel = np.column_stack([np.interp(times, g, self._vel[:, i]) for i in range(3)])
+        acc = np.column_stack([np.interp(times, g, self._acc[:, i]) for i in range(3)])
         return RefSample(t=times, pos=base.pos, vel=vel, acc=acc, yaw=base.yaw)
 
 

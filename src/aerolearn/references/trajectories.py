@@ -29,6 +29,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -51,16 +52,26 @@ from aerolearn.references.base import MAX_REFERENCE_SPEED_M_S
 TWO_PI = 2.0 * math.pi
 
 
-def _check_start(obj: object) -> None:
-    set_field(obj, "t_start", check_nonneg(obj.t_start, "t_start"))  # type: ignore[attr-defined]
-    set_field(obj, "yaw", check_finite(obj.yaw, "yaw"))  # type: ignore[attr-defined]
+class _Started(Protocol):
+    """A reference with a start time (s) and a constant yaw (rad), as the checks below read."""
+
+    @property
+    def t_start(self) -> float: ...
+
+    @property
+    def yaw(self) -> float: ...
+
+
+def _check_start(obj: _Started) -> None:
+    set_field(obj, "t_start", check_nonneg(obj.t_start, "t_start"))
+    set_field(obj, "yaw", check_finite(obj.yaw, "yaw"))
 
 
 def _resolve_duration(
-    obj: object, laps: float | None, duration: float | None, lap_time: float, extra: float
+    obj: _Started, laps: float | None, duration: float | None, lap_time: float, extra: float
 ) -> None:
     """Set ``laps`` and ``duration`` (= t_start + laps * lap_time + extra) from whichever is given."""
-    t_start = obj.t_start  # type: ignore[attr-defined]
+    t_start = obj.t_start
     if laps is None and duration is None:
         laps = 1.0
     if laps is not None:
@@ -80,8 +91,9 @@ def _resolve_duration(
             )
         laps = implied
     else:
-        duration = t_start + laps * lap_time + extra  # type: ignore[operator]
-    set_field(obj, "laps", float(laps))  # type: ignore[arg-type]
+        assert laps is not None  # given, or 1.0 when neither was
+        duration = t_start + laps * lap_time + extra
+    set_field(obj, "laps", float(laps))
     set_field(obj, "duration", float(duration))
 
 
@@ -355,10 +367,11 @@ def _check_reachable_speed(speed: float, field: str) -> None:
         )
 
 
-def _check_ramps_fit(ref: object, motion: str) -> None:
+def _check_ramps_fit(ref: Circle | SlantedCircle | FigureEight, motion: str) -> None:
     """Refuse a motion shorter than its ramps, naming what makes it short (``motion``)."""
-    ramp = ref.ramp  # type: ignore[attr-defined]
-    moving = ref.duration - ref.t_start  # type: ignore[attr-defined]
+    ramp = ref.ramp
+    assert ref.duration is not None  # resolved by _resolve_duration before this check
+    moving = ref.duration - ref.t_start
     if moving < 2.0 * ramp:
         raise ConfigError(
             f"ramp: the motion ({motion}) takes {moving - ramp:.3g} s, less than the ramp of "

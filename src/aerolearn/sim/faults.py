@@ -459,8 +459,8 @@ def fault_disturbances(fault: Fault, end_s: float) -> tuple[Disturbance, ...]:
     if fault.kind is FaultKind.MASS_CHANGE:
         return (MassStep(fault.onset_s, t_off, 1.0 + fault.sign * fault.magnitude),)
     if fault.kind is FaultKind.WIND_BEYOND_BOUNDS:
-        force = tuple(float(v) for v in fault.magnitude * fault.direction)
-        return (ForcePulse(force, fault.onset_s, t_off),)  # type: ignore[arg-type]
+        fx, fy, fz = (float(v) for v in fault.magnitude * fault.direction)
+        return (ForcePulse((fx, fy, fz), fault.onset_s, t_off),)
     if fault.kind is FaultKind.UNMODELLED_DRAG:
         return (LinearDrag(fault.magnitude),)
     return ()

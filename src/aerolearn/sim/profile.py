@@ -396,7 +396,9 @@ def resolve_world(
     rate = num(f"estimate rate ({setup.value})", "estimate_rate_hz", sv.rate_hz)
     latency: float
     if sensor_delay_s is None:
-        latency = float(sv.latency_s.value)  # type: ignore[arg-type]  # a scalar Value
+        scalar = sv.latency_s.value
+        assert not isinstance(scalar, tuple)  # the latency is a scalar Value
+        latency = float(scalar)
         mism.append(Mismatch("estimate latency", latency, "s", sv.latency_s.source))
     else:
         latency = sensor_delay_s

@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -103,7 +103,7 @@ def evaluate(
     Returns the mean return, and per episode the return, the largest true position error (m),
     the exit status and the number of steps.
     """
-    u: FlightEnv = env.unwrapped  # type: ignore[assignment]
+    u = cast(FlightEnv, env.unwrapped)  # gymnasium types it Env; ENV_ID makes a FlightEnv
     returns, max_err, ends, lengths = [], [], [], []
     for s in seeds:
         if reset_policy is not None:
@@ -214,7 +214,7 @@ def run(
         env, lambda obs, info, u: model.predict(obs, deterministic=True)[0], eval_seeds
     )
     trim = evaluate(env, lambda obs, info, u: np.zeros(4, dtype=np.float32), eval_seeds)
-    u: FlightEnv = env.unwrapped  # type: ignore[assignment]
+    u = cast(FlightEnv, env.unwrapped)  # gymnasium types it Env; ENV_ID makes a FlightEnv
     pid = PidController(vehicle=u.vehicle)
     pid_eval = evaluate(
         env,
