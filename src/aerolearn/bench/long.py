@@ -24,14 +24,15 @@ import os
 import time
 import tracemalloc
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from aerolearn import recipes
 from aerolearn.models import load_vehicle
 from aerolearn.ocp import Backend
-from aerolearn.references import Circle
+from aerolearn.ocp.solver import ClosesSolvers
+from aerolearn.references import Circle, Reference
 from aerolearn.sim.disturbances import FanGust
 from aerolearn.sim.runner import RunnerConfig, simulate
 
@@ -143,7 +144,8 @@ def run_long_benchmark(
         log = simulate(
             vehicle,
             probe,
-            Circle(radius=1.0, speed=0.5),
+            # Circle.duration is Optional until __post_init__ resolves it from the laps
+            cast(Reference, Circle(radius=1.0, speed=0.5)),
             duration,
             estimator=built.estimator,
             disturbances=(FanGust(),),
@@ -156,8 +158,8 @@ def run_long_benchmark(
         wall = time.perf_counter() - wall0
         if trace:
             tracemalloc.stop()
-    built.controller.close()
-    built.estimator.close()
+    for part in (built.controller, built.estimator):  # nmpc-nmhe: both own OCP solvers
+        cast(ClosesSolvers, part).close()
     by_step = {int(s["step"]): s for s in probe.samples}
     k1, k2 = steps // 10, steps
     s1, s2 = by_step.get(k1, {}), by_step.get(k2, {})
