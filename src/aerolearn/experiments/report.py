@@ -26,7 +26,7 @@ import shlex
 import shutil
 import sys
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -134,16 +134,23 @@ def run_experiment(
             name,
             cfg,
             out_dir,
-            seed,
-            quick,
-            repeats,
-            workers,
-            address,
-            progress,
-            resume,
-            compute,
+            _Run(seed, quick, repeats, workers, address, progress, resume, compute),
             (beside, other_cfg) if beside is not None else None,
         )
+
+
+@dataclass(frozen=True)
+class _Run:
+    """How :func:`run_experiment` flies: the arguments of the same names."""
+
+    seed: int
+    quick: bool
+    repeats: int
+    workers: int
+    address: str | None
+    progress: bool
+    resume: bool
+    compute: ComputeTiming
 
 
 def beside_config(name: str, cfg: Any, profile: PlantProfile) -> Any:
@@ -167,33 +174,25 @@ def _run_locked(
     name: str,
     cfg: Any,
     out_dir: Path,
-    seed: int,
-    quick: bool,
-    repeats: int,
-    workers: int,
-    address: str | None,
-    progress: bool,
-    resume: bool,
-    compute: ComputeTiming = ComputeTiming.DECLARED,
+    run: _Run,
     beside: tuple[PlantProfile, Any] | None = None,
 ) -> Path:
     """:func:`run_experiment` once it holds the output directory's lock (``beside``: the other
     profile and the configuration that flies it)."""
-    args = (seed, quick, repeats, workers, address, progress, resume, compute)
-    result = _fly(exp, name, cfg, out_dir, *args)
+    result = _fly(exp, name, cfg, out_dir, run)
     if beside is not None:
         profile, other_cfg = beside
         sub = out_dir / f"beside-{profile.value}"
-        other = _fly(exp, name, other_cfg, sub, *args)
+        other = _fly(exp, name, other_cfg, sub, run)
         write_report(
             name,
             exp.describe(other_cfg),
             other_cfg,
             other,
             sub,
-            seed=seed,
-            quick=quick,
-            repeats=repeats,
+            seed=run.seed,
+            quick=run.quick,
+            repeats=run.repeats,
             policy=exp.failure_policy,
         )
         shutil.rmtree(sub / "checkpoints", ignore_errors=True)
@@ -204,9 +203,9 @@ def _run_locked(
         cfg,
         result,
         out_dir,
-        seed=seed,
-        quick=quick,
-        repeats=repeats,
+        seed=run.seed,
+        quick=run.quick,
+        repeats=run.repeats,
         policy=exp.failure_policy,
     )
     shutil.rmtree(out_dir / "checkpoints", ignore_errors=True)
@@ -233,49 +232,42 @@ def _with_beside(
     return replace(result, thesis=thesis, beside=record)
 
 
-def _fly(
-    exp: Any,
-    name: str,
-    cfg: Any,
-    out_dir: Path,
-    seed: int,
-    quick: bool,
-    repeats: int,
-    workers: int,
-    address: str | None,
-    progress: bool,
-    resume: bool,
-    compute: ComputeTiming,
-) -> ExperimentResult:
+def _fly(exp: Any, name: str, cfg: Any, out_dir: Path, run: _Run) -> ExperimentResult:
     """Fly ``exp`` with ``cfg`` (and its repeats, aggregated); checkpoints under ``out_dir``."""
     ckpt = out_dir / "checkpoints"
-    if ckpt.exists() and not resume:
+    if ckpt.exists() and not run.resume:
         shutil.rmtree(ckpt)
     ctx = RunContext(
-        seed=seed,
-        quick=quick,
+        seed=run.seed,
+        quick=run.quick,
         out_dir=out_dir,
-        workers=workers,
-        address=address,
-        progress=progress,
+        workers=run.workers,
+        address=run.address,
+        progress=run.progress,
         checkpoint_dir=ckpt,
-        resume=resume,
-        compute=compute,
+        resume=run.resume,
+        compute=run.compute,
     )
     result = exp.run(cfg, ctx)
     per_repeat: list[ExperimentResult] = [result]
-    if repeats > 1:
+    if run.repeats > 1:
         jobs = [
-            (name, to_mapping(cfg), derive_seed(seed, "repeat", i), quick, compute.value)
-            for i in range(1, repeats)
+            (
+                name,
+                to_mapping(cfg),
+                derive_seed(run.seed, "repeat", i),
+                run.quick,
+                run.compute.value,
+            )
+            for i in range(1, run.repeats)
         ]
         per_repeat += pmap(
             _one_repeat,
             jobs,
-            workers=workers,
-            address=address,
+            workers=run.workers,
+            address=run.address,
             desc="repeats",
-            progress=progress,
+            progress=run.progress,
             checkpoint_dir=ckpt,
         )
         labels = list(result.runs)
@@ -295,7 +287,7 @@ def _fly(
             result.figures["repeats_boxplot"] = plots.boxplot(
                 {name: values},
                 ylabel="mean Euclidean error [m]",
-                title=f"{name}: {repeats} repeats",
+                title=f"{name}: {run.repeats} repeats",
             )
         result = replace(result, runs=agg)
     return result
