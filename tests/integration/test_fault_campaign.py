@@ -5,6 +5,10 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
+import aerolearn.experiments.faults as campaign_mod
+import aerolearn.sim.faults as faults_mod
 from aerolearn.experiments.base import RunContext
 from aerolearn.experiments.faults import (
     EXCEPTION,
@@ -14,6 +18,7 @@ from aerolearn.experiments.faults import (
     aggregate,
     fly_faulted,
 )
+from aerolearn.experiments.flight import fly_built
 from aerolearn.experiments.report import run_experiment
 from aerolearn.sim.faults import Fault, FaultKind
 from aerolearn.sim.profile import PlantProfile
@@ -83,7 +88,20 @@ def test_thrust_saturated_at_zero_loses_the_vehicle():
     assert r["non_finite_commands"] == 0 and math.isfinite(r["excursion_m"])
 
 
-def test_the_cascade_flies_an_inertia_mismatch():
+def test_the_cascade_flies_an_inertia_mismatch(monkeypatch):
+    injected, flown = [], []
+
+    def inject_spy(fault, vehicle, *args, **kw):  # the model and the faulted pieces
+        ff = faults_mod.inject(fault, vehicle, *args, **kw)
+        injected.append((vehicle, ff))
+        return ff
+
+    def fly_spy(built, plant, *args, **kw):  # the plant the flight flies
+        flown.append(plant)
+        return fly_built(built, plant, *args, **kw)
+
+    monkeypatch.setattr(campaign_mod, "inject", inject_spy)
+    monkeypatch.setattr(campaign_mod, "fly_built", fly_spy)
     cfg = FaultCampaignConfig(
         labels=("pid",),
         kinds=(),
@@ -97,3 +115,15 @@ def test_the_cascade_flies_an_inertia_mismatch():
     r = fly_faulted(job)
     assert r["status"] != EXCEPTION, r.get("exception")
     assert r["non_finite_commands"] == 0 and r["steps"] > 1000
+    # the plant flew the mismatched inertia (1 + 0.2 times the model's, every component)
+    ((model, ff),) = injected
+    assert flown == [ff.plant]
+    k = 1.0 + job.fault.sign * job.fault.magnitude
+    assert job.fault.magnitude == 0.2 and k != 1.0
+    for name in ("Ixx", "Iyy", "Izz", "Ixz"):
+        assert getattr(ff.plant, name) == pytest.approx(k * getattr(model, name)), name
+    assert ff.plant.mass == model.mass
+    # and the cascade survives it: the whole square flown, within 1 m of the path, no fallback
+    assert r["status"] == "ok" and r["exit_time_s"] == pytest.approx(job.flight_time)
+    assert r["excursion_m"] < 1.0 and r["mean_error_m"] < 0.3  # 0.59 m and 0.19 m, seed fixed
+    assert r["fallbacks"] == 0 and r["command_bound_violations"] == 0

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from aerolearn.experiments.report import run_experiment
+from aerolearn.sim.log import Log
 
 
 def _metrics(tmp_path, name, config=None, **kw):
@@ -34,6 +36,23 @@ def test_wind_wall_quick(tmp_path):
         assert (out / png).stat().st_size > 1000
     report = (out / "report.md").read_text()
     assert "55.29" in report and "GP-NMPC improvement over NMPC" in report
+    # GP-NMPC beats NMPC: over the whole flight, and clearly once its fit has arrived (sub-GP1 on
+    # 3 s of data, 1 s of fit latency: GP-NMPC flies the nominal model before; 12-13 % lower
+    # error after on the quick flight, seed 0)
+    nmpc = Log.load(out / "logs" / "nmpc.npz")
+    for key in ("gp-nmpc", "gp-nmpc_pp"):
+        gp = runs[key]
+        assert gp["euclidean_error_mean_m"] < runs["nmpc"]["euclidean_error_mean_m"], key
+        arrived = gp["gp_fit_arrived_s"]
+        assert arrived is not None and 4.0 <= arrived < m["extra"]["duration_s"], key
+        after = [_error_from(log, arrived) for log in (nmpc, Log.load(out / "logs" / f"{key}.npz"))]
+        assert after[1] < 0.9 * after[0], (key, after)
+
+
+def _error_from(log: Log, t0: float) -> float:
+    """Mean Euclidean tracking error of ``log`` from ``t0`` s on, m."""
+    sel = log.t >= t0
+    return float(np.mean(np.linalg.norm(log.pos[sel] - log.ref_pos[sel], axis=1)))
 
 
 @pytest.mark.slow
@@ -45,8 +64,22 @@ def test_every_label_flies_the_wind_wall(tmp_path, vehicle):
         f'[flight]\nvehicle = "{vehicle}"\n'
     )
     m, _ = _metrics(tmp_path, "gp/wind-wall", toml)
-    for label, r in m["runs"].items():
+    runs = m["runs"]
+    assert set(runs) == {"pid", "flc", "sl-flc", "nmpc", "nmpc-nmhe", "gp-nmpc"}
+    # the quick survey at 3 N of wind: the M100 it was made for within 0.4 m on average (measured
+    # 0.12-0.26 m), the 1.44 kg tricopter within 1 m (0.27-0.65 m)
+    bound = {"quad-m100": 0.4, "tricopter-3dp": 1.0}[vehicle]
+    for label, r in runs.items():
         assert r["exit_status"] == "ok", label
+        assert 0 < r["euclidean_error_mean_m"] < bound, (label, r["euclidean_error_mean_m"])
+        assert r["constraint_violations"]["count"] == 0, label
+        if label in ("nmpc", "nmpc-nmhe", "gp-nmpc"):
+            assert r["solver_failures"] == 0, label
+    assert runs["gp-nmpc"]["gp_fallback_count"] == 0.0
+    # on either vehicle, what learns the wind tracks closer than what does not
+    err = {label: r["euclidean_error_mean_m"] for label, r in runs.items()}
+    assert err["sl-flc"] < err["flc"]
+    assert err["nmpc-nmhe"] < err["nmpc"] and err["gp-nmpc"] < err["nmpc"]
 
 
 @pytest.mark.slow
