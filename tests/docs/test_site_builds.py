@@ -22,6 +22,7 @@ needs_mkdocs = pytest.mark.skipif(
 )
 
 
+@pytest.mark.slow  # a release check (make test-slow, make docs): the whole site, about 12 s of CPU
 @needs_mkdocs
 def test_site_builds_strict_without_warnings(tmp_path):
     env = dict(os.environ)

@@ -14,7 +14,8 @@ from aerolearn.ocp import acados_available
 @pytest.mark.parametrize(
     ("args", "label"),
     [
-        (["nmhe/payload-drop"], "nmpc-nmhe"),
+        # the label whose backend is checked alone (the experiment's nmpc run adds nothing here)
+        (["nmhe/payload-drop", "--controllers", "nmpc-nmhe"], "nmpc-nmhe"),
         (["slflc/mass-variation", "--controllers", "sl-flc,nmpc-nmhe"], "nmpc-nmhe"),
     ],
 )

@@ -133,8 +133,10 @@ def test_wind_wall_reports_the_tilt_it_flew(tmp_path):
         tilt = math.degrees(float(np.max(np.abs(u[np.all(np.isfinite(u), axis=1)]))))
         limit = math.degrees(float(log.meta["command_upper"][0]))
         assert f"{label} commands at most {tilt:.1f}° of tilt (limit {limit:.1f}°)" in line
-    # a stronger wind asks for more tilt than the default one
-    _, calm = _fly(tmp_path / "calm", "gp/wind-wall", toml.replace("6.0", "1.0"))
+    # a stronger wind asks for more tilt than a calm one (NMPC's line is compared: the calm run
+    # flies NMPC alone)
+    calm_toml = toml.replace("6.0", "1.0").replace('["nmpc", "gp-nmpc"]', '["nmpc"]')
+    _, calm = _fly(tmp_path / "calm", "gp/wind-wall", calm_toml)
     calm_line = next(x for x in calm.splitlines() if "Tilt bounds, as flown" in x)
     strong = float(re.search(r"nmpc commands at most ([\d.]+)°", line).group(1))
     weak = float(re.search(r"nmpc commands at most ([\d.]+)°", calm_line).group(1))

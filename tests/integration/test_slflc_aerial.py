@@ -18,8 +18,13 @@ from aerolearn.experiments.base import RunContext
 from aerolearn.experiments.flight import FlightConfig, fly
 from aerolearn.experiments.slflc_aerial import (
     GroundEffectConfig,
+    GroundEffectExperiment,
     InitialDisturbance,
+    MassLevelsExperiment,
     MassVariationConfig,
+    MassVariationExperiment,
+    WindHoverExperiment,
+    WindLevelsExperiment,
     flc_trim_disturbance,
 )
 from aerolearn.models import GRAVITY, load_vehicle
@@ -45,10 +50,37 @@ def mass_variation():
     return run_quick("slflc/mass-variation", PlantProfile.IDEAL)
 
 
+#: the §4.5.3 experiments and the classes that fly them
+AERIAL = {
+    "slflc/mass-variation": MassVariationExperiment,
+    "slflc/ground-effect": GroundEffectExperiment,
+    "slflc/wind-hover": WindHoverExperiment,
+    "slflc/mass-levels": MassLevelsExperiment,
+    "slflc/wind-levels": WindLevelsExperiment,
+}
+
+
+def _flown_seconds(exp: base.Experiment, cfg) -> float:
+    """Simulated seconds an experiment's configuration flies per label (no flight)."""
+    if hasattr(exp, "scenario"):
+        return exp.scenario(cfg).flight_time
+    return cfg.duration * cfg.repeats * len(cfg.levels)
+
+
 def test_all_aerial_experiments_are_registered():
-    names = set(base.names())
-    for n in ("mass-variation", "ground-effect", "wind-hover", "mass-levels", "wind-levels"):
-        assert f"slflc/{n}" in names
+    assert set(AERIAL) <= set(base.names())
+    for name, cls in AERIAL.items():
+        exp = base.get(name)
+        assert type(exp) is cls and exp.name == name
+        cfg = exp.default_config()
+        assert isinstance(cfg, exp.config_cls)
+        # the thesis's comparison on the thesis's tricopter
+        assert cfg.controllers == ("flc", "sl-flc") and cfg.flight.vehicle == "tricopter-3dp"
+        assert exp.describe(cfg).lower().startswith("flc vs sl-flc"), name
+        # --quick flies the same labels, a valid and shorter configuration
+        quick = exp.quick_config(cfg)
+        assert isinstance(quick, exp.config_cls) and quick.controllers == cfg.controllers
+        assert 0 < _flown_seconds(exp, quick) < _flown_seconds(exp, cfg), name
 
 
 def test_flc_recipes_map_labels_and_validate_options():
@@ -141,11 +173,26 @@ def test_ground_effect_raises_thrust_and_sl_flc_tracks_z_closer():
     kb = next(a for a in sens["assumptions"] if a["key"] == "K_b")
     assert [alt["value"] for alt in kb["alternatives"]] == [0.2]
     assert kb["alternatives"][0]["flc_z_offset_low_m"] > sens["used"]["flc_z_offset_low_m"]
+    # SL-FLC is better than FLC at the alternative too, overall and in ground effect
+    alt = kb["alternatives"][0]
+    assert alt["sl-flc_z_error_mean_m"] < alt["flc_z_error_mean_m"]
+    assert alt["sl-flc_z_error_mean_low_m"] < alt["flc_z_error_mean_low_m"]
     assert next(a for a in sens["assumptions"] if a["key"] == "speed")["skipped"]
+    # without flying: a stronger body term raises the thrust ratio (K_b = 0, 0.1, 0.2), and the
+    # full path's areas II and IV end with the climbs at about 15 s and 30 s (Fig. 3.9)
+    vehicle = load_vehicle("tricopter-3dp")
+    ratios = [float(GroundEffect(body_factor=k).ratio(0.125, vehicle)) for k in (0.0, 0.1, 0.2)]
+    assert ratios == sorted(ratios) and ratios[0] < ratios[-1]
+    exp = base.get("slflc/ground-effect")
+    (_, a), (_, b) = exp.scenario(exp.default_config()).reference.low_sections()
+    assert a + 1.0 == pytest.approx(15.0, abs=0.2) and b + 1.0 == pytest.approx(30.0, abs=0.3)
 
 
+@pytest.mark.slow
 def test_ground_effect_full_length_physics_and_direction():
-    # the full flight and its sensitivity flights (about 20 s of CPU). Physics and direction only:
+    # release only (make test-slow): the full flight and its sensitivity flights (about 20 s of
+    # CPU); the quick test above checks the same directions at K_b = 0.1 and 0.2, the thrust
+    # ratio's order in K_b and the full path's section times. Physics and direction only:
     # the headline's value (the thesis's 30 % target) and the airframe's calibration belong to
     # the report, whose sensitivity table shows the headline at every value considered
     exp = base.get("slflc/ground-effect")
