@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from aerolearn.errors import ConfigError
 from aerolearn.references._common import (
@@ -58,6 +57,10 @@ class FilteredVelocity(_TimedReference):
         d = np.empty_like(p)
         d[1:] = np.diff(p, axis=0) / self.dt
         d[0] = d[1]
+        # lazy: importing scipy.signal costs about 1 s of CPU, paid by every process that imports
+        # aerolearn.references (each `aerolearn` command) though only this filter needs it
+        from scipy.signal import lfilter
+
         alpha = self.dt / (self.tau + self.dt)
         v, _ = lfilter([alpha], [1.0, alpha - 1.0], d, axis=0, zi=((1.0 - alpha) * d[:1]))
         a = np.gradient(v, self.dt, axis=0)
