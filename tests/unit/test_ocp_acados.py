@@ -132,7 +132,7 @@ def test_acados_nmhe_recovers_parameters():
 
 
 def test_mixing_without_a_private_hpipm_is_a_clear_error(monkeypatch):
-    import aerolearn.ocp.acados as acados_mod
+    import aerolearn.ocp.acados_loader as acados_mod
     from aerolearn.errors import BackendUnavailableError, SolverError
 
     closed_loop(Backend.CASADI_RTI, 0.02)  # maps casadi's hpipm into this process
@@ -154,7 +154,7 @@ def test_mixing_without_a_private_hpipm_is_a_clear_error(monkeypatch):
 MIXED = """
 from aerolearn.models import GRAVITY, translational_ode
 from aerolearn.ocp import Backend, build_solver, tracking_ocp
-from aerolearn.ocp.acados import hpipm_owner
+from aerolearn.ocp.acados_loader import hpipm_owner
 import warnings
 warnings.simplefilter("error", RuntimeWarning)  # a QP-solver fallback would be an error
 M = 1.442; T = np.deg2rad(20)

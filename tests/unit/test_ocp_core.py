@@ -158,7 +158,7 @@ def test_info_record_is_flat_and_stable():
 
 
 def test_acados_unavailable_is_clear(monkeypatch):
-    import aerolearn.ocp.acados as acm
+    import aerolearn.ocp.acados_loader as acm
 
     monkeypatch.setattr(acm, "_ACADOS", None)
     monkeypatch.setattr(acm.ca, "__version__", "3.6.7")

@@ -10,7 +10,8 @@ See ``docs/ocp.md``.
 from __future__ import annotations
 
 from aerolearn.errors import BackendUnavailableError, ConfigError
-from aerolearn.ocp.acados import AcadosOptions, AcadosSolver, load_acados
+from aerolearn.ocp.acados import AcadosOptions, AcadosSolver
+from aerolearn.ocp.acados_loader import load_acados
 from aerolearn.ocp.builders import covariance_weight, mhe_ocp, tracking_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.ocp.info import INFO_KEYS, SolveInfo, SolveStatus

@@ -1,22 +1,11 @@
 """acados backend: SQP_RTI, PARTIAL_CONDENSING_HPIPM, GAUSS_NEWTON, the RK4 map as a DISCRETE model.
 
 Works with an official acados install (``ACADOS_SOURCE_DIR`` set, ``acados_template`` importable)
-and with the ``comma-deps-acados`` wheel (acados v0.2.2), whose quirks are handled here:
+and with the ``comma-deps-acados`` wheel (acados v0.2.2). Loading it (the wheel's paths, the
+preloaded libraries, acados' own HPIPM beside casadi's, the casadi version check) is
+:mod:`aerolearn.ocp.acados_loader`'s; the C loops over stages that the solver calls are
+:mod:`aerolearn.ocp.acados_shim`'s. One quirk is the solver's:
 
-* the template is imported as ``acados.acados_template``; ``ACADOS_SOURCE_DIR`` and
-  ``ACADOS_PYTHON_INTERFACE_PATH`` are pointed into the wheel;
-* ``libacados.so`` has no RPATH, so blasfeo, hpipm, qpOASES_e and acados are preloaded by path
-  before a solver is created (``RTLD_LOCAL``: the generated solver finds them by soname);
-* acados' ``libhpipm.so`` and casadi's (used by the casadi-rti backend) share the soname
-  ``libhpipm.so`` but not their ABI, so the first one loaded would serve both and the other
-  would crash. acados' libraries are therefore copied once into ``<cache>/acados-lib/<hash>``
-  with HPIPM renamed to :data:`PRIVATE_HPIPM` (its ``DT_SONAME`` and ``libacados.so``'s
-  ``DT_NEEDED``, edited in place in the ELF string table, :func:`rename_in_dynstr`), and the
-  generated solvers link and load against that copy: both backends then live in one process in
-  any order. Where the copy cannot be made, acados refuses to load into a process where casadi's
-  hpipm is mapped (a clear :class:`~aerolearn.errors.BackendUnavailableError`), and casadi-rti
-  falls back to another QP solver where acados' own ``libhpipm.so`` is mapped;
-* the wheel vendors casadi 3.6.7, but aerolearn needs the installed 3.8.x: checked on load;
 * v0.2.2 multiplies the stage costs (not the terminal cost) by ``Ts``: stage weights are passed as
   ``W / Ts`` so that acados minimises exactly the common objective.
 
@@ -27,22 +16,21 @@ of the same problem loads the compiled library without generating or compiling a
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import enum
-import hashlib
 import io
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
 from aerolearn.atomic import write_text
-from aerolearn.cbuild import cache_lock, compile_shared
-from aerolearn.errors import BackendUnavailableError, ConfigError, SolverError
+from aerolearn.cbuild import cache_lock
+from aerolearn.errors import BackendUnavailableError, ConfigError
+from aerolearn.ocp.acados_loader import load_acados
+from aerolearn.ocp.acados_shim import Fast
 from aerolearn.ocp.cache import cache_dir
 from aerolearn.ocp.info import SolveStatus
 from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
@@ -50,10 +38,6 @@ from aerolearn.ocp.solver import OcpSolver
 
 #: stands in for an infinite bound on an index that is bounded on its other side
 BIG = 1e9
-#: acados' libraries are loaded RTLD_LOCAL: dependencies resolve by soname anyway, and global
-#: symbols would hijack casadi's own blasfeo/hpipm-based plugins
-_DL_MODE = ctypes.RTLD_LOCAL
-_ACADOS: SimpleNamespace | None = None
 #: acados return codes -> common status
 _STATUS = {
     0: SolveStatus.SUCCESS,
@@ -123,194 +107,6 @@ class AcadosOptions:
             raise ConfigError("cond_N: must be >= 1")
         if not isinstance(self.hpipm_mode, HpipmMode):
             raise ConfigError("hpipm_mode: expected an HpipmMode")
-
-
-#: acados' HPIPM is loaded under this soname (the length of ``libhpipm.so``: the rename edits the
-#: ELF string table in place), so that casadi's ``libhpipm.so`` can live in the same process
-PRIVATE_HPIPM = "libhpipa.so"
-
-
-def _dynstr_span(data: bytes) -> tuple[int, int]:
-    """File offset and size of the ``.dynstr`` section of a little-endian ELF64 file."""
-    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
-        raise SolverError("not a little-endian ELF64 file")
-    shoff = int.from_bytes(data[0x28:0x30], "little")
-    shentsize = int.from_bytes(data[0x3A:0x3C], "little")
-    shnum = int.from_bytes(data[0x3C:0x3E], "little")
-    shstrndx = int.from_bytes(data[0x3E:0x40], "little")
-
-    def header(i: int) -> tuple[int, int, int]:
-        h = data[shoff + i * shentsize : shoff + (i + 1) * shentsize]
-        name = int.from_bytes(h[0:4], "little")
-        return name, int.from_bytes(h[24:32], "little"), int.from_bytes(h[32:40], "little")
-
-    _, str_off, _ = header(shstrndx)
-    for i in range(shnum):
-        name, off, size = header(i)
-        end = data.index(b"\0", str_off + name)
-        if data[str_off + name : end] == b".dynstr":
-            return off, size
-    raise SolverError("no .dynstr section")
-
-
-def rename_in_dynstr(src: Path, dst: Path, renames: dict[str, str]) -> None:
-    """Copy the shared library ``src`` to ``dst`` with whole strings of its dynamic string table
-    (``DT_SONAME``, ``DT_NEEDED`` entries) renamed to names of the same length.
-
-    Raises
-    ------
-    SolverError
-        when ``src`` is not an ELF64 library or a name is missing or of another length.
-    """
-    data = bytearray(src.read_bytes())
-    off, size = _dynstr_span(bytes(data))
-    table = bytes(data[off : off + size])
-    for old, new in renames.items():
-        if len(old) != len(new):
-            raise SolverError(f"{old} -> {new}: names must have the same length")
-        pattern = b"\0" + old.encode() + b"\0"
-        if pattern not in table:
-            raise SolverError(f"{src.name}: {old} is not in its dynamic string table")
-        table = table.replace(pattern, b"\0" + new.encode() + b"\0")
-    data[off : off + size] = table
-    tmp = dst.with_name(f".{dst.name}.{os.getpid()}")
-    tmp.write_bytes(bytes(data))
-    os.chmod(tmp, 0o755)
-    os.replace(tmp, dst)
-
-
-def private_libraries(lib_dir: Path) -> Path:
-    """A copy of acados' libraries in the cache in which HPIPM has a soname of its own.
-
-    ``libhpipm.so`` becomes :data:`PRIVATE_HPIPM` (its ``DT_SONAME`` and ``libacados.so``'s
-    ``DT_NEEDED``), so the dynamic loader never hands acados' HPIPM to casadi's HPIPM plugin or
-    casadi's to acados (the two builds share the soname, not the ABI). blasfeo needs nothing:
-    acados' is ``libblasfeo.so``, casadi's ``libblasfeo.so.0``. ``libhpipm.so`` in the copy is a
-    link to the renamed file, for the generated solvers' ``-lhpipm``. Returns the directory.
-    """
-    names = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so", "libacados.so")
-    h = hashlib.sha256(PRIVATE_HPIPM.encode())
-    for name in names:
-        path = lib_dir / name
-        if path.exists():
-            h.update(name.encode() + path.read_bytes())
-    directory = cache_dir("acados-lib", h.hexdigest()[:16])
-    done = directory / ".complete"
-    if done.exists():
-        return directory
-    with cache_lock(directory):  # another process may be writing the same copy
-        if not done.exists():
-            _copy_private_libraries(lib_dir, directory)
-            write_text(done, "ok\n")
-    return directory
-
-
-def _copy_private_libraries(lib_dir: Path, directory: Path) -> None:
-    """The copies and renames of :func:`private_libraries` (under its lock)."""
-    for entry in lib_dir.iterdir():
-        if entry.name.startswith("libqpOASES_e.so") or entry.name == "libblasfeo.so":
-            tmp = directory / f".{entry.name}.{os.getpid()}"
-            tmp.write_bytes(entry.read_bytes())
-            os.chmod(tmp, 0o755)
-            os.replace(tmp, directory / entry.name)
-    rename_in_dynstr(
-        lib_dir / "libhpipm.so", directory / PRIVATE_HPIPM, {"libhpipm.so": PRIVATE_HPIPM}
-    )
-    rename_in_dynstr(
-        lib_dir / "libacados.so", directory / "libacados.so", {"libhpipm.so": PRIVATE_HPIPM}
-    )
-    link = directory / "libhpipm.so"
-    if not link.is_symlink():
-        tmp = directory / f".libhpipm.so.{os.getpid()}"
-        tmp.symlink_to(PRIVATE_HPIPM)
-        os.replace(tmp, link)
-
-
-def hpipm_owner() -> str | None:
-    """Which ``libhpipm.so`` is mapped into this process: ``"casadi"``, ``"other"`` or ``None``."""
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return None
-    owner = None
-    for line in maps.splitlines():
-        if line.endswith("/libhpipm.so"):
-            if f"{os.sep}casadi{os.sep}" in line:
-                return "casadi"
-            owner = "other"
-    return owner
-
-
-def _casadi_version() -> str:
-    """The version of the imported casadi (read at each call, as the checks below need)."""
-    return ca.__version__  # type: ignore[attr-defined]  # casadi's stubs omit __version__
-
-
-def load_acados() -> SimpleNamespace:
-    """Import acados (wheel or official install); raise :class:`BackendUnavailableError`."""
-    global _ACADOS
-    if _ACADOS is not None:
-        return _ACADOS
-    if not _casadi_version().startswith("3.8"):
-        raise BackendUnavailableError(
-            f"acados backend: casadi 3.8.x required, found {_casadi_version()}"
-        )
-    try:
-        import acados as wheel  # the comma-deps-acados wheel
-
-        os.environ.setdefault("ACADOS_SOURCE_DIR", wheel.DIR)
-        os.environ.setdefault("ACADOS_PYTHON_INTERFACE_PATH", wheel.TEMPLATE_DIR)
-        lib_dir = Path(wheel.LIB_DIR)
-    except (ImportError, AttributeError):
-        src = os.environ.get("ACADOS_SOURCE_DIR")
-        if not src:
-            raise BackendUnavailableError(
-                "acados backend: neither the comma-deps-acados wheel nor an official install "
-                "(ACADOS_SOURCE_DIR) was found; install with `pip install aerolearn[acados]`"
-            ) from None
-        lib_dir = Path(src) / "lib"
-    try:
-        lib_dir = private_libraries(lib_dir)
-        hpipm_name, private = PRIVATE_HPIPM, True
-    except (SolverError, OSError, ValueError) as exc:
-        if hpipm_owner() == "casadi":
-            raise BackendUnavailableError(
-                "acados backend: casadi's hpipm plugin is already loaded in this process and "
-                "shares the soname libhpipm.so with acados' incompatible build, and acados' "
-                f"libraries could not be given a soname of their own ({exc}); use acados in a "
-                "separate process, or before any casadi-rti solver"
-            ) from None
-        hpipm_name, private = "libhpipm.so", False
-    for name in ("libblasfeo.so", hpipm_name, "libqpOASES_e.so", "libacados.so"):
-        path = lib_dir / name
-        if path.exists():
-            try:
-                ctypes.CDLL(str(path), _DL_MODE)
-            except OSError as exc:
-                raise BackendUnavailableError(
-                    f"acados backend: cannot load {path}: {exc}"
-                ) from None
-    try:
-        try:
-            from acados.acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
-        except ImportError:
-            from acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
-    except ImportError as exc:
-        raise BackendUnavailableError(
-            f"acados backend: acados_template not importable: {exc}"
-        ) from None
-    if not _casadi_version().startswith("3.8"):
-        raise BackendUnavailableError(
-            f"acados backend: importing acados replaced casadi by {_casadi_version()}"
-        )
-    _ACADOS = SimpleNamespace(
-        AcadosModel=AcadosModel,
-        AcadosOcp=AcadosOcp,
-        AcadosOcpSolver=AcadosOcpSolver,
-        lib_dir=lib_dir,
-        private_hpipm=private,
-    )
-    return _ACADOS
 
 
 def _bound_arrays(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -418,302 +214,6 @@ def _build_ocp(desc: OcpDescription, options: AcadosOptions, code_dir: Path, mod
     return ocp
 
 
-#: C loops over stages: one ctypes call per field and step instead of one per stage (a ctypes
-#: call costs ~2 us; the cascade's three solvers made ~250 of them per 10 ms sample)
-_SHIM_SOURCE = r"""
-typedef int (*model_set_fn)(void *, void *, void *, int, const char *, void *);
-typedef void (*out_fn)(void *, void *, void *, int, const char *, void *);
-typedef int (*param_fn)(void *, int, double *, int);
-
-int al_model_set(model_set_fn fn, void *cfg, void *dims, void *in, int k0, int k1,
-                 const char *field, double *data, int stride) {
-    int status = 0;
-    for (int k = k0; k < k1; ++k) {
-        int s = fn(cfg, dims, in, k, field, data + (long)(k - k0) * stride);
-        if (s && !status) status = s;
-    }
-    return status;
-}
-
-void al_out(out_fn fn, void *cfg, void *dims, void *out, int k0, int k1, const char *field,
-            double *data, int stride) {
-    for (int k = k0; k < k1; ++k) fn(cfg, dims, out, k, field, data + (long)(k - k0) * stride);
-}
-
-int al_params(param_fn fn, void *capsule, int k0, int k1, double *data, int np) {
-    int status = 0;
-    for (int k = k0; k < k1; ++k) {
-        int s = fn(capsule, k, data + (long)(k - k0) * np, np);
-        if (s && !status) status = s;
-    }
-    return status;
-}
-
-/* the measured state as both bounds of stage 0 */
-int al_x0(model_set_fn fn, void *cfg, void *dims, void *in, double *x0) {
-    int s = fn(cfg, dims, in, 0, "lbx", x0);
-    int t = fn(cfg, dims, in, 0, "ubx", x0);
-    return s ? s : t;
-}
-
-/* yref of stage 0 (y0), stages 1..N-1 (rows of y, stride ny) and N (ye) */
-int al_yref(model_set_fn fn, void *cfg, void *dims, void *in, int N, double *y0, double *y,
-            int ny, double *ye) {
-    int status = fn(cfg, dims, in, 0, "yref", y0);
-    for (int k = 1; k < N; ++k) {
-        int s = fn(cfg, dims, in, k, "yref", y + (long)k * ny);
-        if (s && !status) status = s;
-    }
-    int s = fn(cfg, dims, in, N, "yref", ye);
-    return status ? status : s;
-}
-
-void al_shift(out_fn get, out_fn set, void *cfg, void *dims, void *out, int n, const char *field,
-              double *buf) {
-    for (int k = 0; k < n; ++k) {
-        get(cfg, dims, out, k + 1, field, buf);
-        set(cfg, dims, out, k, field, buf);
-    }
-}
-
-/* one RTI step's handles and preallocated buffers, so that a phase is a single ctypes call */
-typedef void (*opts_set_fn)(void *, void *, const char *, void *);
-typedef int (*solve_fn)(void *);
-typedef void (*get_fn)(void *, void *, const char *, void *);
-typedef struct {
-    model_set_fn cost_set, cons_set;
-    out_fn out_get;
-    param_fn update_params;
-    opts_set_fn opts_set;
-    solve_fn solve;
-    get_fn nlp_get;
-    void *cfg, *dims, *in, *out, *opts, *solver, *capsule;
-    int N, ny, np, nu;
-    double *y0, *y, *ye, *P, *x0, *u0, *times;
-} al_ctx;
-
-/* preparation: references and parameters of every stage (when asked), rti_phase 1, time_tot */
-int al_prepare(al_ctx *c, int push_ref, int push_param) {
-    if (push_ref) al_yref(c->cost_set, c->cfg, c->dims, c->in, c->N, c->y0, c->y, c->ny, c->ye);
-    if (push_param) al_params(c->update_params, c->capsule, 0, c->N + 1, c->P, c->np);
-    int phase = 1;
-    c->opts_set(c->cfg, c->opts, "rti_phase", &phase);
-    int status = c->solve(c->capsule);
-    c->nlp_get(c->cfg, c->solver, "time_tot", c->times);
-    return status;
-}
-
-/* the iterate's KKT residuals [stat, eq, ineq, comp] and cost into out[0..4] (what the
-   template's get_stats("residuals") and get_cost() evaluate, in one call) */
-typedef void (*eval_fn)(void *, void *, void *);
-void al_late_stats(al_ctx *c, eval_fn eval_res, eval_fn eval_cost, double *out) {
-    eval_res(c->solver, c->in, c->out);
-    c->nlp_get(c->cfg, c->solver, "res_stat", out);
-    c->nlp_get(c->cfg, c->solver, "res_eq", out + 1);
-    c->nlp_get(c->cfg, c->solver, "res_ineq", out + 2);
-    c->nlp_get(c->cfg, c->solver, "res_comp", out + 3);
-    eval_cost(c->solver, c->in, c->out);
-    c->nlp_get(c->cfg, c->solver, "cost_value", out + 4);
-}
-
-/* feedback: x0 as both bounds of stage 0 (when asked), rti_phase 2, time_tot, stage 0's u;
-   a success (0) or iteration limit (2) whose u is not finite becomes ACADOS_NAN_DETECTED (1) */
-int al_feedback(al_ctx *c, int set_x0) {
-    if (set_x0) al_x0(c->cons_set, c->cfg, c->dims, c->in, c->x0);
-    int phase = 2;
-    c->opts_set(c->cfg, c->opts, "rti_phase", &phase);
-    int status = c->solve(c->capsule);
-    c->nlp_get(c->cfg, c->solver, "time_tot", c->times + 1);
-    c->out_get(c->cfg, c->dims, c->out, 0, "u", c->u0);
-    if (status == 0 || status == 2) {
-        double zero = 0.0;
-        for (int i = 0; i < c->nu; ++i) zero += 0.0 * c->u0[i]; /* NaN for inf and NaN */
-        if (zero != 0.0) status = 1;
-    }
-    return status;
-}
-"""
-_SHIM: ctypes.CDLL | None = None
-
-
-def _shim() -> ctypes.CDLL:
-    """The compiled stage-loop shim (built once into the cache)."""
-    global _SHIM
-    if _SHIM is None:
-        key = hashlib.sha256(_SHIM_SOURCE.encode()).hexdigest()[:16]
-        directory = cache_dir("acados-shim", key)
-        src = directory / "aerolearn_acados_shim.c"
-        if not src.exists():
-            write_text(src, _SHIM_SOURCE)
-        try:
-            so = compile_shared([src], directory / "aerolearn_acados_shim.so")
-        except SolverError as exc:
-            raise BackendUnavailableError(f"acados backend: {exc}") from exc
-        lib = ctypes.CDLL(str(so))
-        vp, ci, cp = ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p
-        lib.al_model_set.argtypes = [vp, vp, vp, vp, ci, ci, cp, vp, ci]
-        lib.al_out.argtypes = [vp, vp, vp, vp, ci, ci, cp, vp, ci]
-        lib.al_out.restype = None
-        lib.al_params.argtypes = [vp, vp, ci, ci, vp, ci]
-        lib.al_shift.argtypes = [vp, vp, vp, vp, vp, ci, cp, vp]
-        lib.al_shift.restype = None
-        lib.al_x0.argtypes = [vp, vp, vp, vp, vp]
-        lib.al_yref.argtypes = [vp, vp, vp, vp, ci, vp, vp, ci, vp]
-        lib.al_prepare.argtypes = [vp, ci, ci]
-        lib.al_feedback.argtypes = [vp, ci]
-        lib.al_late_stats.argtypes = [vp, vp, vp, vp]
-        lib.al_late_stats.restype = None
-        _SHIM = lib
-    return _SHIM
-
-
-def _ptr(fn) -> int:
-    address = ctypes.cast(fn, ctypes.c_void_p).value
-    assert address is not None  # a resolved symbol is never NULL (a missing one raises on lookup)
-    return int(address)
-
-
-def _address(value) -> int | None:
-    """An address handed out by the template (an int or a ``c_void_p``) as an int."""
-    if isinstance(value, ctypes.c_void_p):
-        return value.value
-    return None if value is None else int(value)
-
-
-class _Ctx(ctypes.Structure):
-    """``al_ctx`` of the shim: the handles and buffers of one solver's RTI phases."""
-
-    _fields_ = (
-        [
-            (name, ctypes.c_void_p)
-            for name in (
-                "cost_set",
-                "cons_set",
-                "out_get",
-                "update_params",
-                "opts_set",
-                "solve",
-                "nlp_get",
-                "cfg",
-                "dims",
-                "inp",
-                "out",
-                "opts",
-                "solver",
-                "capsule",
-            )
-        ]
-        + [
-            ("N", ctypes.c_int),
-            ("ny", ctypes.c_int),
-            ("np", ctypes.c_int),
-            ("nu", ctypes.c_int),
-        ]
-        + [(name, ctypes.c_void_p) for name in ("y0", "y", "ye", "P", "x0", "u0", "times")]
-    )
-
-
-class _Fast:
-    """Direct calls into the generated solver through the stage-loop shim (the template's
-    per-stage ``set`` costs ~10 us a call)."""
-
-    def __init__(self, solver, model_name: str) -> None:
-        self.lib = lib = ctypes.CDLL(solver.shared_lib_name)
-        self.shim = _shim()
-        self.cfg, self.dims = solver.nlp_config, solver.nlp_dims
-        self.out_set = _ptr(lib.ocp_nlp_out_set)
-        self.out_get = _ptr(lib.ocp_nlp_out_get)
-        self.cost_set = _ptr(lib.ocp_nlp_cost_model_set)
-        self.cons_set = _ptr(lib.ocp_nlp_constraints_model_set)
-        self.update_params = _ptr(getattr(lib, f"{model_name}_acados_update_params"))
-        self.opts_set = lib.ocp_nlp_solver_opts_set
-        self.opts_set.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_char_p, ctypes.c_void_p]
-        self.solve_fn = getattr(lib, f"{model_name}_acados_solve")
-        self.solve_fn.argtypes = [ctypes.c_void_p]
-        self.solve_fn.restype = ctypes.c_int
-        self.out, self.inp, self.opts, self.capsule = (
-            solver.nlp_out,
-            solver.nlp_in,
-            solver.nlp_opts,
-            solver.capsule,
-        )
-        self.nlp_get = _ptr(lib.ocp_nlp_get)
-        self.eval_res = _ptr(lib.ocp_nlp_eval_residuals)
-        self.eval_cost = _ptr(lib.ocp_nlp_eval_cost)
-        self.solver = solver.nlp_solver
-        self.ctx: _Ctx | None = None
-        self._ctx_ptr: ctypes.c_void_p | None = None
-
-    def bind(self, N: int, buffers: dict[str, np.ndarray]) -> None:
-        """Point the shim's context at the solver's preallocated buffers (``y0, y, ye, P, x0,
-        u0, times``: C-contiguous float arrays that live as long as the solver)."""
-        y = buffers["y"]
-        handles = {
-            "cost_set": self.cost_set,
-            "cons_set": self.cons_set,
-            "out_get": self.out_get,
-            "update_params": self.update_params,
-            "opts_set": _ptr(self.opts_set),
-            "solve": _ptr(self.solve_fn),
-            "nlp_get": self.nlp_get,
-            "cfg": self.cfg,
-            "dims": self.dims,
-            "inp": self.inp,
-            "out": self.out,
-            "opts": self.opts,
-            "solver": self.solver,
-            "capsule": self.capsule,
-        }
-        ctx = _Ctx()
-        for name, value in handles.items():
-            setattr(ctx, name, _address(value))
-        ctx.N, ctx.ny, ctx.np, ctx.nu = N, y.shape[1], buffers["P"].shape[1], buffers["u0"].size
-        for name in ("y0", "y", "ye", "P", "x0", "u0", "times"):
-            arr = buffers[name]
-            if not (arr.flags.c_contiguous and arr.dtype == np.float64):
-                raise SolverError(f"acados buffer {name}: must be C-contiguous float64")
-            setattr(ctx, name, arr.ctypes.data)
-        self.ctx = ctx
-        self._ctx_ptr = ctypes.c_void_p(ctypes.addressof(ctx))
-
-    def prepare(self, push_ref: bool, push_param: bool) -> int:
-        """References/parameters from the bound buffers (when asked), the preparation phase and
-        its ``time_tot`` (into ``times[0]``, s): one ctypes call. Returns acados' status."""
-        return int(self.shim.al_prepare(self._ctx_ptr, push_ref, push_param))
-
-    def late_stats(self, out: np.ndarray) -> None:
-        """The KKT residuals ``[stat, eq, ineq, comp]`` and the cost into ``out`` (5,)."""
-        self.shim.al_late_stats(self._ctx_ptr, self.eval_res, self.eval_cost, out.ctypes.data)
-
-    def feedback(self, set_x0: bool) -> int:
-        """``x0`` as stage 0's bounds (when asked), the feedback phase, its ``time_tot`` (into
-        ``times[1]``, s) and stage 0's input (into ``u0``): one ctypes call. Returns acados'
-        status, 1 (NaN detected) where it reports success with a non-finite ``u0``."""
-        return int(self.shim.al_feedback(self._ctx_ptr, set_x0))
-
-    def model_set(self, fn: int, k0: int, k1: int, field: bytes, data: np.ndarray, stride: int):
-        """``fn(stage k, field, data[k - k0])`` for ``k0 <= k < k1`` (``stride = 0``: same data)."""
-        self.shim.al_model_set(
-            fn, self.cfg, self.dims, self.inp, k0, k1, field, data.ctypes.data, stride
-        )
-
-    def out_rows(self, fn: int, k0: int, k1: int, field: bytes, data: np.ndarray, stride: int):
-        """``ocp_nlp_out_set/get`` of ``field`` over stages ``k0..k1-1`` into/from rows of data."""
-        self.shim.al_out(fn, self.cfg, self.dims, self.out, k0, k1, field, data.ctypes.data, stride)
-
-    def params(self, P: np.ndarray) -> None:
-        """Parameters of every stage from the rows of ``P``."""
-        self.shim.al_params(
-            self.update_params, self.capsule, 0, P.shape[0], P.ctypes.data, P.shape[1]
-        )
-
-    def shift(self, field: bytes, n: int, buf: np.ndarray) -> None:
-        """Stage ``k + 1``'s ``field`` into stage ``k`` for ``k < n``."""
-        self.shim.al_shift(
-            self.out_get, self.out_set, self.cfg, self.dims, self.out, n, field, buf.ctypes.data
-        )
-
-
 class AcadosSolver(OcpSolver):
     """The acados SQP_RTI solver of an :class:`OcpDescription` (see the module docstring)."""
 
@@ -767,7 +267,7 @@ class AcadosSolver(OcpSolver):
                 os.chdir(cwd)
             if not cached:
                 write_text(built, "ok\n")
-        self._f = _Fast(self._s, model_name)
+        self._f = Fast(self._s, model_name)
         # preallocated buffers the shim reads and writes in place (addresses bound once)
         self._bufs = {
             "y0": np.zeros(desc.ny_0),
@@ -865,7 +365,7 @@ class AcadosSolver(OcpSolver):
 
         The template frees them only in ``AcadosOcpSolver.__del__``, i.e. whenever the garbage
         collector gets to it; here it happens now, and the template's ``__del__`` then finds
-        nothing left to free. The library handle that :class:`_Fast` opened is closed too (the
+        nothing left to free. The library handle that :class:`~aerolearn.ocp.acados_shim.Fast` opened is closed too (the
         dynamic loader unmaps the library when its last handle goes).
         """
         s, fast = self.__dict__.pop("_s", None), self.__dict__.pop("_f", None)

@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse
 
 from aerolearn.errors import BackendUnavailableError, ConfigError, SolverError
-from aerolearn.ocp.acados import hpipm_owner
+from aerolearn.ocp.acados_loader import hpipm_owner
 from aerolearn.ocp.cache import compiled_function
 from aerolearn.ocp.info import SolveStatus
 from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
