@@ -70,7 +70,7 @@ def test_weights_change_at_run_time_without_rebuild(tuned):
 def test_flight_modes():
     c = FlightModesConfig()
     seq = mode_flight(FlightMode.SEQUENTIAL, c)
-    pts = np.asarray(seq.reference.points)
+    pts = np.asarray(seq.reference.reference.points)  # held over the horizon (HeldReference)
     d = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     assert np.all((d >= 0.6 - 1e-9) & (d <= 1.2 + 1e-9))
     assert seq.segment_times == tuple(k * c.seq_dwell for k in range(c.seq_points))
@@ -165,3 +165,44 @@ def test_tune_adapts_the_thrust_weight_scale_to_the_vehicle_mass(tmp_path, monke
     specs.clear()
     tune_mod.tune("quad-m100", tmp_path / "t.toml", model="given.pt", space=given, progress=False)
     assert specs[0].exploration.space == given
+
+
+def test_held_reference_holds_the_current_sample_over_the_horizon():
+    """The thesis's x^r = x^r_{N_c}: the window repeats the reference at t0, even across a step."""
+    from aerolearn.tuning.episodes import HeldReference
+
+    c = FlightModesConfig()
+    held = mode_flight(FlightMode.SEQUENTIAL, c).reference
+    assert isinstance(held, HeldReference)
+    ref = held.reference
+    t0 = c.seq_dwell - 0.1  # 0.1 s before the first step: the reference's own window crosses it
+    w, own = held.window(t0, 0.02, 31), ref.window(t0, 0.02, 31)
+    now = ref.evaluate(t0)
+    assert np.ptp(own.pos, axis=0).max() > 0.5  # the preview sees the next setpoint
+    np.testing.assert_allclose(w.pos, np.repeat(np.asarray(now.pos).reshape(1, 3), 31, axis=0))
+    np.testing.assert_allclose(w.t, t0 + 0.02 * np.arange(31))
+    assert w.yaw.shape == (31,) and held.duration == ref.duration
+    pre = FlightModesConfig(horizon_reference="preview")
+    assert not isinstance(mode_flight(FlightMode.SEQUENTIAL, pre).reference, HeldReference)
+    with pytest.raises(ValueError, match="horizon_reference"):
+        FlightModesConfig(horizon_reference="future")
+
+
+#: the thesis's tuned set of section 6.6.1
+THESIS_661 = WeightSet((16, 11, 13, 2.0, 2.1, 2.3), (17, 13, 76, 0.058))
+
+
+def test_a_set_that_settles_before_the_next_step_gets_a_finite_settling_time(tuned):
+    """Issue #22: with the reference previewed over the horizon the NMPC leaves each setpoint
+    about N dt early and the grading scored every step as never settled (t_s = inf); held
+    constant, as the thesis writes it, the thesis's own set settles within a second."""
+    from aerolearn.tuning.episodes import grade_trace
+
+    seen = {}
+    for hr in ("preview", "constant"):
+        c = FlightModesConfig(profile="ideal", horizon_reference=hr)
+        f = mode_flight(FlightMode.SEQUENTIAL, c)
+        trace = fly_physics(VEH, tuned.apply(THESIS_661), f, cfg=c)
+        seen[hr] = grade_trace(trace, f, 0).criteria[12]
+    assert seen["preview"] == math.inf
+    assert 0.0 < seen["constant"] < 4.5  # Table 6.1's sequential t_s tolerance

@@ -136,3 +136,15 @@ def test_world_velocity_of_one_state_is_the_batch_one():
     one = np.zeros(12)
     one[3], one[8] = 1.0, np.pi / 2
     assert world_velocity_row(one) == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)
+
+
+def test_kappa_scales_every_tolerance_of_table_6_1():
+    from aerolearn.tuning.grading import table_tolerances
+
+    tol = np.asarray(TABLE_6_1[FlightMode.MOVE])
+    np.testing.assert_allclose(table_tolerances(FlightMode.MOVE, GradingConfig(kappa=0.5)), tol / 2)
+    vals = 0.7 * tol  # inside Table 6.1, outside half of it
+    assert grade_mode(FlightMode.MOVE, vals, 0).grade > 0
+    assert grade_mode(FlightMode.MOVE, vals, 0, GradingConfig(kappa=0.5)).grade == -100.0
+    with pytest.raises(ValueError, match="kappa"):
+        GradingConfig(kappa=0.0)

@@ -20,6 +20,7 @@ on a fly-away or on a crash.
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -43,7 +44,6 @@ from aerolearn.sim.profile import PlantProfile, World, resolve_world
 from aerolearn.sim.runner import RunnerConfig, initial_state, simulate
 from aerolearn.sim.sensors import Sensor, SensorConfig
 from aerolearn.tuning.grading import (
-    TABLE_6_1,
     FlightMode,
     GradingConfig,
     ModeGrade,
@@ -51,6 +51,7 @@ from aerolearn.tuning.grading import (
     criteria,
     decayed_tolerances,
     grade_mode,
+    table_tolerances,
     world_velocity,
     world_velocity_row,
 )
@@ -172,6 +173,48 @@ class TunedNmpc:
         return self.controller
 
 
+class HorizonReference(enum.StrEnum):
+    """What the NMPC of a graded flight sees of the reference over its horizon."""
+
+    #: the reference of the current sample held over the whole horizon,
+    #: ``x^r_k = x^r_{N_c} = x^r(t_j)`` (thesis ch. 6): the NMPC does not see a step coming, so
+    #: the settling time (Table 6.1) measures how the weights settle after the step
+    CONSTANT = "constant"
+    #: the reference's own window ``x^r(t_j + k dt)`` (a preview: the NMPC starts towards the
+    #: next setpoint about ``N dt`` early, which the grading scores as never settled)
+    PREVIEW = "preview"
+
+
+class HeldReference:
+    """A reference whose horizon window holds its current sample: ``x^r_k = x^r(t0)`` for every
+    ``k`` (:attr:`HorizonReference.CONSTANT`); :meth:`evaluate` is the wrapped reference's.
+
+    Parameters
+    ----------
+    reference : the wrapped reference
+    """
+
+    def __init__(self, reference: Reference) -> None:
+        self.reference = reference
+        self.duration = reference.duration
+
+    def evaluate(self, t: np.ndarray | float) -> RefSample:
+        """The wrapped reference at times ``t`` (s)."""
+        return self.reference.evaluate(t)
+
+    def window(self, t0: float, dt: float, n: int) -> RefSample:
+        """The reference at ``t0`` repeated ``n`` times (times ``t0 + k dt``, s)."""
+        k = self.reference.evaluate(float(t0))
+        rep = np.ones((n, 1))
+        return RefSample(
+            t=float(t0) + dt * np.arange(n),
+            pos=rep * np.asarray(k.pos, float).reshape(1, 3),
+            vel=rep * np.asarray(k.vel, float).reshape(1, 3),
+            acc=rep * np.asarray(k.acc, float).reshape(1, 3),
+            yaw=np.full(n, float(np.asarray(k.yaw).reshape(-1)[0])),
+        )
+
+
 @dataclass(frozen=True)
 class FlightModesConfig:
     """The three flight modes.
@@ -192,6 +235,9 @@ class FlightModesConfig:
         group ``(position m, velocity m/s, attitude rad, rate rad/s)`` (None: the profile's, none
         on ``ideal``, the sensing setup's on ``flight``)
     noise_seed : seed of the measurement noise (the same for every weight set)
+    horizon_reference : what the NMPC sees of the reference over its horizon
+        (:class:`HorizonReference`): ``constant`` (the thesis: the current setpoint held over the
+        horizon) or ``preview`` (the reference's own future, aerolearn before issue #22)
     fly_away_m : distance from the reference that ends a flight as a fly-away, m
     max_tilt_deg : roll/pitch that ends a flight as a crash, deg
     """
@@ -207,11 +253,17 @@ class FlightModesConfig:
     profile: PlantProfile = PlantProfile.FLIGHT
     meas_noise: tuple[float, float, float, float] | None = None
     noise_seed: int = 0
+    horizon_reference: HorizonReference = HorizonReference.CONSTANT
     fly_away_m: float = 3.0
     max_tilt_deg: float = 80.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "profile", as_enum(PlantProfile, self.profile, "modes.profile"))
+        object.__setattr__(
+            self,
+            "horizon_reference",
+            as_enum(HorizonReference, self.horizon_reference, "modes.horizon_reference"),
+        )
         require(
             self.meas_noise is None
             or (len(self.meas_noise) == 4 and all(v >= 0 for v in self.meas_noise)),
@@ -300,8 +352,16 @@ def tuning_world(vehicle: VehicleParams | None, cfg: FlightModesConfig | None = 
 
 
 def mode_flight(mode: FlightMode, cfg: FlightModesConfig | None = None) -> ModeFlight:
-    """The reference of a flight mode."""
+    """The reference of a flight mode (held over the NMPC's horizon unless
+    ``cfg.horizon_reference`` is ``preview``)."""
     c = cfg or FlightModesConfig()
+    f = _mode_flight(mode, c)
+    if c.horizon_reference is HorizonReference.CONSTANT:
+        return ModeFlight(f.mode, HeldReference(f.reference), f.duration, f.segment_times, f.offset)
+    return f
+
+
+def _mode_flight(mode: FlightMode, c: FlightModesConfig) -> ModeFlight:
     if mode is FlightMode.HOVER:
         ref = Hover(point=c.hover_point, duration=c.hover_duration)
         return ModeFlight(mode, ref, c.hover_duration, offset=c.hover_offset)
@@ -515,9 +575,35 @@ def run_episode(
     out = []
     for mode in MODES:
         flight = mode_flight(mode, modes_cfg)
-        tol = decayed_tolerances(np.asarray(TABLE_6_1[mode]), n_positive, g.decay)
+        tol = decayed_tolerances(table_tolerances(mode, g), n_positive, g.decay)
         mg = grade_trace(fly(flight, tol), flight, n_positive, g)
         out.append(mg)
         if mg.grade <= 0:
             return EpisodeResult(weights, -g.g_max, tuple(out))
     return EpisodeResult(weights, float(np.mean([m.grade for m in out])), tuple(out))
+
+
+def episode_criteria(
+    fly: Callable[[ModeFlight, np.ndarray | None], FlightTrace],
+    modes_cfg: FlightModesConfig | None = None,
+    grading: GradingConfig | None = None,
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The criteria of all three modes, each flown to its end (no early stop, and every mode
+    flown whatever the one before graded): what a tolerance of any size would grade.
+
+    ``fly(flight, None)`` flies one mode without a running check. A flight that did not finish
+    (a fly-away or a crash) has every criterion ``inf``.
+
+    Returns
+    -------
+    (3, 13) criteria in :data:`MODES` and :data:`~aerolearn.tuning.grading.CRITERIA` order
+    (m, m/s, m/s^3, m, s), and each mode's flight status ("ok", "fly-away", "crash")
+    """
+    g = grading or GradingConfig()
+    vals, status = np.empty((len(MODES), 13)), []
+    for i, mode in enumerate(MODES):
+        flight = mode_flight(mode, modes_cfg)
+        trace = fly(flight, None)
+        vals[i] = grade_trace(trace, flight, 0, g).criteria
+        status.append(trace.status)
+    return vals, tuple(status)

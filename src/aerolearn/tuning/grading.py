@@ -107,6 +107,8 @@ class GradingConfig:
     ss_window_s : window at the end of each segment for the steady-state error, s
     jerk_smooth_s : moving-average window of the velocity before the jerk, s
     character : flight character (criterion weights)
+    kappa : uniform factor on every tolerance of Table 6.1 (1: the thesis's table; the difficulty
+        knob that ``tuning/calibrate`` fixes on random draws alone, issue #22)
     """
 
     g_max: float = 100.0
@@ -115,12 +117,21 @@ class GradingConfig:
     ss_window_s: float = 1.0
     jerk_smooth_s: float = 0.2
     character: FlightCharacter = FlightCharacter.NEUTRAL
+    kappa: float = 1.0
 
     def __post_init__(self) -> None:
+        require(math.isfinite(self.kappa) and self.kappa > 0, "kappa", "must be positive")
         require(self.g_max > 0, "g_max", "must be positive")
         require(self.decay > 0, "decay", "must be positive (sets)")
         require(self.settle_band_m > 0, "settle_band_m", "must be positive (m)")
         require(self.ss_window_s > 0, "ss_window_s", "must be positive (s)")
+
+
+def table_tolerances(mode: FlightMode, config: GradingConfig | None = None) -> np.ndarray:
+    """The initial tolerances of ``mode``: Table 6.1 times ``config.kappa`` (units of
+    :data:`CRITERIA`)."""
+    k = (config or GradingConfig()).kappa
+    return k * np.asarray(TABLE_6_1[mode], dtype=float)
 
 
 def decayed_tolerances(tol_init: np.ndarray, n_positive: int, decay: float = 50.0) -> np.ndarray:
@@ -279,12 +290,13 @@ def grade_mode(
     config: GradingConfig | None = None,
     reason: str = "",
 ) -> ModeGrade:
-    """Grade criterion values of ``mode`` against the decayed Table 6.1 tolerances.
+    """Grade criterion values of ``mode`` against the decayed Table 6.1 tolerances (times
+    ``config.kappa``).
 
     ``reason`` non-empty (a fly-away, a crash, an early stop) forces the grade ``-g_max``.
     """
     cfg = config or GradingConfig()
-    tol_init = np.asarray(TABLE_6_1[mode])
+    tol_init = table_tolerances(mode, cfg)
     tol = decayed_tolerances(tol_init, n_positive, cfg.decay)
     subs = sub_grades(values, tol_init, tol, cfg.g_max)
     g = grade(subs, character_weights(cfg.character), cfg.g_max)

@@ -20,6 +20,7 @@ from aerolearn.tuning.episodes import (
     TunedNmpc,
     TunedNmpcConfig,
     WeightSet,
+    episode_criteria,
     fly_model,
     fly_physics,
     run_episode,
@@ -121,6 +122,18 @@ class DnnEvaluator:
         )
         return res.grade, _info(res)
 
+    def criteria(self, weights: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The (3, 13) criteria of the scaled weights (10,), every mode flown to its end
+        (:func:`~aerolearn.tuning.episodes.episode_criteria`), and the modes' flight statuses."""
+        ctrl = self.nmpc.apply(WeightSet.from_vector(weights))
+        return episode_criteria(
+            lambda f, tol: fly_model(
+                self.plant, ctrl, self._cached(f), tol, self.modes, self.world
+            ),
+            self.modes,
+            self.grading,
+        )
+
 
 class PhysicsEvaluator:
     """Grades weight sets on the physics plant, optionally with unmodelled effects.
@@ -160,6 +173,18 @@ class PhysicsEvaluator:
             self.grading,
         )
         return res.grade, _info(res)
+
+    def criteria(self, weights: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The (3, 13) criteria of the scaled weights (10,), every mode flown to its end
+        (:func:`~aerolearn.tuning.episodes.episode_criteria`), and the modes' flight statuses."""
+        ctrl = self.nmpc.apply(WeightSet.from_vector(weights))
+        return episode_criteria(
+            lambda f, tol: fly_physics(
+                self.vehicle, ctrl, f, self.disturbances, self.seed, self.modes, self.world
+            ),
+            self.modes,
+            self.grading,
+        )
 
 
 @dataclass(frozen=True)
