@@ -67,6 +67,12 @@ from aerolearn.tuning.exploration import (
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
 from aerolearn.tuning.model import TrainConfig
+from aerolearn.tuning.stats import (
+    bootstrap_ratio,
+    distinct_positive,
+    kaplan_meier_median,
+    trials_to,
+)
 from aerolearn.tuning.tuner import (
     Method,
     PhysicsEvaluator,
@@ -388,24 +394,45 @@ def _spec(
     )
 
 
-def summarize_sessions(results: list[SessionResult]) -> dict[str, float]:
-    """Across sessions: positive sets (mean/max), failed sessions, pooled grades, episodes/s."""
+#: the distinct positive sets whose trial counts the benchmark reports (Kaplan–Meier medians)
+TRIALS_TO = (1, 5, 10)
+
+
+def summarize_sessions(results: list[SessionResult], budget: int | None = None) -> dict[str, float]:
+    """Across sessions: positive episodes and distinct positive sets (mean/max), empty sessions,
+    Kaplan–Meier medians of the trials to the 1st, 5th and 10th distinct positive set (``inf``:
+    not reached by half of the sessions; each session censored at its own trials, or at
+    ``budget``), pooled grades of the distinct sets, episodes/s."""
     pos = [len(r.table) for r in results]
-    grades = [e.grade for r in results for e in r.table]
+    sets = [distinct_positive(r.episodes) for r in results]
+    n_sets = [len(d) for d in sets]
+    grades = [e.grade for d in sets for e in d]
     wall = [sum(e.wall_s for e in r.episodes) for r in results]
     n_ep = sum(len(r.episodes) for r in results)
-    return {
+    out = {
         "sessions": float(len(results)),
         "positive_sets_mean": float(np.mean(pos)),
         "positive_sets_max": float(np.max(pos)),
+        "positive_sets_distinct_mean": float(np.mean(n_sets)),
+        "positive_sets_distinct_max": float(np.max(n_sets)),
         "failed_sessions": float(sum(p == 0 for p in pos)),
+        "empty_sessions": float(sum(p == 0 for p in n_sets)),
         "grade_mean": float(np.mean(grades)) if grades else math.nan,
         "grade_max": float(np.max(grades)) if grades else math.nan,
         "session_wall_s_mean": float(np.mean(wall)),
         "episodes_per_s": float(n_ep / sum(wall)) if sum(wall) > 0 else math.nan,
     }
+    for k in TRIALS_TO:
+        med = kaplan_meier_median(
+            [trials_to(r.episodes, k) for r in results],
+            [float(budget if budget is not None else len(r.episodes)) for r in results],
+        )
+        key = "trials_to_first_median" if k == 1 else f"trials_to_{k}th_median"
+        out[key] = float(med)
+    return out
 
 
+_TRIAL_KEYS = ("trials_to_first_median", "trials_to_5th_median", "trials_to_10th_median")
 _THESIS_64 = {100: ("1.4", "0.2"), 500: ("12.7", "1"), 1000: ("15.5", "1.3")}
 _THESIS_63 = {100: ("7", "8"), 500: ("2", "4"), 1000: ("1", "1")}
 _THESIS_62 = {100: "10", 500: "7", 1000: "7"}
@@ -450,6 +477,7 @@ class Benchmark(Experiment):
             "model": str(model),
             "plant": tuning_world(vehicle_of(cfg.vehicle), cfg.modes).meta(),
         }
+        per_session: dict[str, list[float]] = {}
         for n in budgets:
             for s in cfg.settings:
                 src = budgets[-1] if cfg.shared_budgets else n
@@ -459,10 +487,17 @@ class Benchmark(Experiment):
                     for sp, r in zip(specs, results, strict=True)
                     if sp.name.startswith(f"{s}_{src}_")
                 ]
-                summ = summarize_sessions(rs)
+                summ = summarize_sessions(rs, n if budget is Budget.TRIALS else None)
                 runs[f"{s}_{n}"] = summ
+                per_session[f"{s}_{n}"] = [float(len(distinct_positive(r.episodes))) for r in rs]
                 for k, v in summ.items():
                     extra[f"{s}_{n}.{k}"] = v
+            a, r = per_session.get(f"active_{n}"), per_session.get(f"random_{n}")
+            if a is not None and r is not None:
+                ratio, lo, hi = bootstrap_ratio(a, r, seed=derive_seed(ctx.seed, "bootstrap", n))
+                extra[f"ratio_active_random_{n}"] = ratio
+                extra[f"ratio_active_random_{n}_ci_low"] = lo
+                extra[f"ratio_active_random_{n}_ci_high"] = hi
         best = max((e for r in results for e in r.table), key=lambda e: e.grade, default=None)
         extra["best_weights"] = best.weights if best else None
         extra["best_grade"] = best.grade if best else None
@@ -503,7 +538,7 @@ class Benchmark(Experiment):
         return ExperimentResult(
             runs=runs,
             extra=extra,
-            thesis=_benchmark_thesis_rows(runs, budgets),
+            thesis=_benchmark_thesis_rows(runs, budgets, extra),
             notes=notes,
             figures={"positive_sets": _positive_sets_figure(specs, results, cfg, budgets)},
         )
@@ -610,33 +645,53 @@ _THESIS_65 = {
 }
 
 
-def _benchmark_thesis_rows(runs: dict[str, dict[str, Any]], budgets: list[int]) -> list[ThesisRow]:
-    """Tables 6.2–6.5 of the thesis beside the benchmark's numbers."""
+def _benchmark_thesis_rows(
+    runs: dict[str, dict[str, Any]], budgets: list[int], extra: dict[str, Any] | None = None
+) -> list[ThesisRow]:
+    """Tables 6.2–6.5 of the thesis beside the benchmark's numbers (distinct positive sets; the
+    positive episodes in brackets where they differ)."""
     rows: list[ThesisRow] = []
+    ex = extra or {}
     for n in budgets:
         a, r = runs.get(f"active_{n}"), runs.get(f"random_{n}")
         if a and r and n in _THESIS_64:
-            ratio = (
-                a["positive_sets_mean"] / r["positive_sets_mean"]
-                if r["positive_sets_mean"]
-                else math.inf
-            )
+            am, rm = a["positive_sets_distinct_mean"], r["positive_sets_distinct_mean"]
+            ratio = am / rm if rm else math.inf
+            ours = f"{am:.1f} / {rm:.1f} ({ratio:.2f}x"
+            if f"ratio_active_random_{n}_ci_low" in ex:
+                ours += (
+                    f", 95 % bootstrap {ex[f'ratio_active_random_{n}_ci_low']:.2f}"
+                    f"-{ex[f'ratio_active_random_{n}_ci_high']:.2f}"
+                )
+            ours += ")"
+            if (a["positive_sets_mean"], r["positive_sets_mean"]) != (am, rm):
+                ours += (
+                    f"; positive episodes {a['positive_sets_mean']:.1f} / "
+                    f"{r['positive_sets_mean']:.1f}"
+                )
             rows += [
                 ThesisRow(
-                    f"T6.4 positive sets, {n} ep. (eps 0.5 / 1), mean",
+                    f"T6.4 positive sets, {n} ep. (eps 0.5 / 1), mean (distinct sets)",
                     f"{_THESIS_64[n][0]} / {_THESIS_64[n][1]}",
-                    f"{a['positive_sets_mean']:.1f} / {r['positive_sets_mean']:.1f} ({ratio:.2f}x)",
+                    ours,
                 ),
                 ThesisRow(
                     f"T6.3 failed sessions, {n} ep. (eps 0.5 / 1)",
                     f"{_THESIS_63[n][0]} / {_THESIS_63[n][1]}",
-                    f"{a['failed_sessions']:.0f} / {r['failed_sessions']:.0f}",
+                    f"{a['empty_sessions']:.0f} / {r['empty_sessions']:.0f}",
                 ),
                 ThesisRow(
                     f"T6.5 grade mean / max, {n} ep., eps 0.5 | eps 1",
                     f"{_THESIS_65[n][0]} | {_THESIS_65[n][1]}",
                     f"{a['grade_mean']:.2f} / {a['grade_max']:.2f} | "
                     f"{r['grade_mean']:.2f} / {r['grade_max']:.2f}",
+                ),
+                ThesisRow(
+                    f"trials to the 1st / 5th / 10th set, {n} ep., KM median, eps 0.5 | eps 1",
+                    "-",
+                    " / ".join(f"{a[k]:.0f}" for k in _TRIAL_KEYS)
+                    + " | "
+                    + " / ".join(f"{r[k]:.0f}" for k in _TRIAL_KEYS),
                 ),
             ]
         nh = runs.get(f"no_heuristic_{n}")
@@ -652,10 +707,10 @@ def _benchmark_thesis_rows(runs: dict[str, dict[str, Any]], budgets: list[int]) 
         if t:
             rows.append(
                 ThesisRow(
-                    f"TPE positive sets, {n} ep., mean / max (failed sessions)",
+                    f"TPE distinct positive sets, {n} ep., mean / max (empty sessions)",
                     "-",
-                    f"{t['positive_sets_mean']:.1f} / {t['positive_sets_max']:.0f} "
-                    f"({t['failed_sessions']:.0f})",
+                    f"{t['positive_sets_distinct_mean']:.1f} / "
+                    f"{t['positive_sets_distinct_max']:.0f} ({t['empty_sessions']:.0f})",
                 )
             )
     return rows

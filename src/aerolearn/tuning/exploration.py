@@ -313,12 +313,15 @@ class SessionResult:
         return sorted((e for e in self.episodes if e.positive), key=lambda e: -e.grade)
 
     def summary(self) -> dict[str, float]:
-        """Positive sets, their mean/max grade, episodes/s."""
+        """Positive episodes, distinct positive sets (integer vectors), their mean/max grade,
+        episodes/s."""
         g = [e.grade for e in self.table]
         wall = sum(e.wall_s for e in self.episodes)
+        distinct = {tuple(e.ints) for e in self.table}
         return {
             "episodes": float(len(self.episodes)),
             "positive_sets": float(len(g)),
+            "positive_sets_distinct": float(len(distinct)),
             "grade_mean": float(np.mean(g)) if g else math.nan,
             "grade_max": float(np.max(g)) if g else math.nan,
             "wall_s": float(wall),
