@@ -19,6 +19,7 @@ from aerolearn.sim.profile import PlantProfile
 from aerolearn.tuning.episodes import FlightModesConfig, WeightSet, nmpc_config
 from aerolearn.tuning.exploration import ExplorationConfig, SearchSpace
 from aerolearn.tuning.grading import FlightCharacter, GradingConfig
+from aerolearn.tuning.training import TrainModelConfig, quick_train_config, train_dnn
 from aerolearn.tuning.tuner import SessionSpec, session_task, vehicle_of
 
 
@@ -61,8 +62,6 @@ def tune(
     profile : the world of the physics-plant training flights and of the sessions' measurement
         (:class:`~aerolearn.sim.profile.PlantProfile`; see :mod:`aerolearn.experiments.tuning`)
     """
-    from aerolearn.experiments.tuning import TrainModel, TrainModelConfig, train_dnn
-
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = out.parent / f"{out.stem}-work"
@@ -73,7 +72,7 @@ def tune(
             vehicle=vehicle, csv=data or "", logs=tuple(logs or ()), space=space, profile=profile
         )
         if quick:
-            cfg = TrainModel().quick_config(cfg)
+            cfg = quick_train_config(cfg)
         train_dnn(cfg, work, derive_seed(seed, "data"), progress)
         model = str(work / "model.pt")
     specs = [
