@@ -34,8 +34,11 @@ from aerolearn.tuning.tuner import PhysicsEvaluator
 
 VEH = load_vehicle("quad-micro")
 GOOD = WeightSet((100, 100, 100, 50, 50, 50), (800, 800, 800, 0.09))
-IDEAL = FlightModesConfig(profile="ideal")
-IDEAL_NOISY = FlightModesConfig(profile="ideal", meas_noise=(0.002, 0.01, 0.002, 0.01))
+# the reference previewed over the horizon, as the tuning flew before issue #22 held it constant
+IDEAL = FlightModesConfig(profile="ideal", horizon_reference="preview")
+IDEAL_NOISY = FlightModesConfig(
+    profile="ideal", meas_noise=(0.002, 0.01, 0.002, 0.01), horizon_reference="preview"
+)
 
 
 @pytest.fixture(scope="module")

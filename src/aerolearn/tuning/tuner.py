@@ -234,3 +234,49 @@ def session_task(spec: SessionSpec) -> SessionResult:
         return run_session(spec.name, spec.exploration, ev, store)
     finally:
         store.close()
+
+
+@dataclass(frozen=True)
+class DrawSpec:
+    """A chunk of calibration draws to fly as one (Ray) task.
+
+    Attributes
+    ----------
+    weights : the draws' scaled weights, one (10,) row each
+    model_path : DNN checkpoint (``plant = "dnn"``); vehicle : name or TOML
+    modes, grading : flight modes and grading; plant : :class:`Plant`
+    """
+
+    weights: tuple[tuple[float, ...], ...]
+    model_path: str
+    vehicle: str = "quad-micro"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+    plant: Plant = Plant.DNN
+
+
+def draws_task(spec: DrawSpec) -> tuple[np.ndarray, list[tuple[str, ...]], list[float]]:
+    """Fly each draw of ``spec`` through the three modes to their ends (module-level: a Ray task).
+
+    Returns
+    -------
+    (n, 3, 13) criteria, each draw's three flight statuses, each draw's wall time (s)
+    """
+    import os
+    import time
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    veh = vehicle_of(spec.vehicle)
+    ev: DnnEvaluator | PhysicsEvaluator
+    if spec.plant is Plant.PHYSICS:
+        ev = PhysicsEvaluator(veh, (), spec.modes, spec.grading)
+    else:
+        ev = DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
+    vals, status, wall = [], [], []
+    for w in spec.weights:
+        t0 = time.perf_counter()
+        v, st = ev.criteria(np.asarray(w, float))
+        wall.append(time.perf_counter() - t0)
+        vals.append(v)
+        status.append(st)
+    return np.asarray(vals, float).reshape(len(vals), 3, 13), status, wall
