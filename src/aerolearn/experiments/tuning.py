@@ -839,6 +839,11 @@ class Calibrate(Experiment):
             "cap_sets_table_6_1": cal.cap_sets(ratios, 1.0, cfg.grading.decay),
             "r_min": float(np.min(ratios)) if n else math.nan,
             "unfinished_draws": float(sum(any(x != "ok" for x in st) for st in status)),
+            "p0_curve": {
+                f"{k:g}": float(cal.pass_rate(ratios, k))
+                for k in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0)
+            },
+            "most_rejecting_table_6_1": cal.LABELS[int(np.argmax(cal.rejections(values, 1.0)))],
             "most_rejecting": cal.LABELS[worst],
             "most_rejecting_fraction": float(rej.flat[worst]),
             "rejections": {lab: float(v) for lab, v in zip(cal.LABELS, rej.flat, strict=True)},
@@ -905,7 +910,8 @@ def _p0_figure(ratios: np.ndarray, kappa: float, cfg: CalibrateConfig) -> Any:
 
     fin = ratios[np.isfinite(ratios)]
     top = max(1.5, float(np.quantile(fin, 0.5)) if fin.size else 1.5)
-    grid = np.geomspace(0.05, top, 400)
+    low = 0.8 * float(np.min(fin)) if fin.size else 0.05
+    grid = np.geomspace(min(low, 0.5 * top), top, 400)
     p = np.asarray(cal.pass_rate(ratios, grid))
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.step(grid, 100 * np.maximum(p, 1e-9), where="post", label=f"p0 of {len(ratios)} draws")
@@ -925,7 +931,7 @@ def _p0_figure(ratios: np.ndarray, kappa: float, cfg: CalibrateConfig) -> Any:
         ax2.axhline(cfg.min_cap_sets, color="C1", lw=0.6, ls=":")
         ax2.set_ylabel("decay cap -50 ln(r_min / kappa) [sets]", color="C1")
         ax2.set_ylim(0, max(2 * cfg.min_cap_sets, 10.0))
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     ax.set_title("pass rate of random search against the tolerance factor")
     fig.tight_layout()
     return fig

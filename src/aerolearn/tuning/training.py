@@ -98,7 +98,12 @@ def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -
 
 
 def quick_train_config(cfg: TrainModelConfig) -> TrainModelConfig:
-    """The quick (smoke-test) version of ``cfg``: 12 flights of 10 s, at most 15 epochs."""
+    """The quick (smoke-test) version of ``cfg``: 40 flights of 20 s, at most 40 epochs.
+
+    The smallest measured that still flies: trained on 12 flights of 10 s (the quick run before
+    issue #22), every random draw flew away or crashed in some mode on the DNN plant, so a quick
+    benchmark could find no positive set; on 40 flights of 20 s, 8 of 12 draws finish.
+    """
     return replace(
-        cfg, n_flights=12, duration=10.0, train=replace(cfg.train, max_epochs=15, patience=5)
+        cfg, n_flights=40, duration=20.0, train=replace(cfg.train, max_epochs=40, patience=5)
     )
