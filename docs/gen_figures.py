@@ -48,6 +48,7 @@ CHOSEN: dict[str, tuple[str, ...]] = {
 #: experiment -> figures copied from a finished full run (``--from-run``), never run here
 FROM_RUN: dict[str, tuple[str, ...]] = {
     "faults/campaign": ("survival",),
+    "tuning/calibrate": ("p0_kappa",),
 }
 
 
