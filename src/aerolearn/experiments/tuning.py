@@ -1,6 +1,8 @@
 """Chapter 6 experiments: the DNN robot model, the tuning benchmark, fine-tuning and evaluation.
 
 * ``tuning/train-model``: physics-plant flights at 50 Hz -> dataset -> the five-lane DNN;
+* ``tuning/calibrate``: random draws flown through the three modes at ``N_w = 0``; the pass rate
+  ``p0(kappa)`` of Table 6.1 times a uniform factor and the ``kappa`` the benchmark then reads;
 * ``tuning/benchmark``: Tables 6.2–6.5 (heuristic on/off, eps 0.5 vs 1, episode budgets, 10
   sessions each) plus Optuna TPE at equal budgets, every session on the DNN plant;
 * ``tuning/fine-tune``: positive sets re-graded on the physics plant with battery sag, command
@@ -34,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from aerolearn.atomic import write_text
+from aerolearn.atomic import write_bytes
 from aerolearn.config import as_enum, from_mapping, require
 from aerolearn.experiments.base import (
     Experiment,
@@ -46,6 +48,7 @@ from aerolearn.experiments.base import (
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.sim.disturbances import BatterySag, CommandDelay, MotorLag
 from aerolearn.sim.profile import PlantProfile
+from aerolearn.tuning import calibration as cal
 from aerolearn.tuning.episodes import (
     FlightModesConfig,
     TunedNmpc,
@@ -63,102 +66,31 @@ from aerolearn.tuning.exploration import (
     SessionResult,
     SessionStore,
     budget_prefix,
+    propose,
     run_session,
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
-from aerolearn.tuning.model import TrainConfig
+from aerolearn.tuning.stats import (
+    binomial_interval,
+    bootstrap_ratio,
+    distinct_positive,
+    kaplan_meier_median,
+    trials_to,
+)
+from aerolearn.tuning.training import TrainModelConfig, quick_train_config, train_dnn
 from aerolearn.tuning.tuner import (
+    DrawSpec,
     Method,
     PhysicsEvaluator,
     Plant,
     SessionSpec,
+    draws_task,
     session_task,
     vehicle_of,
 )
 
 #: where ``tuning/train-model`` writes its checkpoint by default
 DEFAULT_MODEL = Path("runs") / "tuning-train-model" / "model.pt"
-
-
-@dataclass(frozen=True)
-class TrainModelConfig:
-    """Flight data collection and DNN training.
-
-    Attributes
-    ----------
-    vehicle : vehicle name or TOML path (thesis: the micro quadrotor)
-    n_flights : physics-plant flights; duration : s per flight
-    csv : a user log (CSV/Parquet layout of :mod:`aerolearn.tuning.data`) to train from instead
-    logs : flight logs to train from instead (``.ulg``, ``.csv``/``.parquet`` in the layout of
-        ``docs/logs.md``, aerolearn ``.npz`` logs; :func:`aerolearn.tuning.data.from_logs`); a
-        normalized thrust becomes newtons with the vehicle's mass and ``hover_thrust``
-    log_chunk_s : the logs' segments are cut into flights of at most this long, s (the
-        validation split is by flight)
-    hover_thrust : normalized hover thrust of the logged vehicle (0: from each log)
-    max_thrust_N : thrust at full command, N (0: ``mass g / hover_thrust``)
-    train : training settings
-    space : the search space whose random weight sets fly half of the physics-plant flights
-    profile : the world the physics-plant flights fly in (:class:`PlantProfile`): ``flight`` (the
-        vehicle's mismatches; the dataset holds the sensing setup's estimate, what the NMPC saw)
-        or ``ideal`` (the model's plant, the exact state)
-    """
-
-    vehicle: str = "quad-micro"
-    n_flights: int = 120
-    duration: float = 20.0
-    csv: str = ""
-    logs: tuple[str, ...] = ()
-    log_chunk_s: float = 5.0
-    hover_thrust: float = 0.0
-    max_thrust_N: float = 0.0
-    train: TrainConfig = field(default_factory=lambda: TrainConfig(max_epochs=150, patience=15))
-    space: SearchSpace = field(default_factory=SearchSpace)
-    profile: PlantProfile = PlantProfile.FLIGHT
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "profile", as_enum(PlantProfile, self.profile, "profile"))
-        require(self.n_flights >= 2, "n_flights", "must be >= 2")
-        require(self.duration > 1, "duration", "must exceed 1 s")
-        require(not (self.csv and self.logs), "logs", "give either csv or logs, not both")
-        require(self.log_chunk_s >= 0, "log_chunk_s", "must be >= 0 (s; 0 = no cut)")
-        require(0 <= self.hover_thrust <= 1, "hover_thrust", "must be in [0, 1] (0 = from log)")
-        require(self.max_thrust_N >= 0, "max_thrust_N", "must be >= 0 (N)")
-
-
-def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -> Any:
-    """Collect (or read) the data, train, and write ``dataset.npz`` and ``model.pt`` to ``out_dir``."""
-    from aerolearn.tuning.data import collect_flights, load_table
-    from aerolearn.tuning.model import train_model
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if cfg.csv:
-        ds = load_table(cfg.csv)
-    elif cfg.logs:
-        from aerolearn.io.learning import ThrustModel
-        from aerolearn.tuning.data import from_logs
-
-        thrust = ThrustModel(vehicle_of(cfg.vehicle).mass, cfg.hover_thrust, cfg.max_thrust_N)
-        ds, notes = from_logs(
-            list(cfg.logs),
-            thrust=thrust,
-            chunk_s=cfg.log_chunk_s,
-            min_s=(cfg.train.window + 2) / 50,
-        )
-        write_text(out_dir / "dataset-notes.txt", "\n".join(notes) + "\n")
-    else:
-        ds = collect_flights(
-            vehicle_of(cfg.vehicle),
-            cfg.n_flights,
-            cfg.duration,
-            seed=seed,
-            progress=progress,
-            space=cfg.space,
-            profile=cfg.profile,
-        )
-    ds.save(out_dir / "dataset.npz")
-    model = train_model(ds, replace(cfg.train, seed=seed), progress=progress)
-    model.save(out_dir / "model.pt")
-    return model
 
 
 @register
@@ -172,9 +104,7 @@ class TrainModel(Experiment):
     config_cls = TrainModelConfig
 
     def quick_config(self, cfg: TrainModelConfig) -> TrainModelConfig:
-        return replace(
-            cfg, n_flights=12, duration=10.0, train=replace(cfg.train, max_epochs=15, patience=5)
-        )
+        return quick_train_config(cfg)
 
     def run(self, cfg: TrainModelConfig, ctx: RunContext) -> ExperimentResult:
         import matplotlib.pyplot as plt
@@ -325,6 +255,9 @@ class BenchmarkConfig:
         this many episodes are flown on 1 worker and again on ``--workers`` (or ``--address``),
         into a scratch store, and the report gives the speed-up (0: not measured)
     space : the search space (6.4) of every setting (:class:`SearchSpace`; ``[space]`` in TOML)
+    calibration : a ``tuning/calibrate`` run (its output directory or ``metrics.json``) whose
+        ``kappa`` scales Table 6.1 for every session (:func:`read_kappa`; ``grading.kappa`` must
+        then stay 1): the difficulty comes from random draws alone, never from a benchmark
     """
 
     episodes: tuple[int, ...] = (100, 500, 1000)
@@ -341,9 +274,15 @@ class BenchmarkConfig:
     scaling_sessions: int = 4
     scaling_episodes: int = 50
     space: SearchSpace = field(default_factory=SearchSpace)
+    calibration: str = ""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "plant", as_enum(Plant, self.plant, "plant"))
+        require(
+            not self.calibration or self.grading.kappa == 1.0,
+            "grading.kappa",
+            "must stay 1 when calibration gives kappa",
+        )
         settings = tuple(as_enum(Setting, v, f"settings[{i}]") for i, v in enumerate(self.settings))
         object.__setattr__(self, "settings", settings)
         require(self.scaling_sessions >= 0, "scaling_sessions", "must be >= 0 (0: not measured)")
@@ -388,24 +327,45 @@ def _spec(
     )
 
 
-def summarize_sessions(results: list[SessionResult]) -> dict[str, float]:
-    """Across sessions: positive sets (mean/max), failed sessions, pooled grades, episodes/s."""
+#: the distinct positive sets whose trial counts the benchmark reports (Kaplan–Meier medians)
+TRIALS_TO = (1, 5, 10)
+
+
+def summarize_sessions(results: list[SessionResult], budget: int | None = None) -> dict[str, float]:
+    """Across sessions: positive episodes and distinct positive sets (mean/max), empty sessions,
+    Kaplan–Meier medians of the trials to the 1st, 5th and 10th distinct positive set (``inf``:
+    not reached by half of the sessions; each session censored at its own trials, or at
+    ``budget``), pooled grades of the distinct sets, episodes/s."""
     pos = [len(r.table) for r in results]
-    grades = [e.grade for r in results for e in r.table]
+    sets = [distinct_positive(r.episodes) for r in results]
+    n_sets = [len(d) for d in sets]
+    grades = [e.grade for d in sets for e in d]
     wall = [sum(e.wall_s for e in r.episodes) for r in results]
     n_ep = sum(len(r.episodes) for r in results)
-    return {
+    out = {
         "sessions": float(len(results)),
         "positive_sets_mean": float(np.mean(pos)),
         "positive_sets_max": float(np.max(pos)),
+        "positive_sets_distinct_mean": float(np.mean(n_sets)),
+        "positive_sets_distinct_max": float(np.max(n_sets)),
         "failed_sessions": float(sum(p == 0 for p in pos)),
+        "empty_sessions": float(sum(p == 0 for p in n_sets)),
         "grade_mean": float(np.mean(grades)) if grades else math.nan,
         "grade_max": float(np.max(grades)) if grades else math.nan,
         "session_wall_s_mean": float(np.mean(wall)),
         "episodes_per_s": float(n_ep / sum(wall)) if sum(wall) > 0 else math.nan,
     }
+    for k in TRIALS_TO:
+        med = kaplan_meier_median(
+            [trials_to(r.episodes, k) for r in results],
+            [float(budget if budget is not None else len(r.episodes)) for r in results],
+        )
+        key = "trials_to_first_median" if k == 1 else f"trials_to_{k}th_median"
+        out[key] = float(med)
+    return out
 
 
+_TRIAL_KEYS = ("trials_to_first_median", "trials_to_5th_median", "trials_to_10th_median")
 _THESIS_64 = {100: ("1.4", "0.2"), 500: ("12.7", "1"), 1000: ("15.5", "1.3")}
 _THESIS_63 = {100: ("7", "8"), 500: ("2", "4"), 1000: ("1", "1")}
 _THESIS_62 = {100: "10", 500: "7", 1000: "7"}
@@ -425,6 +385,12 @@ class Benchmark(Experiment):
         return replace(cfg, episodes=(20,), sessions=2, scaling_sessions=2, scaling_episodes=5)
 
     def run(self, cfg: BenchmarkConfig, ctx: RunContext) -> ExperimentResult:
+        calibrated: dict[str, Any] = {}
+        source = cfg.calibration
+        if source:
+            kappa, calibrated = read_kappa(source)
+            # the sessions' grading carries the calibration's kappa from here on
+            cfg = replace(cfg, calibration="", grading=replace(cfg.grading, kappa=kappa))
         model = (
             resolve_model(cfg.model, ctx, cfg.vehicle, cfg.modes.profile)
             if cfg.plant is Plant.DNN
@@ -449,7 +415,10 @@ class Benchmark(Experiment):
             "workers": ctx.workers,
             "model": str(model),
             "plant": tuning_world(vehicle_of(cfg.vehicle), cfg.modes).meta(),
+            "kappa": cfg.grading.kappa,
+            "calibration": source,
         }
+        per_session: dict[str, list[float]] = {}
         for n in budgets:
             for s in cfg.settings:
                 src = budgets[-1] if cfg.shared_budgets else n
@@ -459,10 +428,17 @@ class Benchmark(Experiment):
                     for sp, r in zip(specs, results, strict=True)
                     if sp.name.startswith(f"{s}_{src}_")
                 ]
-                summ = summarize_sessions(rs)
+                summ = summarize_sessions(rs, n if budget is Budget.TRIALS else None)
                 runs[f"{s}_{n}"] = summ
+                per_session[f"{s}_{n}"] = [float(len(distinct_positive(r.episodes))) for r in rs]
                 for k, v in summ.items():
                     extra[f"{s}_{n}.{k}"] = v
+            a, r = per_session.get(f"active_{n}"), per_session.get(f"random_{n}")
+            if a is not None and r is not None:
+                ratio, lo, hi = bootstrap_ratio(a, r, seed=derive_seed(ctx.seed, "bootstrap", n))
+                extra[f"ratio_active_random_{n}"] = ratio
+                extra[f"ratio_active_random_{n}_ci_low"] = lo
+                extra[f"ratio_active_random_{n}_ci_high"] = hi
         best = max((e for r in results for e in r.table), key=lambda e: e.grade, default=None)
         extra["best_weights"] = best.weights if best else None
         extra["best_grade"] = best.grade if best else None
@@ -476,6 +452,20 @@ class Benchmark(Experiment):
             "-G_max cliff of failed sets, which a GP-based BoTorch model would smooth over).",
             _world_note(cfg.modes, cfg.plant),
         ]
+        if calibrated:
+            notes.append(
+                f"Difficulty: Table 6.1 times kappa = {cfg.grading.kappa:.4g}, read from the "
+                f"calibration {source} ({calibrated.get('draws', math.nan):.0f} random "
+                f"draws, p0 = {100 * calibrated.get('p0', math.nan):.3g} %, decay cap "
+                f"{calibrated.get('cap_sets', math.nan):.1f} sets)."
+            )
+            if calibrated.get("model") and calibrated["model"] != str(model):
+                notes.append(
+                    f"The calibration flew the model {calibrated['model']}, the benchmark "
+                    f"{model}: kappa was fixed on another plant."
+                )
+        elif cfg.grading.kappa != 1.0:
+            notes.append(f"Difficulty: Table 6.1 times kappa = {cfg.grading.kappa:.4g}.")
         if cfg.shared_budgets and len(budgets) > 1:
             notes.append(
                 f"Budgets {', '.join(map(str, budgets[:-1]))} are the first episodes of the "
@@ -503,7 +493,7 @@ class Benchmark(Experiment):
         return ExperimentResult(
             runs=runs,
             extra=extra,
-            thesis=_benchmark_thesis_rows(runs, budgets),
+            thesis=_benchmark_thesis_rows(runs, budgets, extra),
             notes=notes,
             figures={"positive_sets": _positive_sets_figure(specs, results, cfg, budgets)},
         )
@@ -610,33 +600,53 @@ _THESIS_65 = {
 }
 
 
-def _benchmark_thesis_rows(runs: dict[str, dict[str, Any]], budgets: list[int]) -> list[ThesisRow]:
-    """Tables 6.2–6.5 of the thesis beside the benchmark's numbers."""
+def _benchmark_thesis_rows(
+    runs: dict[str, dict[str, Any]], budgets: list[int], extra: dict[str, Any] | None = None
+) -> list[ThesisRow]:
+    """Tables 6.2–6.5 of the thesis beside the benchmark's numbers (distinct positive sets; the
+    positive episodes in brackets where they differ)."""
     rows: list[ThesisRow] = []
+    ex = extra or {}
     for n in budgets:
         a, r = runs.get(f"active_{n}"), runs.get(f"random_{n}")
         if a and r and n in _THESIS_64:
-            ratio = (
-                a["positive_sets_mean"] / r["positive_sets_mean"]
-                if r["positive_sets_mean"]
-                else math.inf
-            )
+            am, rm = a["positive_sets_distinct_mean"], r["positive_sets_distinct_mean"]
+            ratio = am / rm if rm else math.inf
+            ours = f"{am:.1f} / {rm:.1f} ({ratio:.2f}x"
+            if f"ratio_active_random_{n}_ci_low" in ex:
+                ours += (
+                    f", 95 % bootstrap {ex[f'ratio_active_random_{n}_ci_low']:.2f}"
+                    f"-{ex[f'ratio_active_random_{n}_ci_high']:.2f}"
+                )
+            ours += ")"
+            if (a["positive_sets_mean"], r["positive_sets_mean"]) != (am, rm):
+                ours += (
+                    f"; positive episodes {a['positive_sets_mean']:.1f} / "
+                    f"{r['positive_sets_mean']:.1f}"
+                )
             rows += [
                 ThesisRow(
-                    f"T6.4 positive sets, {n} ep. (eps 0.5 / 1), mean",
+                    f"T6.4 positive sets, {n} ep. (eps 0.5 / 1), mean (distinct sets)",
                     f"{_THESIS_64[n][0]} / {_THESIS_64[n][1]}",
-                    f"{a['positive_sets_mean']:.1f} / {r['positive_sets_mean']:.1f} ({ratio:.2f}x)",
+                    ours,
                 ),
                 ThesisRow(
                     f"T6.3 failed sessions, {n} ep. (eps 0.5 / 1)",
                     f"{_THESIS_63[n][0]} / {_THESIS_63[n][1]}",
-                    f"{a['failed_sessions']:.0f} / {r['failed_sessions']:.0f}",
+                    f"{a['empty_sessions']:.0f} / {r['empty_sessions']:.0f}",
                 ),
                 ThesisRow(
                     f"T6.5 grade mean / max, {n} ep., eps 0.5 | eps 1",
                     f"{_THESIS_65[n][0]} | {_THESIS_65[n][1]}",
                     f"{a['grade_mean']:.2f} / {a['grade_max']:.2f} | "
                     f"{r['grade_mean']:.2f} / {r['grade_max']:.2f}",
+                ),
+                ThesisRow(
+                    f"trials to the 1st / 5th / 10th set, {n} ep., KM median, eps 0.5 | eps 1",
+                    "-",
+                    " / ".join(f"{a[k]:.0f}" for k in _TRIAL_KEYS)
+                    + " | "
+                    + " / ".join(f"{r[k]:.0f}" for k in _TRIAL_KEYS),
                 ),
             ]
         nh = runs.get(f"no_heuristic_{n}")
@@ -652,13 +662,279 @@ def _benchmark_thesis_rows(runs: dict[str, dict[str, Any]], budgets: list[int]) 
         if t:
             rows.append(
                 ThesisRow(
-                    f"TPE positive sets, {n} ep., mean / max (failed sessions)",
+                    f"TPE distinct positive sets, {n} ep., mean / max (empty sessions)",
                     "-",
-                    f"{t['positive_sets_mean']:.1f} / {t['positive_sets_max']:.0f} "
-                    f"({t['failed_sessions']:.0f})",
+                    f"{t['positive_sets_distinct_mean']:.1f} / "
+                    f"{t['positive_sets_distinct_max']:.0f} ({t['empty_sessions']:.0f})",
                 )
             )
     return rows
+
+
+@dataclass(frozen=True)
+class CalibrateConfig:
+    """The difficulty of the benchmark, fixed on random draws alone (issue #22).
+
+    Attributes
+    ----------
+    draws : random draws K (``eps = 1``, the benchmark's random search; their seeds are derived
+        from ``("calibrate", k)``, disjoint from every benchmark session's)
+    target_p0 : the pass rate the rule aims at (:func:`~aerolearn.tuning.calibration.choose_kappa`:
+        ``ceil(target_p0 K)`` draws pass; default 0.3 %, the middle of the band)
+    p0_band : the band ``p0(kappa)`` must lie in (the thesis: one set per 500 random trials,
+        0.1-0.5 %)
+    min_cap_sets : the least decay cap (6.8), ``-decay ln(r_min / kappa)``, the chosen kappa must
+        leave, sets
+    heuristic : draw as the benchmark's random search does, with the x/y heuristic
+    chunk : draws per task (``--workers`` fly the chunks in parallel)
+    model, vehicle, modes, plant, space : the benchmark's (the same model file and world)
+    grading : its grading (``kappa`` must be 1: it is what this experiment fixes)
+    """
+
+    draws: int = 2000
+    target_p0: float = 0.003
+    p0_band: tuple[float, float] = (0.001, 0.005)
+    min_cap_sets: float = 15.0
+    heuristic: bool = True
+    chunk: int = 50
+    model: str = ""
+    vehicle: str = "quad-micro"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+    plant: Plant = Plant.DNN
+    space: SearchSpace = field(default_factory=SearchSpace)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "plant", as_enum(Plant, self.plant, "plant"))
+        require(self.draws >= 1, "draws", "must be >= 1")
+        require(0 < self.target_p0 < 1, "target_p0", "must be in (0, 1)")
+        lo, hi = self.p0_band
+        require(0 <= lo < hi <= 1, "p0_band", "must be 0 <= low < high <= 1")
+        require(self.min_cap_sets >= 0, "min_cap_sets", "must be >= 0 (sets)")
+        require(self.chunk >= 1, "chunk", "must be >= 1")
+        require(self.grading.kappa == 1.0, "grading.kappa", "must be 1 (calibrate fixes it)")
+
+
+def calibration_draws(cfg: CalibrateConfig, seed: int) -> np.ndarray:
+    """The ``cfg.draws`` random integer sets (K, 10) of the calibration: random search's draws
+    (:func:`~aerolearn.tuning.exploration.propose` with ``eps = 1``) of a session seeded with
+    ``derive_seed(seed, "calibrate")``."""
+    ex = ExplorationConfig(
+        episodes=cfg.draws,
+        epsilon=1.0,
+        heuristic=cfg.heuristic,
+        seed=derive_seed(seed, "calibrate"),
+        space=cfg.space,
+    )
+    return np.array([propose(ex, k, None)[0] for k in range(cfg.draws)], dtype=int)
+
+
+def read_kappa(path: str | Path) -> tuple[float, dict[str, Any]]:
+    """``kappa`` from a ``tuning/calibrate`` run (its output directory or ``metrics.json``), and
+    that run's ``extra``.
+
+    Raises
+    ------
+    ValueError : not a calibration, or its kappa is not finite (no draw passed)
+    """
+    p = Path(path)
+    p = p / "metrics.json" if p.is_dir() else p
+    doc = json.loads(p.read_text())
+    if doc.get("experiment") != Calibrate.name:
+        raise ValueError(
+            f"calibration: {p} is a {doc.get('experiment')!r} run, not {Calibrate.name}"
+        )
+    k = doc.get("extra", {}).get("kappa")
+    if not isinstance(k, int | float) or not math.isfinite(k) or k <= 0:
+        raise ValueError(f"calibration: {p} has no finite kappa (no random draw passed)")
+    return float(k), doc["extra"]
+
+
+def _chunks(n: int, size: int) -> list[range]:
+    return [range(a, min(n, a + size)) for a in range(0, n, size)]
+
+
+@register
+class Calibrate(Experiment):
+    """``tuning/calibrate``: the pass rate of random draws against a uniform tolerance factor."""
+
+    name = "tuning/calibrate"
+    description = (
+        "Ch. 6 (issue #22): K random sets flown through the three modes at N_w = 0; p0(kappa) of "
+        "Table 6.1 times kappa, and the kappa that puts p0 in 0.1-0.5 %."
+    )
+    config_cls = CalibrateConfig
+
+    def quick_config(self, cfg: CalibrateConfig) -> CalibrateConfig:
+        # 12 draws cannot resolve 0.3 %: the quick run aims at a quarter of them passing
+        return replace(cfg, draws=12, chunk=6, target_p0=0.25)
+
+    def run(self, cfg: CalibrateConfig, ctx: RunContext) -> ExperimentResult:
+        model = (
+            resolve_model(cfg.model, ctx, cfg.vehicle, cfg.modes.profile)
+            if cfg.plant is Plant.DNN
+            else Path("-")
+        )
+        ints = calibration_draws(cfg, ctx.seed)
+        weights = np.array([cfg.space.weights(n) for n in ints])
+        chunks = _chunks(cfg.draws, cfg.chunk)
+        specs = [
+            DrawSpec(
+                tuple(tuple(float(v) for v in weights[i]) for i in c),
+                str(model),
+                cfg.vehicle,
+                cfg.modes,
+                cfg.grading,
+                cfg.plant,
+            )
+            for c in chunks
+        ]
+        t0 = time.perf_counter()
+        done = _cached_chunks(specs, ctx)
+        wall = time.perf_counter() - t0
+        values = np.concatenate([d[0] for d in done]) if done else np.zeros((0, 3, 13))
+        status = [st for d in done for st in d[1]]
+        draw_wall = np.array([w for d in done for w in d[2]])
+        import io
+
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf,
+            ints=ints,
+            weights=weights,
+            values=values,
+            status=np.array(status, dtype=str).reshape(len(status), 3),
+            wall_s=draw_wall,
+            labels=np.array(cal.LABELS),
+        )
+        write_bytes(ctx.out_dir / "draws.npz", buf.getvalue())
+
+        ratios = cal.worst_ratios(values)
+        k_star = cal.choose_kappa(ratios, cfg.target_p0)
+        n = len(ratios)
+        finite = math.isfinite(k_star)
+        p0 = float(cal.pass_rate(ratios, k_star)) if finite else 0.0
+        lo, hi = binomial_interval(round(p0 * n), n)
+        cap = cal.cap_sets(ratios, k_star, cfg.grading.decay) if finite else -math.inf
+        p1 = float(cal.pass_rate(ratios, 1.0))
+        lo1, hi1 = binomial_interval(round(p1 * n), n)
+        rej = cal.rejections(values, k_star if finite else 1.0)
+        sole = cal.sole_rejections(values, k_star if finite else 1.0)
+        worst = int(np.argmax(rej))
+        in_band = cfg.p0_band[0] <= p0 <= cfg.p0_band[1]
+        cap_ok = cap >= cfg.min_cap_sets
+        extra: dict[str, Any] = {
+            "kappa": k_star,
+            "p0": p0,
+            "p0_ci_low": lo,
+            "p0_ci_high": hi,
+            "cap_sets": cap,
+            "draws": float(n),
+            "target_p0": cfg.target_p0,
+            "p0_in_band": float(in_band),
+            "cap_ok": float(cap_ok),
+            "p0_table_6_1": p1,
+            "p0_table_6_1_ci_low": lo1,
+            "p0_table_6_1_ci_high": hi1,
+            "cap_sets_table_6_1": cal.cap_sets(ratios, 1.0, cfg.grading.decay),
+            "r_min": float(np.min(ratios)) if n else math.nan,
+            "unfinished_draws": float(sum(any(x != "ok" for x in st) for st in status)),
+            "p0_curve": {
+                f"{k:g}": float(cal.pass_rate(ratios, k))
+                for k in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0)
+            },
+            "most_rejecting_table_6_1": cal.LABELS[int(np.argmax(cal.rejections(values, 1.0)))],
+            "most_rejecting": cal.LABELS[worst],
+            "most_rejecting_fraction": float(rej.flat[worst]),
+            "rejections": {lab: float(v) for lab, v in zip(cal.LABELS, rej.flat, strict=True)},
+            "sole_rejections": {
+                lab: float(v) for lab, v in zip(cal.LABELS, sole.flat, strict=True)
+            },
+            "wall_s": wall,
+            "workers": ctx.workers,
+            "draw_wall_s_mean": float(np.mean(draw_wall)) if draw_wall.size else math.nan,
+            "model": str(model),
+            "plant": tuning_world(vehicle_of(cfg.vehicle), cfg.modes).meta(),
+        }
+        notes = [
+            f"{n} random draws (eps = 1, {'with' if cfg.heuristic else 'without'} the x/y "
+            f"heuristic) flown through the three modes to their ends at N_w = 0, "
+            f"{wall:.0f} s of wall time on {ctx.workers} worker(s), "
+            f"{extra['draw_wall_s_mean']:.2f} s per draw; all 39 criteria per draw in draws.npz.",
+            f"Rule (fixed before any benchmark): kappa = the {max(1, math.ceil(cfg.target_p0 * n - 1e-9))}"
+            f"-th smallest worst ratio (criterion / Table 6.1 tolerance, the worst of 39), "
+            "halfway to the next one.",
+            f"kappa = {k_star:.4g}: p0 = {100 * p0:.3g} % (95 % exact interval "
+            f"{100 * lo:.3g}-{100 * hi:.3g} %), "
+            + ("inside" if in_band else "OUTSIDE")
+            + f" the band {100 * cfg.p0_band[0]:g}-{100 * cfg.p0_band[1]:g} %; decay cap "
+            f"-{cfg.grading.decay:g} ln(r_min / kappa) = {cap:.1f} sets, "
+            + ("at or above" if cap_ok else "BELOW")
+            + f" {cfg.min_cap_sets:g}.",
+            f"At kappa = 1 (Table 6.1 as printed) p0 = {100 * p1:.3g} % "
+            f"({100 * lo1:.3g}-{100 * hi1:.3g} %).",
+            f"The criterion that rejects most draws at kappa: {cal.LABELS[worst]} "
+            f"({100 * rej.flat[worst]:.1f} % of the draws).",
+            _world_note(cfg.modes, cfg.plant),
+        ]
+        if not (in_band and cap_ok):
+            notes.append(
+                "No kappa of this rule satisfies both the band and the cap on these draws: the "
+                "issue then asks for another knob (measurement noise or latency)."
+            )
+        return ExperimentResult(
+            runs={"calibration": {k: v for k, v in extra.items() if isinstance(v, float)}},
+            extra=extra,
+            figures={"p0_kappa": _p0_figure(ratios, k_star, cfg)},
+            thesis=[
+                ThesisRow(
+                    "random draws passing at N_w = 0",
+                    "about 0.2 % (1.0 set per 500 trials)",
+                    f"{100 * p1:.2f} % at kappa 1; {100 * p0:.2f} % at kappa {k_star:.3g}",
+                )
+            ],
+            notes=notes,
+        )
+
+
+def _cached_chunks(specs: list[Any], ctx: RunContext) -> list[Any]:
+    """Fly the chunks (in parallel on ``ctx.workers``), each kept under the checkpoint directory
+    as it finishes when there is one, so a resumed run flies only the missing ones."""
+    root = ctx.checkpoint_dir / "calibrate" if ctx.checkpoint_dir else None
+    return pmap(draws_task, specs, ctx.workers, ctx.address, "draws", ctx.progress, root)
+
+
+def _p0_figure(ratios: np.ndarray, kappa: float, cfg: CalibrateConfig) -> Any:
+    """p0(kappa) of the draws (log scale), the band, the chosen kappa, and the decay cap."""
+    import matplotlib.pyplot as plt
+
+    fin = ratios[np.isfinite(ratios)]
+    top = max(1.5, float(np.quantile(fin, 0.5)) if fin.size else 1.5)
+    low = 0.8 * float(np.min(fin)) if fin.size else 0.05
+    grid = np.geomspace(min(low, 0.5 * top), top, 400)
+    p = np.asarray(cal.pass_rate(ratios, grid))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.step(grid, 100 * np.maximum(p, 1e-9), where="post", label=f"p0 of {len(ratios)} draws")
+    ax.axhspan(100 * cfg.p0_band[0], 100 * cfg.p0_band[1], color="C2", alpha=0.2, label="band")
+    if math.isfinite(kappa):
+        ax.axvline(kappa, color="C3", ls="--", label=f"kappa = {kappa:.3g}")
+    ax.axvline(1.0, color="0.5", lw=0.8, ls=":", label="Table 6.1 (kappa = 1)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_ylim(100 * 0.5 / max(1, len(ratios)), 100)
+    ax.set_xlabel("tolerance factor kappa on Table 6.1")
+    ax.set_ylabel("random draws passing, p0 [%]")
+    if fin.size:
+        ax2 = ax.twinx()
+        cap = -cfg.grading.decay * np.log(float(np.min(fin)) / grid)
+        ax2.plot(grid, cap, color="C1", lw=0.8, label="decay cap")
+        ax2.axhline(cfg.min_cap_sets, color="C1", lw=0.6, ls=":")
+        ax2.set_ylabel("decay cap -50 ln(r_min / kappa) [sets]", color="C1")
+        ax2.set_ylim(0, max(2 * cfg.min_cap_sets, 10.0))
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("pass rate of random search against the tolerance factor")
+    fig.tight_layout()
+    return fig
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from aerolearn.tuning.episodes import (
     TunedNmpc,
     TunedNmpcConfig,
     WeightSet,
+    episode_criteria,
     fly_model,
     fly_physics,
     run_episode,
@@ -121,6 +122,18 @@ class DnnEvaluator:
         )
         return res.grade, _info(res)
 
+    def criteria(self, weights: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The (3, 13) criteria of the scaled weights (10,), every mode flown to its end
+        (:func:`~aerolearn.tuning.episodes.episode_criteria`), and the modes' flight statuses."""
+        ctrl = self.nmpc.apply(WeightSet.from_vector(weights))
+        return episode_criteria(
+            lambda f, tol: fly_model(
+                self.plant, ctrl, self._cached(f), tol, self.modes, self.world
+            ),
+            self.modes,
+            self.grading,
+        )
+
 
 class PhysicsEvaluator:
     """Grades weight sets on the physics plant, optionally with unmodelled effects.
@@ -160,6 +173,18 @@ class PhysicsEvaluator:
             self.grading,
         )
         return res.grade, _info(res)
+
+    def criteria(self, weights: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The (3, 13) criteria of the scaled weights (10,), every mode flown to its end
+        (:func:`~aerolearn.tuning.episodes.episode_criteria`), and the modes' flight statuses."""
+        ctrl = self.nmpc.apply(WeightSet.from_vector(weights))
+        return episode_criteria(
+            lambda f, tol: fly_physics(
+                self.vehicle, ctrl, f, self.disturbances, self.seed, self.modes, self.world
+            ),
+            self.modes,
+            self.grading,
+        )
 
 
 @dataclass(frozen=True)
@@ -209,3 +234,49 @@ def session_task(spec: SessionSpec) -> SessionResult:
         return run_session(spec.name, spec.exploration, ev, store)
     finally:
         store.close()
+
+
+@dataclass(frozen=True)
+class DrawSpec:
+    """A chunk of calibration draws to fly as one (Ray) task.
+
+    Attributes
+    ----------
+    weights : the draws' scaled weights, one (10,) row each
+    model_path : DNN checkpoint (``plant = "dnn"``); vehicle : name or TOML
+    modes, grading : flight modes and grading; plant : :class:`Plant`
+    """
+
+    weights: tuple[tuple[float, ...], ...]
+    model_path: str
+    vehicle: str = "quad-micro"
+    modes: FlightModesConfig = field(default_factory=FlightModesConfig)
+    grading: GradingConfig = field(default_factory=GradingConfig)
+    plant: Plant = Plant.DNN
+
+
+def draws_task(spec: DrawSpec) -> tuple[np.ndarray, list[tuple[str, ...]], list[float]]:
+    """Fly each draw of ``spec`` through the three modes to their ends (module-level: a Ray task).
+
+    Returns
+    -------
+    (n, 3, 13) criteria, each draw's three flight statuses, each draw's wall time (s)
+    """
+    import os
+    import time
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    veh = vehicle_of(spec.vehicle)
+    ev: DnnEvaluator | PhysicsEvaluator
+    if spec.plant is Plant.PHYSICS:
+        ev = PhysicsEvaluator(veh, (), spec.modes, spec.grading)
+    else:
+        ev = DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
+    vals, status, wall = [], [], []
+    for w in spec.weights:
+        t0 = time.perf_counter()
+        v, st = ev.criteria(np.asarray(w, float))
+        wall.append(time.perf_counter() - t0)
+        vals.append(v)
+        status.append(st)
+    return np.asarray(vals, float).reshape(len(vals), 3, 13), status, wall
