@@ -49,6 +49,7 @@ from aerolearn.parallel import derive_seed, pmap
 from aerolearn.sim.disturbances import BatterySag, CommandDelay, MotorLag
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.tuning import calibration as cal
+from aerolearn.tuning.data import training_world
 from aerolearn.tuning.episodes import (
     FlightModesConfig,
     TunedNmpc,
@@ -70,6 +71,7 @@ from aerolearn.tuning.exploration import (
     run_session,
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
+from aerolearn.tuning.model import DnnModel, DnnPlant
 from aerolearn.tuning.stats import (
     binomial_interval,
     bootstrap_ratio,
@@ -145,7 +147,6 @@ class TrainModel(Experiment):
 
 def _training_plant(cfg: TrainModelConfig) -> dict[str, Any]:
     """The world of the training flights (``extra["plant"]``)."""
-    from aerolearn.tuning.data import training_world
 
     return training_world(vehicle_of(cfg.vehicle), cfg.profile).meta()
 
@@ -1173,8 +1174,6 @@ class Evaluate(Experiment):
 
     def run(self, cfg: EvaluateConfig, ctx: RunContext) -> ExperimentResult:
         import matplotlib.pyplot as plt
-
-        from aerolearn.tuning.model import DnnModel, DnnPlant
 
         model = resolve_model(cfg.model, ctx, cfg.vehicle, cfg.modes.profile)
         sim = _sim_session(cfg, model, ctx)

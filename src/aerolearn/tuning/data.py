@@ -30,7 +30,15 @@ import numpy as np
 from aerolearn.atomic import atomic_open
 from aerolearn.config import as_enum
 from aerolearn.errors import ConfigError, LogFormatError, ShapeError
+from aerolearn.interfaces import ControlOutput
+from aerolearn.io import load_flight_log
+from aerolearn.io.learning import learning_segments
+from aerolearn.parallel import derive_seed
+from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
 from aerolearn.sim.profile import PlantProfile, World, resolve_world
+from aerolearn.sim.runner import FeasibilityWarning, RunnerConfig, simulate
+from aerolearn.tuning.episodes import DEFAULT_WEIGHTS, TunedNmpc, WeightSet
+from aerolearn.tuning.exploration import SearchSpace
 
 if TYPE_CHECKING:
     from aerolearn.tuning.exploration import SearchSpace
@@ -202,7 +210,6 @@ def dataset_from_log(
     LogFormatError
         naming what is missing (command kind, thrust scale, airborne part, long-enough segment).
     """
-    from aerolearn.io.learning import learning_segments
 
     n_min = max(2, round(min_s * rate_hz))
     data = learning_segments(
@@ -237,7 +244,6 @@ def from_logs(
     ``.parquet``, ``.npz``) and converted by :func:`dataset_from_log` (same parameters); errors
     name the file.
     """
-    from aerolearn.io import load_flight_log
 
     states, cmds, notes = [], [], []
     for p in paths:
@@ -257,8 +263,6 @@ def from_logs(
 
 def _random_weights(rng: np.random.Generator, space: SearchSpace | None = None):
     """A log-uniform weight set over the search space (6.4), x/y within 10 % of each other."""
-    from aerolearn.tuning.episodes import WeightSet
-    from aerolearn.tuning.exploration import SearchSpace
 
     sp = space or SearchSpace()
 
@@ -286,7 +290,6 @@ class _Excited:
         self.rng = np.random.default_rng(self.seed)
 
     def step(self, t, measurement, reference, estimate):
-        from aerolearn.interfaces import ControlOutput
 
         out = self.inner.step(t, measurement, reference, estimate)
         cmd = np.clip(
@@ -312,10 +315,6 @@ def training_flight(
     measurement given to the controller; ``meta["plant"]`` says which). ``nmpc``: a
     :class:`~aerolearn.tuning.episodes.TunedNmpc` of ``vehicle`` to reuse (None: one is built).
     """
-    from aerolearn.parallel import derive_seed
-    from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
-    from aerolearn.sim.runner import FeasibilityWarning, RunnerConfig, simulate
-    from aerolearn.tuning.episodes import DEFAULT_WEIGHTS, TunedNmpc
 
     tn = nmpc or TunedNmpc(vehicle)
     i = index
@@ -383,8 +382,6 @@ def collect_flights(
     profile : the world the flights fly in (:class:`~aerolearn.sim.profile.PlantProfile`)
     """
     from tqdm.auto import tqdm
-
-    from aerolearn.tuning.episodes import TunedNmpc
 
     world = training_world(vehicle, profile)
     tn = TunedNmpc(vehicle)

@@ -29,7 +29,7 @@ import numpy as np
 from aerolearn.atomic import atomic_open
 from aerolearn.config import require
 from aerolearn.tuning.data import FlightDataset
-from aerolearn.tuning.grading import world_velocity_row
+from aerolearn.tuning.grading import world_velocity, world_velocity_row
 
 LANES = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12))
 
@@ -229,8 +229,6 @@ class DnnModel:
         out = self.numpy(split_lanes(self.norm.encode(w)))
         nxt = cur + self.norm.decode_target(out)
         if self.kinematic_position:
-            from aerolearn.tuning.grading import world_velocity
-
             v = 0.5 * (world_velocity(cur) + world_velocity(nxt))
             nxt[:, 0:3] = cur[:, 0:3] + v / self.rate_hz
         return nxt

@@ -10,9 +10,11 @@ from typing import Any
 
 from aerolearn.atomic import write_text
 from aerolearn.config import as_enum, require
+from aerolearn.io.learning import ThrustModel
 from aerolearn.sim.profile import PlantProfile
+from aerolearn.tuning.data import collect_flights, from_logs, load_table
 from aerolearn.tuning.exploration import SearchSpace
-from aerolearn.tuning.model import TrainConfig
+from aerolearn.tuning.model import TrainConfig, train_model
 from aerolearn.tuning.tuner import vehicle_of
 
 
@@ -63,16 +65,11 @@ class TrainModelConfig:
 
 def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -> Any:
     """Collect (or read) the data, train, and write ``dataset.npz`` and ``model.pt`` to ``out_dir``."""
-    from aerolearn.tuning.data import collect_flights, load_table
-    from aerolearn.tuning.model import train_model
 
     out_dir.mkdir(parents=True, exist_ok=True)
     if cfg.csv:
         ds = load_table(cfg.csv)
     elif cfg.logs:
-        from aerolearn.io.learning import ThrustModel
-        from aerolearn.tuning.data import from_logs
-
         thrust = ThrustModel(vehicle_of(cfg.vehicle).mass, cfg.hover_thrust, cfg.max_thrust_N)
         ds, notes = from_logs(
             list(cfg.logs),

@@ -34,6 +34,7 @@ from aerolearn.tuning.exploration import (
     run_tpe_session,
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
+from aerolearn.tuning.model import DnnModel, DnnPlant
 
 
 class Plant(enum.StrEnum):
@@ -93,7 +94,6 @@ class DnnEvaluator:
         grading: GradingConfig | None = None,
         design: TunedNmpcConfig | None = None,
     ) -> None:
-        from aerolearn.tuning.model import DnnModel, DnnPlant
 
         self.plant = DnnPlant(DnnModel.load(model_path))
         self.nmpc = TunedNmpc(vehicle, design)
