@@ -206,3 +206,12 @@ def test_a_set_that_settles_before_the_next_step_gets_a_finite_settling_time(tun
         seen[hr] = grade_trace(trace, f, 0).criteria[12]
     assert seen["preview"] == math.inf
     assert 0.0 < seen["constant"] < 4.5  # Table 6.1's sequential t_s tolerance
+
+
+def test_a_weight_vector_of_the_wrong_length_is_refused():
+    w = WeightSet.from_vector(np.arange(1.0, 11.0))
+    assert w.W_x == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0) and w.W_u == (7.0, 8.0, 9.0, 10.0)
+    with pytest.raises(ValueError, match="10 entries"):
+        WeightSet.from_vector(np.arange(1.0, 12.0))
+    with pytest.raises(ValueError, match="got 9"):
+        WeightSet.from_vector(list(range(9)))

@@ -47,12 +47,12 @@ def test_the_type_checker_is_configured_with_unreachable_warnings_everywhere():
     assert "$(BIN)/mypy" in (ROOT / "Makefile").read_text().split("lint:", 1)[1].split("\n\n")[0]
 
 
-def test_only_the_tuning_modules_keep_relaxed_error_codes():
-    # issue 24: the rest of the package passes the checker with no per-module relaxation; a
-    # module may not be added back here (fix its types instead)
+def test_no_module_keeps_relaxed_error_codes():
+    # issue 24: the whole package passes the checker with no per-module relaxation; a module may
+    # not be added back (fix its types instead)
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
     modules = [m for o in cfg["tool"]["mypy"].get("overrides", []) for m in o["module"]]
-    assert all(m.startswith("aerolearn.tuning.") for m in modules), modules
+    assert modules == [], modules
 
 
 def test_mypy_flags_a_check_after_a_return(tmp_path):

@@ -23,7 +23,7 @@ import hashlib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -103,7 +103,7 @@ class FlightDataset:
 
     def save(self, path: str | Path) -> None:
         """Save to ``path`` (.npz)."""
-        arrays = {"rate_hz": np.float64(self.rate_hz)}
+        arrays: dict[str, Any] = {"rate_hz": np.float64(self.rate_hz)}
         for i, (s, c) in enumerate(zip(self.states, self.commands, strict=True)):
             arrays[f"state_{i}"] = s
             arrays[f"command_{i}"] = c

@@ -83,10 +83,12 @@ class WeightSet:
         return np.array([*self.W_x, *self.W_u], dtype=float)
 
     @classmethod
-    def from_vector(cls, v: Sequence[float]) -> WeightSet:
-        """From a (10,) ``[W_x, W_u]`` vector."""
-        v = [float(a) for a in v]
-        return cls(tuple(v[:6]), tuple(v[6:10]))
+    def from_vector(cls, v: Sequence[float] | np.ndarray) -> WeightSet:
+        """From a (10,) ``[W_x, W_u]`` vector; any other length is an error."""
+        w = [float(a) for a in v]
+        if len(w) != 10:
+            raise ValueError(f"a weight vector has 10 entries [W_x (6), W_u (4)], got {len(w)}")
+        return cls(tuple(w[:6]), tuple(w[6:10]))
 
 
 @dataclass(frozen=True)
@@ -362,6 +364,7 @@ def mode_flight(mode: FlightMode, cfg: FlightModesConfig | None = None) -> ModeF
 
 
 def _mode_flight(mode: FlightMode, c: FlightModesConfig) -> ModeFlight:
+    ref: Reference
     if mode is FlightMode.HOVER:
         ref = Hover(point=c.hover_point, duration=c.hover_duration)
         return ModeFlight(mode, ref, c.hover_duration, offset=c.hover_offset)
