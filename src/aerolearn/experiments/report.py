@@ -184,19 +184,15 @@ def _run_locked(
         profile, other_cfg = beside
         sub = out_dir / f"beside-{profile.value}"
         other = _fly(exp, name, other_cfg, sub, run)
-        write_report(
-            name,
-            exp.describe(other_cfg),
-            other_cfg,
-            other,
-            sub,
-            seed=run.seed,
-            quick=run.quick,
-            repeats=run.repeats,
-            policy=exp.failure_policy,
-        )
-        shutil.rmtree(sub / "checkpoints", ignore_errors=True)
+        _report(exp, name, other_cfg, other, sub, run)
         result = _with_beside(result, other, profile, sub.name, exp.failure_policy)
+    return _report(exp, name, cfg, result, out_dir, run)
+
+
+def _report(
+    exp: Any, name: str, cfg: Any, result: ExperimentResult, out_dir: Path, run: _Run
+) -> Path:
+    """Write ``result``'s report into ``out_dir`` and drop its checkpoints; the report's path."""
     write_report(
         name,
         exp.describe(cfg),

@@ -215,17 +215,20 @@ class SessionSpec:
         object.__setattr__(self, "plant", as_enum(Plant, self.plant, "plant"))
 
 
+def _evaluator(spec: SessionSpec | DrawSpec) -> DnnEvaluator | PhysicsEvaluator:
+    """The evaluator of ``spec``'s plant (the DNN plant of its model, or the physics plant)."""
+    veh = vehicle_of(spec.vehicle)
+    if spec.plant is Plant.PHYSICS:
+        return PhysicsEvaluator(veh, (), spec.modes, spec.grading)
+    return DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
+
+
 def session_task(spec: SessionSpec) -> SessionResult:
     """Run (or resume) one session on its plant (module-level: a Ray task)."""
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    veh = vehicle_of(spec.vehicle)
-    ev: DnnEvaluator | PhysicsEvaluator
-    if spec.plant is Plant.PHYSICS:
-        ev = PhysicsEvaluator(veh, (), spec.modes, spec.grading)
-    else:
-        ev = DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
+    ev = _evaluator(spec)
     store = SessionStore(spec.db)
     try:
         if spec.method is Method.TPE:
@@ -266,12 +269,7 @@ def draws_task(spec: DrawSpec) -> tuple[np.ndarray, list[tuple[str, ...]], list[
     import time
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    veh = vehicle_of(spec.vehicle)
-    ev: DnnEvaluator | PhysicsEvaluator
-    if spec.plant is Plant.PHYSICS:
-        ev = PhysicsEvaluator(veh, (), spec.modes, spec.grading)
-    else:
-        ev = DnnEvaluator(spec.model_path, veh, spec.modes, spec.grading)
+    ev = _evaluator(spec)
     vals, status, wall = [], [], []
     for w in spec.weights:
         t0 = time.perf_counter()
