@@ -67,11 +67,9 @@ from aerolearn.recipes import (
     check_labels,
 )
 from aerolearn.scenarios import mass_range, resolve
-from aerolearn.sim.faults import Fault, FaultKind, applies, inject
+from aerolearn.sim.faults import Fault, FaultKind, applies, inject, low_level_scale
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import RunnerConfig
-
-#: the cascade's labels (:mod:`aerolearn.experiments.cascade`)
 
 #: channel groups a sensor fault may hit (name -> state indices)
 CHANNEL_GROUPS = {
@@ -283,7 +281,7 @@ def runner_for(fault: Fault, base: RunnerConfig, flight_time: float) -> RunnerCo
     cfg = base
     if fault.kind is FaultKind.INERTIA_MISMATCH:
         ll = base.plant.low_level
-        k = 1.0 / (1.0 + fault.sign * fault.magnitude)
+        k = low_level_scale(fault)
         cfg = replace(
             cfg,
             plant=replace(base.plant, low_level=replace(ll, rate_authority=ll.rate_authority * k)),

@@ -501,10 +501,16 @@ def inject(
     est = FaultyEstimator(estimator, fault, sigma) if estimator is not None else None
     ref = JumpedReference(reference, fault) if fault.kind is FaultKind.REFERENCE_JUMP else reference
     dist = (*tuple(disturbances), *fault_disturbances(fault, end_s))
-    scale = 1.0
+    return FaultedFlight(plant, ctrl, est, ref, dist, low_level_scale(fault))
+
+
+def low_level_scale(fault: Fault) -> float:
+    """The factor of the low-level loop's ``rate_authority`` that keeps its torque scale at the
+    *nominal* inertia under an inertia mismatch (the plant's loop is otherwise tuned on the true
+    inertia, which no autopilot knows); 1 for every other fault."""
     if fault.kind is FaultKind.INERTIA_MISMATCH:
-        scale = 1.0 / (1.0 + fault.sign * fault.magnitude)
-    return FaultedFlight(plant, ctrl, est, ref, dist, scale)
+        return 1.0 / (1.0 + fault.sign * fault.magnitude)
+    return 1.0
 
 
 __all__ = [
@@ -523,6 +529,7 @@ __all__ = [
     "applies",
     "fault_disturbances",
     "inject",
+    "low_level_scale",
     "plant_vehicle",
     "solvers_of",
 ]
