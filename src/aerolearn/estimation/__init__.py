@@ -8,7 +8,9 @@
 * :mod:`~aerolearn.estimation.gating` — one :class:`~aerolearn.estimation.gating.InnovationGate`
   for both: an innovation test that replaces outliers by the model's prediction, a stale-sample age
   limit and a reset path; an estimate is trusted only after the window has settled.
-* :mod:`~aerolearn.estimation.window` — what every estimator does with a solved window.
+* :mod:`~aerolearn.estimation.window` — the lifecycle both NMHEs specialise
+  (:class:`~aerolearn.estimation.window.MovingHorizonEstimator`: window, arrival cost, skipped
+  samples, gating, resets) and what every estimator does with a solved window.
 
 Every estimator reports its estimate with its bounds, so that reports can say how long it sat at
 one (see :mod:`aerolearn.experiments.metrics`).

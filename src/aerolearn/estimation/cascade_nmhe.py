@@ -37,8 +37,9 @@ Documented choices:
 * **Input pairing.** The runner passes the command applied *since the previous sample*; it is
   the input of the interval that ends at the new measurement.
 
-A non-finite sample is skipped (``skipped = 1``) and restarts the window (the arrival cost and the
-estimate are kept). A frozen sample (a state group unchanged beyond the noise over a window,
+A non-finite sample is skipped (``skipped = 1``): the window is kept and the estimate held, as in
+the point-mass NMHE (:class:`~aerolearn.estimation.window.MovingHorizonEstimator`; a gap longer
+than ``max_age_s`` resets through the age limit). A frozen sample (a state group unchanged beyond the noise over a window,
 :class:`~aerolearn.estimation.gating.FreezeDetector`) is skipped, and the estimate is not trusted
 while the freeze lasts (``info["frozen"]``, onsets in ``info["frozen_detections"]``).
 
@@ -68,14 +69,12 @@ import casadi as ca
 import numpy as np
 
 from aerolearn.config import from_mapping, load_toml, require
-from aerolearn.errors import ShapeError
 from aerolearn.estimation.gating import InnovationGate, check_gating
-from aerolearn.estimation.window import solve_window
-from aerolearn.interfaces import EstimateOutput
+from aerolearn.estimation.window import MovingHorizonEstimator
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode, rk4
-from aerolearn.ocp import Backend, HpipmMode, SolveInfo, SolveStatus, build_solver, mhe_ocp
+from aerolearn.ocp import Backend, HpipmMode, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
-from aerolearn.ocp.solver import ClosesSolvers, OcpSolver
+from aerolearn.ocp.solver import OcpSolver
 
 #: names of the estimated parameters
 NAMES = ("KF", "Ktau")
@@ -189,8 +188,14 @@ def _rk4_step(ode: ca.Function) -> ca.Function:
     return rk4(scaled, 1.0, name="rk4_step")
 
 
-class CascadeNmhe(ClosesSolvers):
-    """12-state NMHE of ``K_F, K_tau`` (§3.4.2.2), a :class:`aerolearn.interfaces.Estimator`."""
+class CascadeNmhe(MovingHorizonEstimator):
+    """12-state NMHE of ``K_F, K_tau`` (§3.4.2.2), a :class:`aerolearn.interfaces.Estimator`.
+
+    The window lifecycle is :class:`~aerolearn.estimation.window.MovingHorizonEstimator`'s; a
+    window entry is the 12-state measurement, with the commands between entries kept beside it;
+    :meth:`update`'s ``command`` is the one applied since the previous sample (``[Omega_1..3
+    (rad/s), mu (rad)]``).
+    """
 
     def __init__(
         self,
@@ -202,6 +207,7 @@ class CascadeNmhe(ClosesSolvers):
         self.name = name
         self.rate_hz = c.rate_hz
         self.names = NAMES
+        self.M = c.M
         self.vehicle = v = vehicle or load_vehicle(c.vehicle)
         self.nominal = np.array([v.KF, v.Ktau])
         self.bounds = {"KF": c.KF_bounds, "Ktau": c.Ktau_bounds}
@@ -237,22 +243,13 @@ class CascadeNmhe(ClosesSolvers):
         self._gate = InnovationGate(c.innovation_gate, c.max_rejections, c.max_age_s, c.M)
         self.reset()
 
-    def reset(self) -> None:
-        """Empty the window and restart from the prior (and forget the gating's history)."""
-        self._restart()
-        self._gate.clear()
-
-    def _restart(self) -> None:
-        """The reset path: empty window, prior arrival cost and estimate (``xbar_L = 0``)."""
-        self.solver.reset()
-        self._z: deque[np.ndarray] = deque(maxlen=self.config.M)
-        self._u: deque[np.ndarray] = deque(maxlen=self.config.M - 1)
+    def _restart_prior(self) -> None:
+        """The prior arrival cost (``xbar_L = 0``) and estimate; the commands' window emptied."""
+        self._u: deque[np.ndarray] = deque(maxlen=self.M - 1)
         self._xbar = np.zeros(12)
         self._pbar = self.prior_p / self.nominal
         self.estimate = self.prior_p.copy()
         self.xhat = np.zeros(12)
-        self._primed = False
-        self._gate.restarted()
 
     @overload
     def innovation(
@@ -274,79 +271,48 @@ class CascadeNmhe(ClosesSolvers):
         ``meas_std`` (angles wrapped); 0 without a previous sample. With ``predicted``, also the
         prediction.
         """
-        if not self._z or self._gate.t_last is None:
-            return (0.0, z) if predicted else 0.0
+        return self._innovation(t, z, command, predicted)
+
+    def _entry(self, meas: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        return meas
+
+    def _predicted(self, t: float, z: np.ndarray, cmd: np.ndarray) -> tuple[float, np.ndarray]:
         prev = self._z[-1]
+        assert self._gate.t_last is not None
         p = self._p_model.copy()
         p[1:3] = self.estimate / self.nominal
         h = t - self._gate.t_last
-        pred = np.asarray(self._predict(prev, command, np.r_[p, h])).reshape(-1)
+        pred = np.asarray(self._predict(prev, cmd, np.r_[p, h])).reshape(-1)
         d = z - pred
         d[6:9] = (d[6:9] + np.pi) % (2 * np.pi) - np.pi
-        nu = float(np.max(np.abs(d) / self._sigma))
-        return (nu, pred) if predicted else nu
+        return float(np.max(np.abs(d) / self._sigma)), pred
 
-    def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
-        """Fold in the 12-state ``measurement`` at ``t`` (s) and the ``command`` applied since
-        the previous sample (``[Omega_1..3 (rad/s), mu (rad)]``)."""
-        meas = np.asarray(measurement, dtype=float)
-        cmd = np.asarray(command, dtype=float)
-        if meas.shape != (12,) or cmd.shape != (4,):
-            raise ShapeError(
-                f"measurement/command: expected (12,) and (4,), got {meas.shape}, {cmd.shape}"
-            )
-        if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
-            self._z.clear()
-            self._u.clear()
-            self._primed = False
-            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
-        if self._gate.frozen_sample(t, meas):
-            # values stopped changing: skipped (the window is kept), not trusted while it lasts
-            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
-        if self._gate.begin(t):
-            self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
-        nu, pred = self.innovation(t, meas, cmd, predicted=True)
-        meas = self._gate.screen(t, nu, meas, pred, self._reset_event)
+    def _appended(self, z: np.ndarray, cmd: np.ndarray) -> None:
         if self._z:
             self._u.append(cmd)
-        self._z.append(meas)
-        if len(self._z) < self.config.M:
-            self.xhat = meas.copy()
-            return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
-        Z, U = np.array(self._z), np.array(self._u)
+
+    def _not_full(self, z: np.ndarray) -> None:
+        self.xhat = z.copy()
+
+    def _window_data(
+        self, Z: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        U = np.array(self._u)
         n = len(Z) - 1
-        if not self._primed:
-            X0 = np.column_stack([Z, np.tile(self._pbar, (n + 1, 1))])
-            self.solver.set_initial_guess(X0, np.column_stack([U, np.zeros((n, len(self._noise)))]))
-            self._primed = True
+        X0 = np.column_stack([Z, np.tile(self._pbar, (n + 1, 1))])
+        U0 = np.column_stack([U, np.zeros((n, len(self._noise)))])
         yref = np.column_stack([Z[:n], U, np.zeros((n, len(self._noise)))])
-        self.solver.set_reference(yref, Z[n], np.concatenate([yref[0], self._xbar, self._pbar]))
-        info, X = solve_window(self.solver)
-        if X is None:
-            self._primed = False
-            return self._output(info, skipped=False)
-        self._gate.solved()
+        return X0, U0, yref, Z[n], np.concatenate([yref[0], self._xbar, self._pbar])
+
+    def _accept(self, X: np.ndarray) -> None:
         lo, hi = self.lbp / self.nominal, self.ubp / self.nominal
         self.estimate = np.clip(X[-1, 12:], lo, hi) * self.nominal
         self.xhat = X[-1, :12].copy()
         self._xbar, self._pbar = X[1, :12].copy(), np.clip(X[1, 12:], lo, hi)
-        self.solver.shift()
-        return self._output(info, skipped=False)
 
-    def _reset_event(self) -> None:
-        self._restart()
-        self._gate.reset_event()
+    def _reported(self, est: np.ndarray) -> np.ndarray:
+        return np.clip(est, self.lbp, self.ubp)
 
-    def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
-        record = info.as_dict()
-        record["skipped"] = 1.0 if skipped else 0.0
-        record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
-        record |= self._gate.record()
-        record["trusted"] = 0.0 if record["frozen"] else record["ready"]
-        est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
-        est = np.clip(est, self.lbp, self.ubp)
-        for i, n in enumerate(self.names):
-            record[f"est_{n}"] = float(est[i])
+    def _record_extra(self, record: dict[str, float]) -> None:
         for i in range(12):
             record[f"xhat_{i}"] = float(self.xhat[i])
-        return EstimateOutput(params=est.copy(), names=self.names, info=record)

@@ -36,7 +36,6 @@ The defaults reject nothing in the shipped experiments' flights.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, overload
@@ -50,13 +49,10 @@ from aerolearn.config import (
     require,
     require_vector,
 )
-from aerolearn.errors import ShapeError
 from aerolearn.estimation.gating import InnovationGate, check_gating
-from aerolearn.estimation.window import solve_window
-from aerolearn.interfaces import EstimateOutput
+from aerolearn.estimation.window import MovingHorizonEstimator
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
-from aerolearn.ocp import Backend, SolveInfo, SolveStatus, build_solver, mhe_ocp
-from aerolearn.ocp.solver import ClosesSolvers
+from aerolearn.ocp import Backend, build_solver, mhe_ocp
 
 _PRIOR = {"m": 1.85, "Fx": 0.1, "Fy": 0.1}
 _W_ARRIVAL = {"m": 0.0316, "Fx": 0.1, "Fy": 0.1}
@@ -136,14 +132,19 @@ def velocity_ode() -> ca.Function:
     return ca.Function("velocity", [v, u, p], [xdot[3:6]], ["x", "u", "p"], ["xdot"])
 
 
-class Nmhe(ClosesSolvers):
-    """NMHE (thesis §3.4.1.2) implementing :class:`aerolearn.interfaces.Estimator`."""
+class Nmhe(MovingHorizonEstimator):
+    """NMHE (thesis §3.4.1.2) implementing :class:`aerolearn.interfaces.Estimator`.
+
+    The window lifecycle is :class:`~aerolearn.estimation.window.MovingHorizonEstimator`'s; a
+    window entry is ``[v (3), attitude (3), F_z]``.
+    """
 
     def __init__(self, config: NmheConfig | None = None, name: str = "nmhe") -> None:
         self.config = c = config or NmheConfig()
         self.name = name
         self.rate_hz = c.rate_hz
         self.names = c.estimate
+        self.M = c.M
         ne = len(c.estimate)
         est_idx = tuple(TRANS_PARAM_NAMES.index(n) for n in c.estimate)
         self.bounds = {
@@ -186,20 +187,10 @@ class Nmhe(ClosesSolvers):
         )
         self.reset()
 
-    def reset(self) -> None:
-        """Empty the window and restart from the prior (and forget the gating's history)."""
-        self._restart()
-        self._gate.clear()
-
-    def _restart(self) -> None:
-        """The reset path: empty window, prior arrival cost and estimate, solver warm start gone."""
-        self.solver.reset()
-        self._z: deque[np.ndarray] = deque(maxlen=self.config.M)
+    def _restart_prior(self) -> None:
         self._xbar = np.asarray(self.config.prior_x, dtype=float)
         self._pbar = self.prior_p.copy()
         self.estimate = self.prior_p.copy()
-        self._primed = False
-        self._gate.restarted()  # it must settle again before the gate rejects anything
 
     @overload
     def innovation(self, t: float, z: np.ndarray, predicted: Literal[False] = False) -> float: ...
@@ -219,9 +210,15 @@ class Nmhe(ClosesSolvers):
         deviations ``1 / W_meas``; 0 without a previous sample. With ``predicted``, also the
         predicted sample (velocity predicted, attitude held, ``F_z`` of ``z``).
         """
-        if not self._z or self._gate.t_last is None:
-            return (0.0, z) if predicted else 0.0
+        return self._innovation(t, z, np.zeros(4), predicted)
+
+    def _entry(self, meas: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        v = to_translational(meas)[3:6]
+        return np.concatenate([v, meas[6:9], cmd[3:4]])
+
+    def _predicted(self, t: float, z: np.ndarray, cmd: np.ndarray) -> tuple[float, np.ndarray]:
         prev = self._z[-1]
+        assert self._gate.t_last is not None
         dt = t - self._gate.t_last
         p = self._nominal.copy()
         p[self._est_idx] = self.estimate
@@ -231,64 +228,20 @@ class Nmhe(ClosesSolvers):
         dv = z[:3] - v_pred
         da = (z[3:6] - prev[3:6] + np.pi) % (2 * np.pi) - np.pi
         nu = float(np.max(np.abs(np.concatenate([dv, da])) / self._sigma))
-        if not predicted:
-            return nu
         return nu, np.concatenate([v_pred, prev[3:6], z[6:7]])
 
-    def update(self, t: float, measurement: np.ndarray, command: np.ndarray) -> EstimateOutput:
-        """Fold in the 12-state ``measurement`` at ``t`` (s) and the applied ``command`` (4,)."""
-        meas = np.asarray(measurement, dtype=float)
-        cmd = np.asarray(command, dtype=float)
-        if meas.shape != (12,) or cmd.shape != (4,):
-            raise ShapeError(
-                f"measurement/command: expected (12,) and (4,), got {meas.shape}, {cmd.shape}"
-            )
-        if not (np.all(np.isfinite(meas)) and np.all(np.isfinite(cmd))):
-            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
-        if self._gate.frozen_sample(t, meas):
-            # values stopped changing: skipped, the estimate held and not trusted
-            return self._output(SolveInfo(SolveStatus.INVALID_INPUT), skipped=True)
-        v = to_translational(meas)[3:6]
-        z = np.concatenate([v, meas[6:9], cmd[3:4]])
-        if self._gate.begin(t):
-            self._reset_event()  # a stale window: its samples no longer lie on the OCP's grid
-        nu, z_pred = self.innovation(t, z, predicted=True)
-        z = self._gate.screen(t, nu, z, z_pred, self._reset_event)
-        self._z.append(z)
-        if len(self._z) < self.config.M:
-            return self._output(SolveInfo(SolveStatus.SUCCESS), skipped=False)
-        Z = np.array(self._z)
+    def _window_data(
+        self, Z: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         nx, ne = 3, len(self.names)
-        if not self._primed:
-            X0 = np.column_stack([Z[:, :3], np.tile(self._pbar, (len(Z), 1))])
-            U0 = np.column_stack([Z[:-1, 3:], np.zeros((len(Z) - 1, nx + ne))])
-            self.solver.set_initial_guess(X0, U0)
-            self._primed = True
+        X0 = np.column_stack([Z[:, :3], np.tile(self._pbar, (len(Z), 1))])
+        U0 = np.column_stack([Z[:-1, 3:], np.zeros((len(Z) - 1, nx + ne))])
         n = len(Z) - 1
         yref = np.column_stack([Z[:n], np.zeros((n, nx + ne))])
         y0 = np.concatenate([yref[0], self._xbar, self._pbar])
-        self.solver.set_reference(yref, Z[n, :3], y0)
-        info, X = solve_window(self.solver)
-        if X is None:
-            self._primed = False
-            return self._output(info, skipped=False)
-        self._gate.solved()
+        return X0, U0, yref, Z[n, :3], y0
+
+    def _accept(self, X: np.ndarray) -> None:
+        nx = 3
         self.estimate = np.clip(X[-1, nx:], self.lbp, self.ubp)
         self._xbar, self._pbar = X[1, :nx].copy(), np.clip(X[1, nx:], self.lbp, self.ubp)
-        self.solver.shift()
-        return self._output(info, skipped=False)
-
-    def _reset_event(self) -> None:
-        self._restart()
-        self._gate.reset_event()
-
-    def _output(self, info: SolveInfo, skipped: bool) -> EstimateOutput:
-        record = info.as_dict()
-        record["skipped"] = 1.0 if skipped else 0.0
-        record["ready"] = 1.0 if len(self._z) >= self.config.M else 0.0
-        record |= self._gate.record()
-        record["trusted"] = 0.0 if record["frozen"] else record["ready"]
-        est = self.estimate if np.all(np.isfinite(self.estimate)) else self.prior_p.copy()
-        for i, n in enumerate(self.names):
-            record[f"est_{n}"] = float(est[i])
-        return EstimateOutput(params=est.copy(), names=self.names, info=record)
