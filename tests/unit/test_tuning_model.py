@@ -5,6 +5,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from aerolearn.errors import LogFormatError  # noqa: E402
 from aerolearn.models.params import load_vehicle  # noqa: E402
 from aerolearn.sim.profile import PlantProfile  # noqa: E402
 from aerolearn.tuning.data import FlightDataset, collect_flights, load_table  # noqa: E402
@@ -68,9 +69,9 @@ def test_csv_layout_round_trip(tmp_path):
     back = load_table(tmp_path / "log.csv")
     assert len(back.states) == 2
     for a, b in zip(ds.states + ds.commands, back.states + back.commands, strict=True):
-        assert b == pytest.approx(a, rel=1e-7, abs=1e-8)
+        assert np.array_equal(a, b)
     (tmp_path / "bad.csv").write_text("x,y\n1,2\n")
-    with pytest.raises(Exception, match="missing column"):
+    with pytest.raises(LogFormatError, match="missing column"):
         load_table(tmp_path / "bad.csv")
 
 

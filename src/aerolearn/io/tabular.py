@@ -27,6 +27,29 @@ column                          unit    meaning
 Columns not listed here are an error (a typo would otherwise be dropped silently).
 :func:`write_table` writes a :class:`~aerolearn.log.Log` in this layout (e.g. a converted
 ULog), :func:`read_table` reads it back. Parquet needs ``pyarrow`` (``pip install aerolearn[logs]``).
+
+**The learning dataset's variant** (:data:`DATASET_COLUMNS`, read and written by
+:func:`aerolearn.tuning.data.load_table` and :meth:`aerolearn.tuning.data.FlightDataset.to_table`)
+uses the same names for the same quantities and the same reader and writer
+(:func:`read_columns`, :func:`write_columns`), with what the DNN's dataset holds instead of what an
+autopilot logs: one row per sample at the dataset's rate (no ``t`` needed), body-frame velocities
+``u``, ``v``, ``w`` (m/s) instead of ``vx``, ``vy``, ``vz``, and ``cmd_thrust`` in **newtons**
+(the thrust applied from this sample to the next; no normalized ``thrust``), with an optional
+integer ``flight`` column separating flights (rows of one flight consecutive). Extra columns are
+ignored there (a dataset table may carry the flight-log columns beside its own).
+
+==============================  ======  ===================================================
+dataset column                  unit    meaning
+==============================  ======  ===================================================
+*optional* ``flight``           \\-     flight index (integer)
+*optional* ``t``                s       time since the flight's start (written, not read)
+``x``, ``y``, ``z``             m       position (world, z up)
+``u``, ``v``, ``w``             m/s     velocity (body)
+``phi`` ... ``r``               rad,    attitude and body rates, as above
+                                rad/s
+``cmd_phi`` ... ``cmd_psi``     rad     attitude command applied from this sample to the next
+``cmd_thrust``                  N       thrust command applied from this sample to the next
+==============================  ======  ===================================================
 """
 
 from __future__ import annotations
@@ -43,29 +66,32 @@ from aerolearn.io.timebase import assemble_log, check_timestamps, gap_mask
 from aerolearn.log import Log
 from aerolearn.models.dynamics import body_to_world_velocity
 
-#: required columns, in the order :func:`write_table` writes them
+#: position columns of both layouts (m, world, z up)
+POSITION_COLUMNS = ("x", "y", "z")
+#: attitude (ZYX Euler angles, rad) and body-rate (rad/s) columns of both layouts
+ATTITUDE_RATE_COLUMNS = ("phi", "theta", "psi", "p", "q", "r")
+#: attitude-command columns of both layouts (rad)
+ATTITUDE_COMMAND_COLUMNS = ("cmd_phi", "cmd_theta", "cmd_psi")
+#: required columns of the flight-log layout, in the order :func:`write_table` writes them
 REQUIRED_COLUMNS = (
     "t",
-    "x",
-    "y",
-    "z",
+    *POSITION_COLUMNS,
     "vx",
     "vy",
     "vz",
-    "phi",
-    "theta",
-    "psi",
-    "p",
-    "q",
-    "r",
+    *ATTITUDE_RATE_COLUMNS,
     "thrust",
-    "cmd_phi",
-    "cmd_theta",
-    "cmd_psi",
+    *ATTITUDE_COMMAND_COLUMNS,
     "cmd_thrust",
 )
-#: optional columns (besides ``motor_<i>``, i = 1, 2, ...)
+#: optional columns of the flight-log layout (besides ``motor_<i>``, i = 1, 2, ...)
 OPTIONAL_COLUMNS = ("acc_x", "acc_y", "acc_z", "landed", "hover_thrust_ref")
+#: state columns of the dataset variant, in the order of the 12-state (m, m/s body, rad, rad/s)
+DATASET_STATE_COLUMNS = (*POSITION_COLUMNS, "u", "v", "w", *ATTITUDE_RATE_COLUMNS)
+#: command columns of the dataset variant (rad, rad, rad, N)
+DATASET_COMMAND_COLUMNS = (*ATTITUDE_COMMAND_COLUMNS, "cmd_thrust")
+#: every required column of the dataset variant
+DATASET_COLUMNS = DATASET_STATE_COLUMNS + DATASET_COMMAND_COLUMNS
 _MOTOR = re.compile(r"^motor_(\d+)$")
 
 
@@ -108,6 +134,44 @@ def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     }
 
 
+def read_columns(path: str | Path) -> dict[str, np.ndarray]:
+    """The named columns of a CSV (header row) or Parquet table, as float arrays.
+
+    An empty CSV cell reads as NaN. Raises :class:`~aerolearn.errors.LogFormatError` for a
+    missing file, a row whose length differs from the header's, or a value that is not a number
+    (naming the column). The layouts' own checks are the callers'.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise LogFormatError(f"{p}: no such file")
+    return _read_parquet(p) if p.suffix.lower() == ".parquet" else _read_csv(p)
+
+
+def write_columns(path: str | Path, cols: dict[str, np.ndarray]) -> Path:
+    """Write named columns as CSV (header row, every value as Python's shortest round-tripping
+    ``repr``) or Parquet (a ``.parquet`` path; needs ``pyarrow``), atomically; returns the path."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if p.suffix.lower() == ".parquet":
+        try:
+            import pyarrow as pa  # optional heavy dependency
+            import pyarrow.parquet as pq
+        except ImportError as exc:
+            raise LogFormatError(
+                "writing Parquet needs pyarrow: pip install 'aerolearn[logs]'"
+            ) from exc
+        table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()})
+        with atomic_open(p, "wb") as fh:
+            pq.write_table(table, fh)
+        return p
+    with atomic_open(p, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        for row in np.column_stack(list(cols.values())):
+            w.writerow([repr(float(v)) for v in row])
+    return p
+
+
 def read_table(path: str | Path, gap_factor: float = 5.0, min_gap_s: float = 0.25) -> Log:
     """Read a CSV or Parquet flight log in the layout of this module into a :class:`Log`.
 
@@ -116,9 +180,7 @@ def read_table(path: str | Path, gap_factor: float = 5.0, min_gap_s: float = 0.2
     column, a NaN, or bad times.
     """
     p = Path(path)
-    if not p.is_file():
-        raise LogFormatError(f"{p}: no such file")
-    cols = _read_parquet(p) if p.suffix.lower() == ".parquet" else _read_csv(p)
+    cols = read_columns(p)
     missing = [c for c in REQUIRED_COLUMNS if c not in cols]
     if missing:
         raise LogFormatError(f"{p}: missing column(s) {', '.join(missing)}")
@@ -187,11 +249,11 @@ def log_columns(log: Log, max_thrust_N: float | None = None) -> dict[str, np.nda
     s = log.state
     v_world = body_to_world_velocity(s)
     cols: dict[str, np.ndarray] = {"t": log.t}
-    for i, k in enumerate(("x", "y", "z")):
+    for i, k in enumerate(POSITION_COLUMNS):
         cols[k] = s[:, i]
     for i, k in enumerate(("vx", "vy", "vz")):
         cols[k] = v_world[:, i]
-    for i, k in enumerate(("phi", "theta", "psi", "p", "q", "r")):
+    for i, k in enumerate(ATTITUDE_RATE_COLUMNS):
         cols[k] = s[:, 6 + i]
     command = np.array(log.command, dtype=float)
     if sim:
@@ -199,7 +261,7 @@ def log_columns(log: Log, max_thrust_N: float | None = None) -> dict[str, np.nda
         cols["thrust"] = command[:, 3].copy()
     else:
         cols["thrust"] = log.ctrl["thrust"]
-    for i, k in enumerate(("cmd_phi", "cmd_theta", "cmd_psi", "cmd_thrust")):
+    for i, k in enumerate((*ATTITUDE_COMMAND_COLUMNS, "cmd_thrust")):
         cols[k] = command[:, i]
     for k in ("acc_x", "acc_y", "acc_z", "landed"):
         if k in log.ctrl:
@@ -218,22 +280,4 @@ def write_table(log: Log, path: str | Path, max_thrust_N: float | None = None) -
 
     ``max_thrust_N`` (N): for a simulator log, see :func:`log_columns`.
     """
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    cols = log_columns(log, max_thrust_N)
-    if p.suffix.lower() == ".parquet":
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError as exc:
-            raise LogFormatError(
-                "writing Parquet needs pyarrow: pip install 'aerolearn[logs]'"
-            ) from exc
-        pq.write_table(pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()}), p)
-        return p
-    with atomic_open(p, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(list(cols))
-        for row in np.column_stack(list(cols.values())):
-            w.writerow([repr(float(v)) for v in row])
-    return p
+    return write_columns(path, log_columns(log, max_thrust_N))

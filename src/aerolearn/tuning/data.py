@@ -11,10 +11,12 @@ Flight logs (:func:`dataset_from_log`, :func:`from_logs`): any aerolearn
 layout of ``docs/logs.md`` read by :mod:`aerolearn.io` — resampled to 50 Hz, with the
 normalized thrust converted to newtons (``docs/learn-from-log.md``).
 
-User tables of this module's own layout (:func:`load_table`): one row per 50 Hz sample with the named columns of
-:data:`CSV_COLUMNS` (any order, extra columns ignored) and an optional integer ``flight`` column
-separating flights (rows of one flight consecutive, in time order). ``.csv`` is read with numpy,
-``.parquet`` with pandas/pyarrow.
+User tables of the dataset (:func:`load_table`, :meth:`FlightDataset.to_table`): the dataset
+variant of the one table layout of :mod:`aerolearn.io.tabular` (its columns, units, reader and
+writer): one row per 50 Hz sample with the named columns of
+:data:`~aerolearn.io.tabular.DATASET_COLUMNS` (any order, extra columns ignored) and an optional
+integer ``flight`` column separating flights (rows of one flight consecutive, in time order);
+``.csv`` or ``.parquet``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,13 @@ from aerolearn.errors import ConfigError, LogFormatError, ShapeError
 from aerolearn.interfaces import ControlOutput
 from aerolearn.io import load_flight_log
 from aerolearn.io.learning import learning_segments
+from aerolearn.io.tabular import (
+    DATASET_COLUMNS,
+    DATASET_COMMAND_COLUMNS,
+    DATASET_STATE_COLUMNS,
+    read_columns,
+    write_columns,
+)
 from aerolearn.parallel import derive_seed
 from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
 from aerolearn.sim.profile import PlantProfile, World, resolve_world
@@ -42,26 +51,6 @@ from aerolearn.tuning.exploration import SearchSpace
 
 if TYPE_CHECKING:
     from aerolearn.tuning.exploration import SearchSpace
-
-#: state columns of a user log (units: m, m/s in the body frame, rad, rad/s)
-STATE_COLUMNS: tuple[str, ...] = (
-    "x",
-    "y",
-    "z",
-    "u",
-    "v",
-    "w",
-    "phi",
-    "theta",
-    "psi",
-    "p",
-    "q",
-    "r",
-)
-#: command columns of a user log (rad, rad, rad, N)
-COMMAND_COLUMNS: tuple[str, ...] = ("cmd_phi", "cmd_theta", "cmd_psi", "cmd_thrust")
-#: every required column
-CSV_COLUMNS: tuple[str, ...] = STATE_COLUMNS + COMMAND_COLUMNS
 
 
 @dataclass
@@ -138,40 +127,39 @@ class FlightDataset:
             ),
         )
 
-    def to_table(self, path: str | Path) -> None:
-        """Write the dataset in the user CSV layout (:data:`CSV_COLUMNS` plus ``t``, ``flight``)."""
+    def to_table(self, path: str | Path) -> Path:
+        """Write the dataset as a table (``.csv`` or ``.parquet``) of the dataset variant of
+        :mod:`aerolearn.io.tabular` (:data:`~aerolearn.io.tabular.DATASET_COLUMNS` after
+        ``flight`` and ``t``, s since the flight's start), atomically; returns the path."""
         rows = []
         for i, (s, c) in enumerate(zip(self.states, self.commands, strict=True)):
             t = np.arange(s.shape[0]) / self.rate_hz
             rows.append(np.column_stack([np.full(len(t), i), t, s, c]))
-        header = ",".join(("flight", "t", *CSV_COLUMNS))
-        np.savetxt(
-            Path(path), np.vstack(rows), delimiter=",", header=header, comments="", fmt="%.9g"
-        )
+        table = np.vstack(rows)
+        names = ("flight", "t", *DATASET_COLUMNS)
+        return write_columns(path, {n: table[:, j] for j, n in enumerate(names)})
 
 
 def load_table(path: str | Path, rate_hz: float = 50.0) -> FlightDataset:
-    """Read a user log (CSV or Parquet, see the module docstring) as a :class:`FlightDataset`.
+    """Read a dataset table (CSV or Parquet, see the module docstring) as a :class:`FlightDataset`.
 
     Parameters
     ----------
     path : ``.csv`` or ``.parquet`` file
-    rate_hz : the log's sample rate, Hz (one row per sample)
+    rate_hz : the table's sample rate, Hz (one row per sample)
+
+    Raises
+    ------
+    LogFormatError
+        naming a missing column, or the file (see :func:`aerolearn.io.tabular.read_columns`).
     """
     p = Path(path)
-    if p.suffix.lower() == ".parquet":
-        import pandas as pd
-
-        df = pd.read_parquet(p)
-        cols = {c: df[c].to_numpy(float) for c in df.columns}
-    else:
-        arr = np.genfromtxt(p, delimiter=",", names=True, dtype=float)
-        cols = {name: np.atleast_1d(arr[name]) for name in arr.dtype.names or ()}
-    missing = [c for c in CSV_COLUMNS if c not in cols]
+    cols = read_columns(p)
+    missing = [c for c in DATASET_COLUMNS if c not in cols]
     if missing:
-        raise ConfigError(f"{p}: missing column(s) {', '.join(missing)}")
-    state = np.column_stack([cols[c] for c in STATE_COLUMNS])
-    cmd = np.column_stack([cols[c] for c in COMMAND_COLUMNS])
+        raise LogFormatError(f"{p}: missing column(s) {', '.join(missing)}")
+    state = np.column_stack([cols[c] for c in DATASET_STATE_COLUMNS])
+    cmd = np.column_stack([cols[c] for c in DATASET_COMMAND_COLUMNS])
     flight = cols.get("flight", np.zeros(state.shape[0]))
     cuts = np.nonzero(np.diff(flight) != 0)[0] + 1
     idx = np.split(np.arange(state.shape[0]), cuts)
