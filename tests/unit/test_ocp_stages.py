@@ -154,3 +154,43 @@ def test_hpipm_iteration_limit_on_a_cold_start_still_moves_the_iterate():
     assert all(s.ok for s in statuses), sorted(set(statuses))
     assert statuses.count(SolveStatus.SUCCESS) > 140  # the limit is hit on the cold start only
     assert np.linalg.norm(x[:3] - target[:3]) < 0.02
+
+
+@pytest.mark.parametrize("name", ["nmpc", "nmhe"])
+def test_the_backends_take_the_problems_symbols_and_cost(name):
+    """The horizon's symbols and weighted residuals are declared once, in the problem
+    (``OcpDescription.horizon_symbols``/``horizon_residuals``); the casadi-rti linearizations
+    and IPOPT's NLP take them, so their inputs and costs are the problem's."""
+    from aerolearn.ocp import Backend, build_solver
+    from aerolearn.ocp.problem import HORIZON_DATA_NAMES
+
+    desc = shipped_description(name, 3)
+    oracle = linearization(desc)
+    lin, _, _ = stage_linearization(desc)
+    assert oracle.name_in() == lin.name_in() == ["w", *HORIZON_DATA_NAMES]
+    h = desc.horizon_symbols(ca.SX)
+    assert [s.shape for s in h.args()] == [oracle.size_in(i) for i in range(1, 8)]
+    x, u, p = desc.stage_symbols(ca.MX)
+    assert (x.shape, u.shape, p.shape) == ((desc.nx, 1), (desc.nu, 1), (desc.np, 1))
+    # the problem's cost, 1/2 sum r^T W r over its residuals, at random data
+    N, nx, nu = desc.N, desc.nx, desc.nu
+    w = ca.SX.sym("w", N * (nx + nu) + nx)
+    xs = [w[k * (nx + nu) : k * (nx + nu) + nx] for k in range(N + 1)]
+    us = [w[k * (nx + nu) + nx : (k + 1) * (nx + nu)] for k in range(N)]
+    cost = sum(0.5 * ca.dot(r, ca.mtimes(W, r)) for r, W in desc.horizon_residuals(xs, us, h))
+    J = ca.Function("J", [w, *h.args()], [cost])
+    rng = np.random.default_rng(5)
+    args = _random_args(oracle, rng)
+    want = float(J(*args))
+    assert abs(want) > 0
+    assert float(oracle(*args)[4]) == pytest.approx(want, rel=1e-12)
+    assert float(lin(*args)[4]) == pytest.approx(want, rel=1e-10)
+    # IPOPT's NLP objective: the same cost of the same data (its x0 parameter unused by it)
+    ip = build_solver(desc, Backend.IPOPT)
+    nlp = ip._nlp_def  # type: ignore[attr-defined]
+    f = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"]])
+    X = np.column_stack([args[0][k * (nx + nu) : k * (nx + nu) + nx] for k in range(N + 1)])
+    U = np.column_stack([args[0][k * (nx + nu) + nx : (k + 1) * (nx + nu)] for k in range(N)])
+    par = np.concatenate([np.zeros(nx), *(np.asarray(a).reshape(-1, order="F") for a in args[1:])])
+    got = float(f(np.concatenate([X.reshape(-1, order="F"), U.reshape(-1, order="F")]), par))
+    assert got == pytest.approx(want, rel=1e-12)

@@ -138,7 +138,7 @@ def _linear_maps(fun: ca.Function, nx: int, nu: int) -> tuple[np.ndarray, np.nda
 def _build_ocp(desc: OcpDescription, options: AcadosOptions, code_dir: Path, model_name: str):
     lib = load_acados()
     d = desc
-    x, u, p = ca.SX.sym("x", d.nx), ca.SX.sym("u", d.nu), ca.SX.sym("p", d.np)
+    x, u, p = d.stage_symbols(ca.SX)
     model = lib.AcadosModel()
     model.name = model_name
     model.x, model.u, model.p = x, u, p

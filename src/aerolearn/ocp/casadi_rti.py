@@ -30,7 +30,13 @@ from aerolearn.errors import BackendUnavailableError, ConfigError, SolverError
 from aerolearn.ocp.acados_loader import hpipm_owner
 from aerolearn.ocp.cache import compiled_function
 from aerolearn.ocp.info import SolveStatus
-from aerolearn.ocp.problem import Backend, HpipmMode, InitialState, OcpDescription
+from aerolearn.ocp.problem import (
+    HORIZON_DATA_NAMES,
+    Backend,
+    HpipmMode,
+    InitialState,
+    OcpDescription,
+)
 from aerolearn.ocp.solver import OcpSolver
 
 
@@ -84,30 +90,15 @@ def linearization(desc: OcpDescription) -> ca.Function:
     generated code grows with ``N`` (every stage is unrolled); the solver uses
     :func:`stage_linearization`, which gives the same outputs.
     """
-    N, nx, nu, npar = desc.N, desc.nx, desc.nu, desc.np
+    N, nx, nu = desc.N, desc.nx, desc.nu
     nw = N * (nx + nu) + nx
     w = ca.SX.sym("w", nw)
-    P = ca.SX.sym("P", npar, N + 1)
-    Y = ca.SX.sym("Y", desc.ny, N)
-    y0 = ca.SX.sym("y0", desc.ny_0)
-    ye = ca.SX.sym("ye", desc.ny_e)
-    W = ca.SX.sym("W", desc.ny, desc.ny)
-    W0 = ca.SX.sym("W0", desc.ny_0, desc.ny_0)
-    We = ca.SX.sym("We", desc.ny_e, desc.ny_e)
+    h = desc.horizon_symbols(ca.SX)
     F = desc.discrete()
     xs, us = _stage_slices(desc)
-    res, wts, dyn = [], [], []
-    for k in range(N):
-        xk, uk = w[xs[k]], w[us[k]]
-        if k == 0:
-            res.append(desc.stage_residual_0()(xk, uk, P[:, 0]) - y0)
-            wts.append(W0)
-        else:
-            res.append(desc.residual(xk, uk, P[:, k]) - Y[:, k])
-            wts.append(W)
-        dyn.append(F(xk, uk, P[:, k]) - w[xs[k + 1]])
-    res.append(desc.residual_e(w[xs[N]], P[:, N]) - ye)
-    wts.append(We)
+    terms = desc.horizon_residuals([w[i] for i in xs], [w[i] for i in us], h)
+    res, wts = [r for r, _ in terms], [Wk for _, Wk in terms]
+    dyn = [F(w[xs[k]], w[us[k]], h.P[:, k]) - w[xs[k + 1]] for k in range(N)]
     r = ca.vertcat(*res)
     Jr = ca.jacobian(r, w)
     Wb = ca.diagcat(*wts)
@@ -119,9 +110,9 @@ def linearization(desc: OcpDescription) -> ca.Function:
     A = ca.jacobian(c, w)
     return ca.Function(
         f"{desc.name}_lin",
-        [w, P, Y, y0, ye, W, W0, We],
+        [w, *h.args()],
         [H, g, A, -c, cost],
-        ["w", "P", "Y", "y0", "ye", "W", "W0", "We"],
+        ["w", *HORIZON_DATA_NAMES],
         ["H", "g", "A", "b", "J"],
     )
 
@@ -193,9 +184,9 @@ def _rk4_mx(desc: OcpDescription, x: ca.MX, u: ca.MX, p: ca.MX) -> ca.MX:
 
 def stage_functions(desc: OcpDescription) -> StageFunctions:
     """Build the :class:`StageFunctions` of ``desc`` (their size does not depend on ``N``)."""
-    nx, nu, npar = desc.nx, desc.nu, desc.np
-    x, u, xn = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("xn", nx)
-    p = ca.MX.sym("p", npar)
+    nx, nu = desc.nx, desc.nu
+    x, u, p = desc.stage_symbols(ca.MX)
+    xn = ca.MX.sym("xn", nx)
     xu = ca.vertcat(x, u)
     fx = _rk4_mx(desc, x, u, p)
     Jf = ca.jacobian(fx, xu)
@@ -269,17 +260,12 @@ def stage_linearization(desc: OcpDescription) -> tuple[ca.Function, ca.Sparsity,
     ``1..N-1`` by one serial :meth:`casadi.Function.map` (a C loop once generated). ``H``'s and
     ``A``'s nonzeros are the stages' outputs one after the other, with no dense intermediate.
     """
-    N, nx, nu, npar = desc.N, desc.nx, desc.nu, desc.np
+    N, nx, nu = desc.N, desc.nx, desc.nu
     sf = stage_functions(desc)
     H_sp, A_sp = qp_sparsity(desc, sf)
     w = ca.MX.sym("w", N * (nx + nu) + nx)
-    P = ca.MX.sym("P", npar, N + 1)
-    Y = ca.MX.sym("Y", desc.ny, N)
-    y0 = ca.MX.sym("y0", desc.ny_0)
-    ye = ca.MX.sym("ye", desc.ny_e)
-    W = ca.MX.sym("W", desc.ny, desc.ny)
-    W0 = ca.MX.sym("W0", desc.ny_0, desc.ny_0)
-    We = ca.MX.sym("We", desc.ny_e, desc.ny_e)
+    hz = desc.horizon_symbols(ca.MX)
+    P, Y, y0, ye, W, W0, We = hz.args()
     Z = ca.reshape(w[: N * (nx + nu)], nx + nu, N)
     X, U = Z[:nx, :], Z[nx:, :]
     xN = w[N * (nx + nu) :]
@@ -301,9 +287,9 @@ def stage_linearization(desc: OcpDescription) -> tuple[ca.Function, ca.Sparsity,
     as_.append(ca.MX(ca.DM.ones(nx) * -1.0))
     fun = ca.Function(
         f"{desc.name}_lin",
-        [w, P, Y, y0, ye, W, W0, We],
+        [w, *hz.args()],
         [ca.densify(ca.vertcat(*v)) for v in (hs, gs, as_, bs, [J])],
-        ["w", "P", "Y", "y0", "ye", "W", "W0", "We"],
+        ["w", *HORIZON_DATA_NAMES],
         ["h", "g", "a", "b", "J"],
     )
     return fun, H_sp, A_sp

@@ -42,34 +42,22 @@ class IpoptSolver(OcpSolver):
         super().__init__(desc)
         self.options = options or IpoptOptions()
         d = desc
-        N, nx, nu, npar = d.N, d.nx, d.nu, d.np
+        N, nx, nu = d.N, d.nx, d.nu
         Xs = ca.SX.sym("X", nx, N + 1)
         Us = ca.SX.sym("U", nu, N)
         x0 = ca.SX.sym("x0", nx)
-        P = ca.SX.sym("P", npar, N + 1)
-        Y = ca.SX.sym("Y", d.ny, N)
-        y0 = ca.SX.sym("y0", d.ny_0)
-        ye = ca.SX.sym("ye", d.ny_e)
-        W = ca.SX.sym("W", d.ny, d.ny)
-        W0 = ca.SX.sym("W0", d.ny_0, d.ny_0)
-        We = ca.SX.sym("We", d.ny_e, d.ny_e)
+        h = d.horizon_symbols(ca.SX)
         F = d.discrete()
         J: ca.SX | int = 0  # the cost, a CasADi expression once the first stage is added
         g: list[ca.SX] = []
         if d.initial_state is InitialState.FIXED:
             g.append(Xs[:, 0] - x0)
-        for k in range(N):
-            if k == 0:
-                r = d.stage_residual_0()(Xs[:, 0], Us[:, 0], P[:, 0]) - y0
-                J += 0.5 * ca.dot(r, ca.mtimes(W0, r))
-            else:
-                r = d.residual(Xs[:, k], Us[:, k], P[:, k]) - Y[:, k]
-                J += 0.5 * ca.dot(r, ca.mtimes(W, r))
-            g.append(F(Xs[:, k], Us[:, k], P[:, k]) - Xs[:, k + 1])
-        r = d.residual_e(Xs[:, N], P[:, N]) - ye
-        J += 0.5 * ca.dot(r, ca.mtimes(We, r))
+        xs, us = [Xs[:, k] for k in range(N + 1)], [Us[:, k] for k in range(N)]
+        for r, Wk in d.horizon_residuals(xs, us, h):
+            J += 0.5 * ca.dot(r, ca.mtimes(Wk, r))
+        g += [F(xs[k], us[k], h.P[:, k]) - xs[k + 1] for k in range(N)]
         w = ca.veccat(Xs, Us)
-        par = ca.veccat(x0, P, Y, y0, ye, W, W0, We)
+        par = ca.veccat(x0, *h.args())
         nlp: dict[str, ca.SX | int] = {"x": w, "f": J, "g": ca.vertcat(*g), "p": par}
         opts: dict[str, Any] = {
             "print_time": False,

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import enum
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -74,6 +76,36 @@ def _as_bounds(lb, ub, n: int, where: str) -> tuple[np.ndarray, np.ndarray]:
     if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
         raise ConfigError(f"{where}: bounds must satisfy lower <= upper and contain no NaN")
     return lo, hi
+
+
+#: input names of the horizon data, in the order of :meth:`HorizonSymbols.args`
+HORIZON_DATA_NAMES = ("P", "Y", "y0", "ye", "W", "W0", "We")
+
+
+@dataclass(frozen=True)
+class HorizonSymbols:
+    """The run-time data of a whole horizon as symbols (``casadi.SX`` or ``casadi.MX``), as every
+    backend that builds the horizon itself takes them (:meth:`OcpDescription.horizon_symbols`).
+
+    Attributes
+    ----------
+    P : ``(np, N + 1)`` online parameters of the stages
+    Y : ``(ny, N)`` stage references (column 0 unused when stage 0 has its own ``y0``)
+    y0, ye : stage-0 ``(ny_0,)`` and terminal ``(ny_e,)`` references
+    W, W0, We : stage ``(ny, ny)``, stage-0 ``(ny_0, ny_0)`` and terminal ``(ny_e, ny_e)`` weights
+    """
+
+    P: Any
+    Y: Any
+    y0: Any
+    ye: Any
+    W: Any
+    W0: Any
+    We: Any
+
+    def args(self) -> list[Any]:
+        """The symbols in the order of :data:`HORIZON_DATA_NAMES`."""
+        return [self.P, self.Y, self.y0, self.ye, self.W, self.W0, self.We]
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,6 +241,41 @@ class OcpDescription:
     def stage_residual_0(self) -> ca.Function:
         """The residual used at stage 0 (``residual_0`` or ``residual``)."""
         return self.residual if self.residual_0 is None else self.residual_0
+
+    def stage_symbols(self, sym: Any = ca.SX) -> tuple[Any, Any, Any]:
+        """``(x, u, p)``: one stage's state ``(nx,)``, input ``(nu,)`` and online parameter
+        ``(np,)`` symbols of type ``sym`` (``casadi.SX`` or ``casadi.MX``), named ``x, u, p``."""
+        return sym.sym("x", self.nx), sym.sym("u", self.nu), sym.sym("p", self.np)
+
+    def horizon_symbols(self, sym: Any = ca.SX) -> HorizonSymbols:
+        """The horizon's run-time data as symbols of type ``sym`` (see :class:`HorizonSymbols`),
+        named as :data:`HORIZON_DATA_NAMES`."""
+        N = self.N
+        return HorizonSymbols(
+            P=sym.sym("P", self.np, N + 1),
+            Y=sym.sym("Y", self.ny, N),
+            y0=sym.sym("y0", self.ny_0),
+            ye=sym.sym("ye", self.ny_e),
+            W=sym.sym("W", self.ny, self.ny),
+            W0=sym.sym("W0", self.ny_0, self.ny_0),
+            We=sym.sym("We", self.ny_e, self.ny_e),
+        )
+
+    def horizon_residuals(
+        self, xs: Sequence[Any], us: Sequence[Any], h: HorizonSymbols
+    ) -> list[tuple[Any, Any]]:
+        """The ``N + 1`` weighted residuals ``(y_k - y^r_k, W_k)`` of the whole horizon (stage
+        0's own residual and weight, stages ``1..N-1``, the terminal one), for the stage states
+        ``xs`` (``N + 1``) and inputs ``us`` (``N``): the cost is ``1/2 sum r^T W r``."""
+        N = self.N
+        out: list[tuple[Any, Any]] = []
+        for k in range(N):
+            if k == 0:
+                out.append((self.stage_residual_0()(xs[0], us[0], h.P[:, 0]) - h.y0, h.W0))
+            else:
+                out.append((self.residual(xs[k], us[k], h.P[:, k]) - h.Y[:, k], h.W))
+        out.append((self.residual_e(xs[N], h.P[:, N]) - h.ye, h.We))
+        return out
 
     def discrete(self) -> ca.Function:
         """``F(x, u, p) -> x+``: ``rk4_steps`` RK4 steps over ``Ts``."""
