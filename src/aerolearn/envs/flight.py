@@ -78,6 +78,7 @@ from aerolearn.errors import ConfigError
 from aerolearn.interfaces import CommandKind, ControlOutput, RefSample
 from aerolearn.log import Log
 from aerolearn.models.dynamics import STATE_NAMES, body_to_world_velocity, rotation_zyx
+from aerolearn.models.layout import POS, STATE, VEL
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.models.trim import hover_trim
 from aerolearn.references import Hover
@@ -223,11 +224,11 @@ class StartSpread:
     def draw(self, x0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``x0`` (12-state, at rest) with a drawn offset, velocity and tilt."""
         x = np.array(x0, dtype=float)
-        x[0:3] += _in_ball(rng, self.position_m)
+        x[POS] += _in_ball(rng, self.position_m)
         tilt = math.radians(self.tilt_deg)
         x[6:8] += rng.uniform(-tilt, tilt, 2)
         v_world = _in_ball(rng, self.velocity_mps)
-        x[3:6] = rotation_zyx(x[6], x[7], x[8]).T @ v_world  # body velocity
+        x[VEL] = rotation_zyx(x[6], x[7], x[8]).T @ v_world  # body velocity
         return x
 
 
@@ -593,7 +594,7 @@ class FlightEnv(gym.Env):
         if ev is not None:
             self._event = ev
             self._set_observation(ev.measurement, ev.ref, ev.t)
-            t, x, ref = ev.t, flight.z[0:12], ev.ref
+            t, x, ref = ev.t, flight.z[STATE], ev.ref
             end = self._early_end(x, ref)
             truncated = end is None and ev.k >= flight.sch.n_ticks
             if truncated:  # log the last row (its command, never applied, repeats the action)
@@ -601,7 +602,7 @@ class FlightEnv(gym.Env):
                     self._loop.send(ControlOutput(cmd.copy(), CommandKind.ATTITUDE_THRUST, {}))
         else:
             status, t = flight.status, flight.exit_time
-            x = flight.z[0:12]
+            x = flight.z[STATE]
             ref = flight.reference.evaluate(flight.exit_time)
             if np.all(np.isfinite(x)):
                 meas = flight.sensor.measure(flight.exit_time, x.copy())
@@ -650,7 +651,7 @@ class FlightEnv(gym.Env):
             rec = self._flight.rec
             path = rec.rows["state"][: rec.n, 0:2]
             ax.plot(path[:, 0], path[:, 1], color="C0", lw=1.2, label="flown")
-            x = self._flight.z[0:3]
+            x = self._flight.z[POS]
             if np.all(np.isfinite(x)):
                 ax.plot([x[0]], [x[1]], "o", color="C3", ms=5)
         t = self._event.t if self._event is not None else 0.0
@@ -708,15 +709,15 @@ class FlightEnv(gym.Env):
             return ExitStatus.NON_FINITE.value
         if x[2] < self.floor_m < float(ref.pos[0][2]):
             return EpisodeEnd.GROUND.value
-        if float(np.linalg.norm(x[0:3] - ref.pos[0])) > self.max_error_m:
+        if float(np.linalg.norm(x[POS] - ref.pos[0])) > self.max_error_m:
             return EpisodeEnd.OUT_OF_BOUNDS.value
         return None
 
     def _set_observation(self, meas: np.ndarray, ref: RefSample, t: float) -> None:
         self._meas = np.array(meas, dtype=float)
         obs = np.empty(len(OBSERVATION_NAMES))
-        obs[0:12] = meas
-        obs[12:15] = ref.pos[0] - meas[0:3]
+        obs[STATE] = meas
+        obs[12:15] = ref.pos[0] - meas[POS]
         v_world = body_to_world_velocity(meas)
         obs[15:18] = ref.vel[0] - v_world
         obs[18:21] = ref.acc[0]
@@ -729,18 +730,18 @@ class FlightEnv(gym.Env):
     @staticmethod
     def _errors(x: np.ndarray, ref: RefSample) -> tuple[float, float]:
         """True position error (m) and world velocity error (m/s)."""
-        ep = float(np.linalg.norm(x[0:3] - ref.pos[0]))
+        ep = float(np.linalg.norm(x[POS] - ref.pos[0]))
         v = body_to_world_velocity(x)
         return ep, float(np.linalg.norm(v - ref.vel[0]))
 
     def _tracking(self) -> dict[str, float]:
         """The runner's tracking figures of the episode so far (m)."""
         rec = self._flight.rec
-        return tracking_figures(rec.rows["state"][: rec.n, 0:3], rec.rows["ref_pos"][: rec.n])
+        return tracking_figures(rec.rows["state"][: rec.n, POS], rec.rows["ref_pos"][: rec.n])
 
     def _info(self, status: str, t: float) -> dict[str, Any]:
         f = self._flight
-        x = f.z[0:12]
+        x = f.z[STATE]
         return {
             "t": float(t),
             "exit_status": status,

@@ -72,6 +72,7 @@ from aerolearn.config import from_mapping, load_toml, require
 from aerolearn.estimation.gating import InnovationGate, check_gating
 from aerolearn.estimation.window import MovingHorizonEstimator
 from aerolearn.models import VehicleParams, load_vehicle, rigid_body_ode, rk4
+from aerolearn.models.layout import ATT, STATE
 from aerolearn.ocp import Backend, HpipmMode, build_solver, mhe_ocp
 from aerolearn.ocp.casadi_rti import CasadiRtiOptions, CasadiRtiSolver, QpSolver
 from aerolearn.ocp.solver import OcpSolver
@@ -239,7 +240,7 @@ class CascadeNmhe(MovingHorizonEstimator):
             self.solver = build_solver(self.desc, c.backend, c.hpipm_mode)
         self._predict = _rk4_step(scaled_rigid_body(v))
         self._p_model = np.array([v.mass, 1.0, 1.0, 0, 0, 0, 0, 0, 0])
-        self._sigma = np.asarray(c.meas_std[:12], dtype=float)
+        self._sigma = np.asarray(c.meas_std[STATE], dtype=float)
         self._gate = InnovationGate(c.innovation_gate, c.max_rejections, c.max_age_s, c.M)
         self.reset()
 
@@ -284,7 +285,7 @@ class CascadeNmhe(MovingHorizonEstimator):
         h = t - self._gate.t_last
         pred = np.asarray(self._predict(prev, cmd, np.r_[p, h])).reshape(-1)
         d = z - pred
-        d[6:9] = (d[6:9] + np.pi) % (2 * np.pi) - np.pi
+        d[ATT] = (d[ATT] + np.pi) % (2 * np.pi) - np.pi
         return float(np.max(np.abs(d) / self._sigma)), pred
 
     def _appended(self, z: np.ndarray, cmd: np.ndarray) -> None:
@@ -307,8 +308,8 @@ class CascadeNmhe(MovingHorizonEstimator):
     def _accept(self, X: np.ndarray) -> None:
         lo, hi = self.lbp / self.nominal, self.ubp / self.nominal
         self.estimate = np.clip(X[-1, 12:], lo, hi) * self.nominal
-        self.xhat = X[-1, :12].copy()
-        self._xbar, self._pbar = X[1, :12].copy(), np.clip(X[1, 12:], lo, hi)
+        self.xhat = X[-1, STATE].copy()
+        self._xbar, self._pbar = X[1, STATE].copy(), np.clip(X[1, 12:], lo, hi)
 
     def _reported(self, est: np.ndarray) -> np.ndarray:
         return np.clip(est, self.lbp, self.ubp)

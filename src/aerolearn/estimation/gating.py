@@ -33,6 +33,7 @@ from collections.abc import Callable
 import numpy as np
 
 from aerolearn.config import require, require_int, require_positive
+from aerolearn.models.layout import GROUPS, N_STATE
 
 
 class Verdict(enum.Enum):
@@ -58,10 +59,7 @@ def check_gating(threshold: float, max_rejections: int, max_age_s: float) -> Non
 
 #: the channel groups of the 12-state a frozen sensor is judged by (name -> state indices)
 FREEZE_GROUPS: dict[str, tuple[int, ...]] = {
-    "position": (0, 1, 2),
-    "velocity": (3, 4, 5),
-    "attitude": (6, 7, 8),
-    "rates": (9, 10, 11),
+    name: tuple(range(N_STATE))[s] for name, s in GROUPS.items()
 }
 
 

@@ -52,6 +52,7 @@ from aerolearn.config import (
 from aerolearn.estimation.gating import InnovationGate, check_gating
 from aerolearn.estimation.window import MovingHorizonEstimator
 from aerolearn.models import TRANS_PARAM_NAMES, to_translational, translational_ode
+from aerolearn.models.layout import ATT, VEL
 from aerolearn.ocp import Backend, build_solver, mhe_ocp
 
 _PRIOR = {"m": 1.85, "Fx": 0.1, "Fy": 0.1}
@@ -129,7 +130,7 @@ def velocity_ode() -> ca.Function:
     """``f(v[3], u[4], p[4]) -> vdot``: the velocity part of the translational model."""
     v, u, p = ca.SX.sym("v", 3), ca.SX.sym("u", 4), ca.SX.sym("p", 4)
     xdot = translational_ode()(ca.vertcat(ca.SX.zeros(3), v), u, p)
-    return ca.Function("velocity", [v, u, p], [xdot[3:6]], ["x", "u", "p"], ["xdot"])
+    return ca.Function("velocity", [v, u, p], [xdot[VEL]], ["x", "u", "p"], ["xdot"])
 
 
 class Nmhe(MovingHorizonEstimator):
@@ -213,8 +214,8 @@ class Nmhe(MovingHorizonEstimator):
         return self._innovation(t, z, np.zeros(4), predicted)
 
     def _entry(self, meas: np.ndarray, cmd: np.ndarray) -> np.ndarray:
-        v = to_translational(meas)[3:6]
-        return np.concatenate([v, meas[6:9], cmd[3:4]])
+        v = to_translational(meas)[VEL]
+        return np.concatenate([v, meas[ATT], cmd[3:4]])
 
     def _predicted(self, t: float, z: np.ndarray, cmd: np.ndarray) -> tuple[float, np.ndarray]:
         prev = self._z[-1]

@@ -31,6 +31,7 @@ import numpy as np
 from aerolearn.config import as_enum, require
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.interfaces import Reference, RefSample
+from aerolearn.models.layout import POS
 from aerolearn.models.params import GRAVITY, VehicleParams, load_vehicle
 from aerolearn.ocp import Backend
 from aerolearn.references.trajectories import (
@@ -463,12 +464,12 @@ def fly_model(
         if x[2] < 0.0 or max(abs(x[6]), abs(x[7])) > tilt:
             status = "crash"
             break
-        if np.linalg.norm(x[0:3] - rpos[k]) > c.fly_away_m:
+        if np.linalg.norm(x[POS] - rpos[k]) > c.fly_away_m:
             status = "fly-away"
             break
         if check is not None:
             v = world_velocity_row(x)
-            if not check.update(x[0:3] - rpos[k], v - rvel[k]):
+            if not check.update(x[POS] - rpos[k], v - rvel[k]):
                 status = "stopped-early"
                 break
         u = controller.step(k * dt, sensor.measure(k * dt, x), ref, None).command
@@ -533,7 +534,7 @@ def grade_trace(
     starts = tuple(sorted({min(round(s / dt), trace.t.size - 1) for s in flight.segment_times}))
     vals = criteria(
         dt,
-        trace.state[:, 0:3],
+        trace.state[:, POS],
         world_velocity(trace.state),
         trace.ref_pos,
         trace.ref_vel,

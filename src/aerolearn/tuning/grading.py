@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from aerolearn.config import require
+from aerolearn.models.layout import VEL_ATT
 
 
 class FlightMode(enum.Enum):
@@ -180,7 +181,7 @@ def world_velocity(state: np.ndarray) -> np.ndarray:
 def world_velocity_row(state: np.ndarray) -> np.ndarray:
     """World-frame velocity (3,) of one 12-state (m/s): :func:`world_velocity` in scalar
     arithmetic (the same operations in the same order, without the array overhead)."""
-    u, v, w, ph, th, ps = (float(a) for a in state[3:9])
+    u, v, w, ph, th, ps = (float(a) for a in state[VEL_ATT])
     cf, sf, ct, st = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
     cp, sp = math.cos(ps), math.sin(ps)
     return np.array(

@@ -28,6 +28,7 @@ import numpy as np
 
 from aerolearn.atomic import atomic_open
 from aerolearn.config import require
+from aerolearn.models.layout import ATT, POS, RATES, STATE, VEL, VEL_ATT
 from aerolearn.tuning.data import FlightDataset
 from aerolearn.tuning.grading import world_velocity, world_velocity_row
 
@@ -51,7 +52,7 @@ def windows(dataset: FlightDataset, window: int) -> tuple[np.ndarray, np.ndarray
         sc = np.hstack([s, c])
         idx = np.arange(window - 1, n - 1)
         win = np.stack([sc[k - window + 1 : k + 1] for k in idx])
-        win[:, :, 0:3] -= win[:, -1:, 0:3]
+        win[:, :, POS] -= win[:, -1:, POS]
         xs.append(win)
         ys.append(s[idx + 1] - s[idx])
     if not xs:
@@ -224,13 +225,13 @@ class DnnModel:
     def predict(self, raw_windows: np.ndarray) -> np.ndarray:
         """Next 12-states (b, 12) of raw windows (b, window, 16) with absolute positions."""
         w = np.array(raw_windows, dtype=float)
-        cur = w[:, -1, 0:12].copy()
-        w[:, :, 0:3] -= w[:, -1:, 0:3]
+        cur = w[:, -1, STATE].copy()
+        w[:, :, POS] -= w[:, -1:, POS]
         out = self.numpy(split_lanes(self.norm.encode(w)))
         nxt = cur + self.norm.decode_target(out)
         if self.kinematic_position:
             v = 0.5 * (world_velocity(cur) + world_velocity(nxt))
-            nxt[:, 0:3] = cur[:, 0:3] + v / self.rate_hz
+            nxt[:, POS] = cur[:, POS] + v / self.rate_hz
         return nxt
 
     def save(self, path: str | Path) -> None:
@@ -353,7 +354,7 @@ def open_loop(
     for k in range(steps):
         nxt = model.predict(buf[None])[0]
         buf = np.roll(buf, -1, axis=0)
-        buf[-1, 0:12] = nxt
+        buf[-1, STATE] = nxt
         buf[-1, 12:16] = commands[start + k + 1]
         out.append(nxt)
     return np.array(out)
@@ -375,7 +376,7 @@ def evaluate_model(
     x, y = windows(dataset, model.window)
     pred = model.predict(x)
     # ``windows`` made positions relative; the increment does not depend on the origin
-    cur = x[:, -1, 0:12]
+    cur = x[:, -1, STATE]
     err = pred - (cur + y)
     rm = np.sqrt(np.mean(err**2, axis=0))
     h = round(horizon_s * model.rate_hz)
@@ -383,14 +384,14 @@ def evaluate_model(
     for s, c in zip(dataset.states, dataset.commands, strict=True):
         for k in range(model.window - 1, s.shape[0] - h - 1, stride):
             ol = open_loop(model, s, c, k, h)
-            e = np.linalg.norm(ol[:, 0:3] - s[k : k + h + 1, 0:3], axis=1)
+            e = np.linalg.norm(ol[:, POS] - s[k : k + h + 1, POS], axis=1)
             fin.append(e[-1])
             mean.append(e.mean())
     return {
-        "one_step_pos_rmse": float(np.sqrt(np.mean(rm[0:3] ** 2))),
-        "one_step_vel_rmse": float(np.sqrt(np.mean(rm[3:6] ** 2))),
-        "one_step_att_rmse": float(np.sqrt(np.mean(rm[6:9] ** 2))),
-        "one_step_rate_rmse": float(np.sqrt(np.mean(rm[9:12] ** 2))),
+        "one_step_pos_rmse": float(np.sqrt(np.mean(rm[POS] ** 2))),
+        "one_step_vel_rmse": float(np.sqrt(np.mean(rm[VEL] ** 2))),
+        "one_step_att_rmse": float(np.sqrt(np.mean(rm[ATT] ** 2))),
+        "one_step_rate_rmse": float(np.sqrt(np.mean(rm[RATES] ** 2))),
         "open_loop_pos_err_2s": float(np.mean(fin)) if fin else math.nan,
         "open_loop_pos_err_2s_p90": float(np.percentile(fin, 90)) if fin else math.nan,
         "open_loop_pos_mean_err_2s": float(np.mean(mean)) if mean else math.nan,
@@ -437,14 +438,14 @@ class DnnPlant:
 
     def reset(self, x0: np.ndarray, u0: np.ndarray) -> None:
         """Start at rest in ``x0`` with ``u0`` held over the past window."""
-        self.buf[:, 0:12] = np.asarray(x0, float)
+        self.buf[:, STATE] = np.asarray(x0, float)
         self.buf[:, 12:16] = np.asarray(u0, float)
 
     def _world_velocity(self, x: np.ndarray) -> np.ndarray:
         # the cached value is reused only for the very state it was computed for (a caller may
         # have written the window itself)
-        if not np.array_equal(x[3:9], self._v_key):
-            self._v_key = x[3:9].copy()
+        if not np.array_equal(x[VEL_ATT], self._v_key):
+            self._v_key = x[VEL_ATT].copy()
             self._v = world_velocity_row(x)
         return self._v
 
@@ -452,18 +453,18 @@ class DnnPlant:
         """Apply ``u`` (rad, rad, rad, N) for one interval; the next 12-state."""
         m, buf = self.model, self.buf
         buf[-1, 12:16] = u
-        cur = buf[-1, 0:12].copy()
+        cur = buf[-1, STATE].copy()
         w = buf.copy()
-        w[:, 0:3] -= cur[0:3]
+        w[:, POS] -= cur[POS]
         z = ((w - self._mean) / self._std)[None]
         out = m.numpy(split_lanes(z))[0]
         nxt = cur + (out * self._out_std + self._out_mean)
         if m.kinematic_position:
             vc = self._world_velocity(cur)
             vn = world_velocity_row(nxt)
-            nxt[0:3] = cur[0:3] + 0.5 * (vc + vn) / m.rate_hz
-            self._v_key, self._v = nxt[3:9].copy(), vn
+            nxt[POS] = cur[POS] + 0.5 * (vc + vn) / m.rate_hz
+            self._v_key, self._v = nxt[VEL_ATT].copy(), vn
         buf[:-1] = buf[1:]
-        buf[-1, 0:12] = nxt
+        buf[-1, STATE] = nxt
         buf[-1, 12:16] = u
         return nxt.copy()
