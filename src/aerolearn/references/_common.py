@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from aerolearn.errors import ConfigError, ShapeError
 from aerolearn.interfaces import RefSample
 
 Kinematics = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+#: one turn, rad
+TWO_PI = 2.0 * math.pi
 
 
 # ----------------------------------------------------------------------------------------- checks
@@ -205,3 +208,19 @@ def hold_kinematics(t: np.ndarray, point: Sequence[float], yaw: float) -> Kinema
     pos = np.tile(np.asarray(point, dtype=float), (n, 1))
     zeros = np.zeros((n, 3))
     return pos, zeros, zeros.copy(), constant_yaw(t, yaw)
+
+
+class Started(Protocol):
+    """A reference with a start time (s) and a constant yaw (rad), as the checks below read."""
+
+    @property
+    def t_start(self) -> float: ...
+
+    @property
+    def yaw(self) -> float: ...
+
+
+def check_start(obj: Started) -> None:
+    """Validate ``t_start`` (s, >= 0) and ``yaw`` (rad, finite) in place."""
+    set_field(obj, "t_start", check_nonneg(obj.t_start, "t_start"))
+    set_field(obj, "yaw", check_finite(obj.yaw, "yaw"))

@@ -9,17 +9,19 @@ from typing import Any
 from aerolearn.config import from_mapping
 from aerolearn.errors import ConfigError
 from aerolearn.interfaces import Reference
+from aerolearn.references.circles import (
+    Circle,
+    FigureEight,
+    SlantedCircle,
+    TwoHeightCircle,
+)
 from aerolearn.references.filters import filtered_velocity
 from aerolearn.references.paths import Square, WallSurvey
 from aerolearn.references.trajectories import (
-    Circle,
-    FigureEight,
     Hover,
     MoveToSetpoint,
     SequentialSetpoints,
     SinusoidalHover,
-    SlantedCircle,
-    TwoHeightCircle,
 )
 
 
