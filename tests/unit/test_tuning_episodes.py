@@ -10,14 +10,12 @@ from aerolearn.references.trajectories import Hover
 from aerolearn.tuning.episodes import (
     MODES,
     FlightModesConfig,
-    TunedNmpc,
-    WeightSet,
     fly_physics,
     mode_flight,
-    nmpc_config,
     run_episode,
 )
 from aerolearn.tuning.grading import FlightMode
+from aerolearn.tuning.nmpc import TunedNmpc, WeightSet, nmpc_config
 
 VEH = load_vehicle("quad-micro")
 GOOD = WeightSet((100, 100, 100, 50, 50, 50), (800, 800, 800, 0.09))

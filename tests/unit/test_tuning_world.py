@@ -20,8 +20,6 @@ from aerolearn.tuning import episodes
 from aerolearn.tuning.data import collect_flights, training_flight, training_world
 from aerolearn.tuning.episodes import (
     FlightModesConfig,
-    TunedNmpc,
-    WeightSet,
     fly_model,
     fly_physics,
     grade_trace,
@@ -30,6 +28,7 @@ from aerolearn.tuning.episodes import (
     tuning_world,
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig, criteria, world_velocity
+from aerolearn.tuning.nmpc import TunedNmpc, WeightSet
 from aerolearn.tuning.tuner import PhysicsEvaluator
 
 VEH = load_vehicle("quad-micro")

@@ -52,8 +52,6 @@ from aerolearn.tuning import calibration as cal
 from aerolearn.tuning.data import training_world
 from aerolearn.tuning.episodes import (
     FlightModesConfig,
-    TunedNmpc,
-    WeightSet,
     fly_model,
     fly_physics,
     mode_flight,
@@ -72,6 +70,7 @@ from aerolearn.tuning.exploration import (
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
 from aerolearn.tuning.model import DnnModel, DnnPlant
+from aerolearn.tuning.nmpc import TunedNmpc, WeightSet
 from aerolearn.tuning.stats import (
     binomial_interval,
     bootstrap_ratio,

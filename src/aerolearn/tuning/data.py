@@ -46,8 +46,8 @@ from aerolearn.parallel import derive_seed
 from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
 from aerolearn.sim.profile import PlantProfile, World, resolve_world
 from aerolearn.sim.runner import FeasibilityWarning, RunnerConfig, simulate
-from aerolearn.tuning.episodes import DEFAULT_WEIGHTS, TunedNmpc, WeightSet
 from aerolearn.tuning.exploration import SearchSpace
+from aerolearn.tuning.nmpc import DEFAULT_WEIGHTS, TunedNmpc, WeightSet
 
 if TYPE_CHECKING:
     from aerolearn.tuning.exploration import SearchSpace
@@ -301,7 +301,7 @@ def training_flight(
     :class:`~aerolearn.log.Log` of the ch. 6 NMPC flown in ``world``
     (:func:`~aerolearn.sim.profile.resolve_world`: its mismatches as disturbances, its
     measurement given to the controller; ``meta["plant"]`` says which). ``nmpc``: a
-    :class:`~aerolearn.tuning.episodes.TunedNmpc` of ``vehicle`` to reuse (None: one is built).
+    :class:`~aerolearn.tuning.nmpc.TunedNmpc` of ``vehicle`` to reuse (None: one is built).
     """
 
     tn = nmpc or TunedNmpc(vehicle)
@@ -346,7 +346,7 @@ def collect_flights(
 
     Each flight follows seeded random setpoints 0.3–1.2 m apart (held 1.5–4 s, stepped or moved
     in 0.5–2 s) starting from a random point; the NMPC uses the pre-tuned
-    :data:`~aerolearn.tuning.episodes.DEFAULT_WEIGHTS` or, in ``random_weight_fraction`` of the
+    :data:`~aerolearn.tuning.nmpc.DEFAULT_WEIGHTS` or, in ``random_weight_fraction`` of the
     flights, a random weight set of the search space (6.4) so that the data covers the behaviour
     of the sets the tuner will try; Gaussian command noise (``excitation``: rad, rad, rad, N
     standard deviations) adds persistent excitation. A flight that crashes ends there.

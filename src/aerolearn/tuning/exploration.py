@@ -64,7 +64,7 @@ class SearchSpace:
     ----------
     int_low, int_high : the integers' range (inclusive, ``1 <= int_low < int_high``)
     scales : (10,) factor of each integer: ``[W_x (x, y, z, u, v, w), W_u (phi, theta, psi, F_z)]``
-        (the weights' units, :class:`~aerolearn.tuning.episodes.WeightSet`)
+        (the weights' units, :class:`~aerolearn.tuning.nmpc.WeightSet`)
     """
 
     int_low: int = INT_LOW
@@ -153,7 +153,7 @@ class ExplorationConfig:
 
 
 def to_weights(ints: np.ndarray, space: SearchSpace | None = None) -> np.ndarray:
-    """Scaled weights (10,) of integers (10,) (units of :class:`~aerolearn.tuning.episodes.WeightSet`)."""
+    """Scaled weights (10,) of integers (10,) (units of :class:`~aerolearn.tuning.nmpc.WeightSet`)."""
     return (space or SearchSpace()).weights(ints)
 
 

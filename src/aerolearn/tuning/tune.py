@@ -16,9 +16,10 @@ from aerolearn.config import dumps_toml
 from aerolearn.models.params import VehicleParams
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.sim.profile import PlantProfile
-from aerolearn.tuning.episodes import FlightModesConfig, WeightSet, nmpc_config
+from aerolearn.tuning.episodes import FlightModesConfig
 from aerolearn.tuning.exploration import ExplorationConfig, SearchSpace
 from aerolearn.tuning.grading import FlightCharacter, GradingConfig
+from aerolearn.tuning.nmpc import WeightSet, nmpc_config
 from aerolearn.tuning.training import TrainModelConfig, quick_train_config, train_dnn
 from aerolearn.tuning.tuner import SessionSpec, session_task, vehicle_of
 

@@ -17,9 +17,6 @@ from aerolearn.tuning.episodes import (
     CachedReference,
     FlightModesConfig,
     ModeFlight,
-    TunedNmpc,
-    TunedNmpcConfig,
-    WeightSet,
     episode_criteria,
     fly_model,
     fly_physics,
@@ -35,6 +32,7 @@ from aerolearn.tuning.exploration import (
 )
 from aerolearn.tuning.grading import FlightMode, GradingConfig
 from aerolearn.tuning.model import DnnModel, DnnPlant
+from aerolearn.tuning.nmpc import TunedNmpc, TunedNmpcConfig, WeightSet
 
 
 class Plant(enum.StrEnum):
