@@ -30,14 +30,13 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
         "aerolearn.envs needs Gymnasium; install the rl extra: pip install 'aerolearn[rl]'"
     ) from exc
 
-from aerolearn.envs.flight import (
+from aerolearn.envs.episode import (
     ACTION_NAMES,
     DEFAULT_VEHICLE,
     OBSERVATION_NAMES,
     OBSERVATION_SCALES,
     POLICY_LATENCY_S,
     EpisodeEnd,
-    FlightEnv,
     RewardConfig,
     SpaceKind,
     StartSpread,
@@ -46,6 +45,7 @@ from aerolearn.envs.flight import (
     hover_scenario,
     with_vehicle,
 )
+from aerolearn.envs.flight import FlightEnv
 from aerolearn.scenarios import load_shipped
 
 #: the registered IDs and the scenario each defaults to (None: :func:`hover_scenario`)
