@@ -48,6 +48,7 @@ import aerolearn.envs  # noqa: F401  (registers the IDs)
 from aerolearn.atomic import atomic_open, write_bytes, write_text
 from aerolearn.control.pid import PidController
 from aerolearn.envs.flight import FlightEnv
+from aerolearn.models.layout import POS
 
 ENV_ID = "aerolearn/Hover-v0"
 #: copies of the environment stepped side by side during training
@@ -115,7 +116,7 @@ def evaluate(
             total += float(r)
             n += 1
             ref = u.scenario.reference.evaluate(info["t"]).pos[0]
-            worst = max(worst, float(np.linalg.norm(info["state"][0:3] - ref)))
+            worst = max(worst, float(np.linalg.norm(info["state"][POS] - ref)))
             if term or trunc:
                 break
         returns.append(total)
