@@ -106,3 +106,8 @@ def test_reset_restarts_from_the_prior(filled):
     est.reset()
     assert len(est._z) == 0 and np.array_equal(est.estimate, est.prior_p)
     assert est._gate.resets == 0 and est._gate.t_last is None
+
+
+def test_the_base_cannot_be_flown_without_its_hooks():
+    with pytest.raises(TypeError, match="abstract"):
+        MovingHorizonEstimator()  # type: ignore[abstract]

@@ -27,6 +27,7 @@ predicted (:meth:`~MovingHorizonEstimator._predicted`), what the window's OCP da
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections import deque
 
 import numpy as np
@@ -58,7 +59,7 @@ def solve_window(solver: OcpSolver) -> tuple[SolveInfo, np.ndarray | None]:
     return info, None
 
 
-class MovingHorizonEstimator(ClosesSolvers):
+class MovingHorizonEstimator(ClosesSolvers, ABC):
     """The window, arrival cost, gating and reset lifecycle of a moving-horizon estimator.
 
     A subclass sets ``name``, ``rate_hz``, ``names``, ``solver``, ``prior_p`` (the prior
@@ -86,32 +87,32 @@ class MovingHorizonEstimator(ClosesSolvers):
 
     # ---- the hooks -------------------------------------------------------------------------
 
+    @abstractmethod
     def _restart_prior(self) -> None:
         """Set the arrival cost ``_xbar, _pbar``, the estimate and any extra state to the prior."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _entry(self, meas: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The window entry of the finite 12-state ``meas`` and the command ``cmd`` (4,)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _predicted(self, t: float, z: np.ndarray, cmd: np.ndarray) -> tuple[float, np.ndarray]:
         """``(innovation, predicted entry)`` of entry ``z`` at ``t`` (s), with the window's last
         entry as the previous sample (called only when the window has one)."""
-        raise NotImplementedError
 
     def _appended(self, z: np.ndarray, cmd: np.ndarray) -> None:
         """Called after ``z`` went into the window (e.g. to keep the commands beside it)."""
 
+    @abstractmethod
     def _window_data(
         self, Z: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(X0, U0, yref, yref_e, y0)`` of the full window ``Z``: the initial guess (used when
         the solver is not primed) and the references of :meth:`OcpSolver.set_reference`."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _accept(self, X: np.ndarray) -> None:
         """Take the estimate and the arrival cost from the solved window's states ``X``."""
-        raise NotImplementedError
 
     def _not_full(self, z: np.ndarray) -> None:
         """Called when ``z`` went into a window that is not full yet."""
