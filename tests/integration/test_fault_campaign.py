@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
+from dataclasses import replace
 
 import pytest
 
@@ -127,3 +129,18 @@ def test_the_cascade_flies_an_inertia_mismatch(monkeypatch):
     assert r["status"] == "ok" and r["exit_time_s"] == pytest.approx(job.flight_time)
     assert r["excursion_m"] < 1.0 and r["mean_error_m"] < 0.3  # 0.59 m and 0.19 m, seed fixed
     assert r["fallbacks"] == 0 and r["command_bound_violations"] == 0
+
+
+def test_the_default_campaign_flies_n_10_per_cell_for_every_label():
+    # #23 point 4: N = 10 per cell, gp-nmpc included (it flew 5); the quick campaign stays small
+    cfg = FaultCampaignConfig()
+    jobs = FaultCampaign().jobs(cfg, RunContext())
+    cells = Counter((j.row_name, j.label) for j in jobs)
+    assert {lab for _, lab in cells} >= {"gp-nmpc", "pid", "nmpc-nmhe", "cascade"}
+    assert set(cells.values()) == {10}, {k: n for k, n in cells.items() if n != 10}
+    assert cells[("frozen-sensor", "gp-nmpc")] == 10
+    quick = FaultCampaign().quick_config(cfg)
+    assert len(FaultCampaign().jobs(quick, RunContext())) <= 30
+    # a shorter campaign may still fly gp-nmpc fewer times
+    few = Counter(j.label for j in FaultCampaign().jobs(replace(cfg, gp_runs=3), RunContext()))
+    assert few["gp-nmpc"] == 3 * len(cfg.kinds)

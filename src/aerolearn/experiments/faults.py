@@ -102,8 +102,9 @@ class FaultCampaignConfig:
     labels : run labels (recipes) flown on every fault type
     kinds : fault types (:class:`~aerolearn.sim.faults.FaultKind` values; ``none`` is the baseline)
     runs : randomized runs per fault type and label
-    gp_runs : runs of ``gp-nmpc`` per fault type (None: ``runs``); its one-time GP
-        hyperparameter fit costs 5-20 s of CPU per run, ten times a whole NMPC-NMHE flight
+    gp_runs : runs of ``gp-nmpc`` per fault type (None, the default: ``runs``, N = 10 per cell
+        like every label); its one-time GP hyperparameter fit costs 5-20 s of CPU per run, ten
+        times a whole NMPC-NMHE flight, so a shorter campaign may set fewer
     gp_long_s : seconds of data in ``gp-nmpc``'s sub-GP1 (the recipe's ``gp.long_s``, thesis 15):
         the GP predicts from then on, so it is short enough for the faults to meet an active GP
     flight_time : flight length, s (the scenario's reference is cut there)
@@ -141,7 +142,7 @@ class FaultCampaignConfig:
     labels: tuple[str, ...] = ("pid", "sl-flc", "nmpc-nmhe", "gp-nmpc")
     kinds: tuple[str, ...] = tuple(k.value for k in FaultKind)
     runs: int = 10
-    gp_runs: int | None = 5
+    gp_runs: int | None = None
     gp_long_s: float = 3.0
     flight_time: float = 20.0
     cascade_labels: tuple[str, ...] = CASCADE_LABELS
@@ -647,13 +648,17 @@ def _notes(table: dict[str, dict[str, dict[str, Any]]], cfg: FaultCampaignConfig
         f"({cfg.cascade_laps} lap(s), K_F / K_tau drift and noise of §3.4.2). Survived: exit "
         "status 'ok' (the runner's thresholds; for a reference jump raised by the jump).",
         "No thesis counterpart: the thesis reports no fault campaign.",
-        f"gp-nmpc flies {cfg.gp_runs or cfg.runs} runs per fault type with a {cfg.gp_long_s:g} s "
-        "sub-GP1 (the thesis: 15 s), so that the faults meet an active GP; its one-time "
-        "hyperparameter fit costs about ten NMPC-NMHE flights.",
         f"The wind is {cfg.wind_factor[0]:g}-{cfg.wind_factor[1]:g} times the NMHE's force bound; "
         "a mass change lasts to the end of the flight, a reference jump too; the inertia "
         "mismatch and the drag act over the whole flight. A recipe is not told of any fault.",
     ]
+    if "gp-nmpc" in cfg.labels:
+        notes.insert(
+            2,
+            f"gp-nmpc flies {min(cfg.gp_runs or cfg.runs, cfg.runs)} runs per fault type with a "
+            f"{cfg.gp_long_s:g} s sub-GP1 (the thesis: 15 s), so that the faults meet an active GP; "
+            "its one-time hyperparameter fit costs about ten NMPC-NMHE flights.",
+        )
     for kind, row in table.items():
         for lab, a in row.items():
             if not a["runs"]:
