@@ -4,8 +4,9 @@ import warnings
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
-from aerolearn.experiments import base
+from aerolearn.experiments import base, flight
 from aerolearn.experiments.base import RunContext, failed_runs
 
 
@@ -42,3 +43,25 @@ def test_an_slflc_level_study_keeps_its_flights_beside_a_raising_label(raiser_la
     bad = failed_runs(res.runs)
     assert bad and all(k.startswith(label) for k in bad)
     assert all("planted failure" in why for why in bad.values())
+
+
+@pytest.mark.parametrize(
+    "name", ["slflc/wind-hover", "slflc/ground-effect", "slflc/mass-variation"]
+)
+def test_a_raising_flc_leaves_the_sl_flc_row_and_the_thesis_table(name, monkeypatch, tmp_path):
+    # one mechanism (flight.guarded) catches every label's flight; the ch. 4 thesis rows, which
+    # compare flc with sl-flc, skip the label that raised instead of ending the experiment
+    real = flight.fly_scenario
+
+    def fly_or_raise(label, *args, **kw):
+        if label == "flc":
+            raise RuntimeError("planted failure")
+        return real(label, *args, **kw)
+
+    monkeypatch.setattr(flight, "fly_scenario", fly_or_raise)
+    res = _quick_run(name, tmp_path)
+    assert res.runs["flc"]["exit_status"] == "error"
+    assert "planted failure" in res.runs["flc"]["error"]
+    assert res.runs["sl-flc"]["exit_status"] == "ok"
+    assert failed_runs(res.runs).keys() == {"flc"}
+    assert res.thesis and all("sl-flc" in row.ours for row in res.thesis)

@@ -7,9 +7,10 @@ identical scenario and seed. The labels are the typed recipes of :mod:`aerolearn
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -29,6 +30,8 @@ from aerolearn.recipes import (
 from aerolearn.scenarios import FlightConfig, Scenario, mass_range
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.sim.runner import RunnerConfig, simulate
+
+T = TypeVar("T")
 
 
 def fly_built(
@@ -177,6 +180,23 @@ def error_run(exc: BaseException) -> dict[str, Any]:
     }
 
 
+def guarded(flight: Callable[[], T]) -> tuple[T | None, dict[str, Any] | None]:
+    """``(flight(), None)``, or ``(None, error_run(exc))`` when ``flight`` raised ``exc``.
+
+    The one place where a run label's flight may raise without ending the experiment: every
+    experiment that flies labels (:func:`fly_labels`, the level studies, the GP sets) calls its
+    flight through it, so that a raising controller, estimator or recipe ends only its own row.
+    A :class:`~aerolearn.errors.ConfigError` is raised as it is (a configuration mistake is the
+    user's to fix: one line, exit status 2).
+    """
+    try:
+        return flight(), None
+    except ConfigError:
+        raise
+    except Exception as exc:  # a controller, estimator or recipe that raises ends its label
+        return None, error_run(exc)
+
+
 def fly_labels(
     experiment: str,
     scenario: Scenario,
@@ -211,14 +231,19 @@ def fly_labels(
     runs: dict[str, dict[str, Any]] = {}
     for label in labels:
         opts = settings(label) if callable(settings) else settings
-        try:
-            log = fly_scenario(
-                label, scenario, seed, opts, meta={"experiment": experiment}, progress=progress
+        log, error = guarded(
+            functools.partial(
+                fly_scenario,
+                label,
+                scenario,
+                seed,
+                opts,
+                meta={"experiment": experiment},
+                progress=progress,
             )
-        except ConfigError:
-            raise  # a configuration mistake is the user's to fix: one line, exit status 2
-        except Exception as exc:  # a controller, estimator or recipe that raises ends its label
-            runs[label] = error_run(exc)
+        )
+        if log is None:
+            runs[label] = error or {}
             continue
         logs[label] = log
         run = metrics.summary(log, window=window, reference=scenario.reference)
@@ -272,6 +297,7 @@ __all__ = [
     "fly_built",
     "fly_labels",
     "fly_scenario",
+    "guarded",
     "improvement",
     "learning_metrics",
     "section_errors",

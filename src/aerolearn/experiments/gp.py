@@ -19,6 +19,7 @@ The NMHE's bounds scale with the vehicle's mass.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -28,7 +29,6 @@ from matplotlib.figure import Figure
 
 from aerolearn.config import require
 from aerolearn.control.nmpc import InputReference
-from aerolearn.errors import ConfigError
 from aerolearn.experiments import metrics, plots
 from aerolearn.experiments.base import (
     Experiment,
@@ -38,7 +38,7 @@ from aerolearn.experiments.base import (
     register,
     versus,
 )
-from aerolearn.experiments.flight import FlightConfig, check_labels, error_run, fly
+from aerolearn.experiments.flight import FlightConfig, check_labels, fly, guarded
 from aerolearn.log import Log
 from aerolearn.ocp.problem import Backend
 from aerolearn.parallel import derive_seed, pmap
@@ -474,8 +474,9 @@ def _fly_set(
     x0 = initial_state(ev.pos[0], float(ev.yaw[0]))
     logs, runs = {}, {}
     for key, label, settings in runs_spec:
-        try:
-            log = fly(
+        log, error = guarded(
+            functools.partial(
+                fly,
                 label,
                 flight,
                 ref,
@@ -487,10 +488,9 @@ def _fly_set(
                 meta={"experiment": name, "run": key},
                 progress=progress,
             )
-        except ConfigError:
-            raise  # the user's to fix: one line, exit status 2
-        except Exception as exc:  # a controller that raises ends its run, not the others
-            runs[key] = error_run(exc)
+        )
+        if log is None:  # a controller that raised ends its run, not the others
+            runs[key] = error or {}
             continue
         logs[key] = log
         runs[key] = metrics.summary(log, window=window, reference=ref) | _gp_metrics(

@@ -161,6 +161,12 @@ def _improvement(runs: dict[str, dict[str, Any]], key: str) -> tuple[float, floa
     return improvement(runs, key, "flc", "sl-flc")
 
 
+def _value(runs: dict[str, dict[str, Any]], label: str, key: str) -> float:
+    """Metric ``key`` of ``label`` (m), NaN where the label did not fly or raised."""
+    v = runs.get(label, {}).get(key)
+    return math.nan if v is None else float(v)
+
+
 def _comparison_rows(
     runs: dict[str, dict[str, Any]], thesis: dict[str, tuple[float, float]]
 ) -> list[ThesisRow]:
@@ -168,7 +174,9 @@ def _comparison_rows(
     rows = []
     for key, (t_flc, t_sl) in thesis.items():
         ours = " / ".join(
-            f"{lab} {float(runs[lab][key]):.4f}" for lab in ("flc", "sl-flc") if lab in runs
+            f"{lab} {float(runs[lab][key]):.4f}"
+            for lab in ("flc", "sl-flc")
+            if runs.get(lab, {}).get(key) is not None  # absent, or raised (flight.error_run)
         )
         imp = _improvement(runs, key)
         if imp is not None:
@@ -340,7 +348,9 @@ class MassVariationExperiment(Experiment):
         figures = {"z_error": _zerror_figure(logs, "Case I: mass variation", marks=times)}
         if "sl-flc" in logs:
             figures["adaptation"] = _adaptation_figure(logs["sl-flc"], "SL-FLC adaptation", times)
-        mass_left = logs[cfg.controllers[0]].truth_of("m")[-1]
+        if not logs:  # every label raised: their error rows are the result
+            return ExperimentResult(runs, thesis=thesis, notes=_common_notes(cfg, d0))
+        mass_left = next(logs[lab] for lab in cfg.controllers if lab in logs).truth_of("m")[-1]
         k_z, m0 = AerialFlcConfig().z.k_des[0], cfg.flight.load_vehicle().mass
         extra = {
             "drop_times_s": list(times),
@@ -448,7 +458,7 @@ class GroundEffectExperiment(Experiment):
         ours = " / ".join(
             f"{lab} {100 * runs[lab]['z_error_max_low_m']:.2f} cm"
             for lab in ("flc", "sl-flc")
-            if lab in runs
+            if lab in logs  # flown (a label that raised has its error row only)
         )
         thesis.append(
             ThesisRow("max |z error| in ground effect", "FLC ~7 cm / SL-FLC < 2.5 cm", ours)
@@ -550,12 +560,16 @@ def _ground_figures(
     imp = _improvement(runs, "z_error_mean_m")
     out = {"headline": imp[1] if imp is not None else math.nan}
     for lab in ("flc", "sl-flc"):
+        if lab not in logs:  # not flown, or raised (flight.error_run)
+            for k in ("z_error_mean_m", "z_error_mean_low_m", "z_offset_low_m"):
+                out[f"{lab}_{k}"] = math.nan
+            continue
         log = logs[lab]
         sec = section_errors(log, low)
         inside = np.zeros(len(log.t), dtype=bool)
         for t0, t1 in low:
             inside |= (log.t >= t0) & (log.t < t1)  # as section_errors
-        out[f"{lab}_z_error_mean_m"] = float(runs[lab]["z_error_mean_m"])
+        out[f"{lab}_z_error_mean_m"] = _value(runs, lab, "z_error_mean_m")
         out[f"{lab}_z_error_mean_low_m"] = float(sec["z_error_mean_low_m"])
         out[f"{lab}_z_offset_low_m"] = float(np.mean(log.pos[inside, 2] - log.ref_pos[inside, 2]))
     return out
@@ -647,7 +661,9 @@ class WindHoverExperiment(Experiment):
         if imp is not None:
             extra["euclidean_improvement_pct"] = imp[1]
             thesis.append(ThesisRow("Euclidean tracking improvement", "57.68 %", f"{imp[1]:.2f} %"))
-        f0 = logs[cfg.controllers[0]]
+        if not logs:  # every label raised: their error rows are the result
+            return ExperimentResult(runs, thesis=thesis, notes=_common_notes(cfg, d0))
+        f0 = next(logs[lab] for lab in cfg.controllers if lab in logs)
         extra["wind_force_mean_N"] = [float(v) for v in np.mean(f0.truth[:, 1:4], axis=0)]
         figures = {"z_error": _zerror_figure(logs, "Case III: wind gust")}
         if "sl-flc" in logs:
@@ -695,7 +711,7 @@ def _wind_figures(runs: dict[str, dict[str, Any]]) -> dict[str, float]:
     imp = _improvement(runs, "euclidean_error_mean_m")
     out = {"headline": imp[1] if imp is not None else math.nan}
     for lab in ("flc", "sl-flc"):
-        out[f"{lab}_euclidean_error_mean_m"] = float(runs[lab]["euclidean_error_mean_m"])
+        out[f"{lab}_euclidean_error_mean_m"] = _value(runs, lab, "euclidean_error_mean_m")
     return out
 
 

@@ -8,15 +8,15 @@ workers. Finished flights are checkpointed (``ctx.checkpoint_dir``), so an inter
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from aerolearn.errors import ConfigError
 from aerolearn.experiments import metrics
 from aerolearn.experiments.base import RunContext
-from aerolearn.experiments.flight import ERROR_STATUS, fly_scenario
+from aerolearn.experiments.flight import ERROR_STATUS, fly_scenario, guarded
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import LabelSettings
 from aerolearn.scenarios import Scenario
@@ -86,19 +86,23 @@ def fly_study_flight(job: StudyFlight) -> dict[str, Any]:
     """Fly ``job``; its Euclidean (window, steady state) and z errors (m), its exit status and
     ``error`` (None; for a controller that raised, its message, NaN errors and the status
     ``error``)."""
-    try:
-        log = fly_scenario(
-            job.label, job.scenario, job.seed, job.settings, meta={"experiment": job.experiment}
+    log, error = guarded(
+        functools.partial(
+            fly_scenario,
+            job.label,
+            job.scenario,
+            job.seed,
+            job.settings,
+            meta={"experiment": job.experiment},
         )
-    except ConfigError:
-        raise  # the user's to fix: one line, exit status 2
-    except Exception as exc:  # a controller that raises ends this flight, not the study
+    )
+    if log is None:  # a controller that raised ends this flight, not the study
         return {
             "euclidean_error_mean_m": math.nan,
             "euclidean_error_steady_m": math.nan,
             "z_error_mean_m": math.nan,
             "exit_status": ERROR_STATUS,
-            "error": f"{type(exc).__name__}: {exc}"[:300],
+            "error": (error or {}).get("error"),
         }
     return {
         "error": None,
