@@ -30,6 +30,7 @@ from aerolearn.experiments.base import (
     register,
 )
 from aerolearn.experiments.report import run_experiment
+from aerolearn.experiments.studies import LEVEL_STUDY_POLICY
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 
@@ -192,6 +193,22 @@ def test_a_campaign_that_expects_failures_fails_only_on_a_raise_or_a_non_finite_
     # the declared policy is what lets the campaign's losses pass: by default they fail
     lost = {"frozen/pid": {**cell, "non_finite_commands": 0}}
     assert failed_runs(lost) == {"frozen/pid": "crash in 7 of 10 runs"}
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["nmhe/payload-drop-levels", "nmhe/wind-levels", "slflc/mass-levels", "slflc/wind-levels"],
+)
+def test_a_level_study_declares_that_a_diverged_repeat_fails(name):
+    # a level study measures errors at levels inside the controllers' envelope (studies.py's
+    # LEVEL_STUDY_POLICY): a diverged repeat is a failure a script sees, unlike a campaign's loss
+    exp = get(name)
+    assert exp.failure_policy is LEVEL_STUDY_POLICY
+    row = {"exit_status": {"counts": {"ok": 9, "diverged": 1}}, "euclidean_error_mean_m": 0.1}
+    assert failed_runs({"nmpc@level 3": row}, exp.failure_policy) == {
+        "nmpc@level 3": "diverged in 1 of 10 repeats"
+    }
+    assert failed_runs({"nmpc@level 3": row}, FailurePolicy.NO_EXCEPTION_NO_NON_FINITE) == {}
 
 
 # ------------------------------------------------------------------- a controller that raises

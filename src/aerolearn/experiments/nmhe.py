@@ -38,7 +38,7 @@ from aerolearn.experiments.flight import (
     improvement,
     section_errors,
 )
-from aerolearn.experiments.studies import StudyGroup, level_study
+from aerolearn.experiments.studies import LEVEL_STUDY_POLICY, StudyGroup, level_study
 from aerolearn.models import GRAVITY, VehicleKind, VehicleParams, hover_trim
 from aerolearn.parallel import derive_seed
 from aerolearn.recipes import LabelSettings, LearningOptions
@@ -591,6 +591,7 @@ def _level_scenario(kind: str, level: int, cfg: LevelStudyConfig) -> tuple[Scena
 
 
 class _LevelStudy(Experiment):
+    failure_policy = LEVEL_STUDY_POLICY
     config_cls = LevelStudyConfig
     kind = "payload"
     levels: tuple[str, ...] = ()

@@ -53,7 +53,7 @@ from aerolearn.experiments.flight import (
 )
 from aerolearn.experiments.sensitivity import Assumption, sensitivity
 from aerolearn.experiments.sensitivity import notes as sensitivity_notes
-from aerolearn.experiments.studies import StudyGroup, level_study
+from aerolearn.experiments.studies import LEVEL_STUDY_POLICY, StudyGroup, level_study
 from aerolearn.log import Log
 from aerolearn.models import GRAVITY
 from aerolearn.parallel import derive_seed
@@ -800,6 +800,7 @@ class MassLevelsConfig(AerialBaseConfig):
 class MassLevelsExperiment(Experiment):
     """``slflc/mass-levels``: statistics over four drop levels x repeats (thesis Fig. 4.6)."""
 
+    failure_policy = LEVEL_STUDY_POLICY
     name = "slflc/mass-levels"
     description = (
         "FLC vs SL-FLC hovering through one payload drop of four sizes, repeated (thesis Fig. 4.6)"
@@ -890,6 +891,7 @@ class WindLevelsConfig(WindHoverConfig):
 class WindLevelsExperiment(Experiment):
     """``slflc/wind-levels``: statistics over three fan speed levels x repeats (Fig. 4.9)."""
 
+    failure_policy = LEVEL_STUDY_POLICY
     name = "slflc/wind-levels"
     description = "FLC vs SL-FLC in fan wind of three speed levels, repeated (thesis Fig. 4.9)"
     config_cls = WindLevelsConfig

@@ -15,11 +15,20 @@ from dataclasses import dataclass
 from typing import Any
 
 from aerolearn.experiments import metrics
-from aerolearn.experiments.base import RunContext
+from aerolearn.experiments.base import FailurePolicy, RunContext
 from aerolearn.experiments.flight import ERROR_STATUS, fly_scenario, guarded
 from aerolearn.parallel import derive_seed, pmap
 from aerolearn.recipes import LabelSettings
 from aerolearn.scenarios import Scenario
+
+#: the failure policy every level study declares (``Experiment.failure_policy``): every run must
+#: end ``ok``. Unlike the fault campaign, whose faults are drawn beyond the controllers' envelope on
+#: purpose and whose losses are its result, a level study measures the thesis's tracking errors at
+#: levels inside that envelope (drops inside the NMHE's mass bounds, fans inside its force bounds,
+#: which the thesis flew); a diverged repeat's error is not that quantity but a regression or a
+#: level set beyond the envelope, which a script must see (exit status 3; ``--allow-failures``
+#: keeps 0 for a study that pushes its levels there on purpose).
+LEVEL_STUDY_POLICY = FailurePolicy.EVERY_RUN_OK
 
 
 def level_grid(
