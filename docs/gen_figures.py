@@ -14,7 +14,7 @@ it, which the record keeps, with ``--wall-s``, ``--load`` and ``--source`` as me
 ran it).
 
 Each experiment runs as ``aerolearn run NAME --quick --seed 0`` would (through
-:func:`aerolearn.experiments.report.run_experiment`), writing its full report under
+:func:`aerolearn.experiments.run.run_experiment`), writing its full report under
 ``runs/docs-figures/``; the chosen figures are copied to ``docs/figures/<name>-<figure>.png`` and
 ``docs/figures/figures.json`` records, per figure, the command, the seed, the wall time, the
 machine's load average, and the aerolearn version and git commit that made it.
@@ -83,7 +83,7 @@ def shows_data(png: Path) -> bool:
 def generate(name: str, figures: tuple[str, ...]) -> list[dict]:
     """Run ``name`` in quick mode and copy ``figures`` of its report; returns their records."""
     from aerolearn import __version__
-    from aerolearn.experiments.report import run_experiment
+    from aerolearn.experiments.run import run_experiment
 
     out = RUNS / name.replace("/", "-")
     load = os.getloadavg()[0]

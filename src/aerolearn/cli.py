@@ -30,7 +30,7 @@ DEMO_EXPERIMENT_CANDIDATES = ("nmhe/payload-drop", "pid/circle")
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from aerolearn.experiments.base import describe
+    from aerolearn.experiments.catalog import describe
 
     rows = describe()
     width = max(len(n) for n, _ in rows)
@@ -48,7 +48,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
         _show_labels()
         return 0
     from aerolearn.config_doc import dumps_commented
-    from aerolearn.experiments.base import get
+    from aerolearn.experiments.catalog import get
 
     if args.name == "profile":
         from aerolearn.sim.profile import profile_table
@@ -134,7 +134,7 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
         data["scenario"] = str(given.resolve()) if given.exists() else scenario
     if profile:
         from aerolearn.config import merge
-        from aerolearn.experiments.base import get
+        from aerolearn.experiments.catalog import get
 
         overlay = profile_overlay(get(args.name).default_config(), profile)
         if not overlay:
@@ -147,7 +147,7 @@ def _override_controllers(args: argparse.Namespace) -> str | None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from aerolearn.experiments.report import run_experiment
+    from aerolearn.experiments.run import run_experiment
     from aerolearn.interfaces import ComputeTiming
     from aerolearn.sim.profile import PlantProfile
 
@@ -231,7 +231,7 @@ def _print_headline(doc: dict) -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from aerolearn.experiments.base import names
+    from aerolearn.experiments.catalog import names
 
     available = names()
     name = next(n for n in DEMO_EXPERIMENT_CANDIDATES if n in available)

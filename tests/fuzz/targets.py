@@ -1,7 +1,7 @@
 """What the fuzz targets exercise, shared with the regression tests of the crashes they found.
 
 ``config_bytes`` feeds bytes to the TOML config loader as a user's ``--config`` file for an
-experiment (:func:`aerolearn.experiments.report.resolve_config`); ``log_bytes`` feeds them to
+experiment (:func:`aerolearn.experiments.run.resolve_config`); ``log_bytes`` feeds them to
 :meth:`aerolearn.log.Log.load` as a saved log. Both may only raise
 :class:`~aerolearn.errors.AerolearnError` (documented errors); anything else is a crash.
 """
@@ -26,7 +26,7 @@ def _write(data: bytes, suffix: str) -> Path:
 def config_bytes(data: bytes, experiment: str | None = None) -> None:
     """Resolve experiment configurations from ``data`` as a TOML override file."""
     from aerolearn.errors import AerolearnError
-    from aerolearn.experiments.report import resolve_config
+    from aerolearn.experiments.run import resolve_config
 
     path = _write(data, ".toml")
     names = [experiment] if experiment else list(EXPERIMENTS)

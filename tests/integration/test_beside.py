@@ -5,8 +5,8 @@ import json
 import pytest
 
 from aerolearn.errors import ConfigError
-from aerolearn.experiments.base import get
-from aerolearn.experiments.report import beside_config, run_experiment
+from aerolearn.experiments.catalog import get
+from aerolearn.experiments.run import beside_config, run_experiment
 from aerolearn.scenarios import with_profile
 from aerolearn.sim.profile import PlantProfile
 
@@ -55,7 +55,7 @@ def test_the_report_shows_thesis_flight_and_ideal_side_by_side(tmp_path):
 
 def test_a_failure_on_the_other_world_sets_the_exit_status(tmp_path, monkeypatch, capsys):
     from aerolearn import cli
-    from aerolearn.experiments import report as report_mod
+    from aerolearn.experiments import run as run_mod
 
     doc = {
         "runs": {"nmpc": {"euclidean_error_mean_m": 0.05, "z_error_mean_m": 0.01}},
@@ -74,7 +74,7 @@ def test_a_failure_on_the_other_world_sets_the_exit_status(tmp_path, monkeypatch
         seen.update(kw)
         return tmp_path / "report.md"
 
-    monkeypatch.setattr(report_mod, "run_experiment", fake_run)
+    monkeypatch.setattr(run_mod, "run_experiment", fake_run)
     code = cli.main(["run", "nmhe/payload-drop", "--quick", "--beside", "ideal", "--no-progress"])
     out = capsys.readouterr().out
     assert seen["beside"] is PlantProfile.IDEAL

@@ -10,10 +10,10 @@ from dataclasses import replace
 
 import pytest
 
-import aerolearn.experiments.cascade as cascade
+import aerolearn.experiments.nmhe.cascade_square as cascade
 from aerolearn.config import from_mapping
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import base
+from aerolearn.experiments import catalog
 from aerolearn.experiments.base import RunContext
 from aerolearn.ocp import Backend
 from aerolearn.sim.profile import PlantProfile
@@ -23,7 +23,7 @@ from aerolearn.sim.profile import PlantProfile
 def result():
     # in-process: casadi-rti (acados must not be loaded beside casadi's hpipm; the default acados
     # run is exercised in a subprocess below)
-    exp = base.get("nmhe/cascade-square")
+    exp = catalog.get("nmhe/cascade-square")
     # the ideal plant: on the flight profile the cascade crashes within 1 s (docs/world.md)
     cfg = replace(
         exp.quick_config(exp.default_config()),

@@ -6,7 +6,7 @@ import pytest
 
 from aerolearn.cli import main
 from aerolearn.errors import ConfigError
-from aerolearn.experiments.report import run_experiment
+from aerolearn.experiments.run import run_experiment
 
 REQUIRED_RUN_KEYS = {
     "euclidean_error_mean_m",

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from aerolearn.experiments import base
+from aerolearn.experiments import catalog
+from aerolearn.experiments.estimation_stats import estimate_at_bound_fraction
 from aerolearn.experiments.flight import fly_scenario
-from aerolearn.experiments.metrics import estimate_at_bound_fraction
 from aerolearn.recipes import FlightSetting, LabelSettings, LearningOptions, build
 from aerolearn.scenarios import mass_range, with_profile
 from aerolearn.sim.profile import PlantProfile
@@ -21,8 +21,8 @@ def _experiments_with_scenarios() -> list[str]:
     from aerolearn.recipes import registered_labels
 
     out = []
-    for n in base.names():
-        exp = base.get(n)
+    for n in catalog.names():
+        exp = catalog.get(n)
         labels = getattr(exp.default_config(), "controllers", ())
         if hasattr(exp, "scenario") and set(labels) <= set(registered_labels()):
             out.append(n)
@@ -40,7 +40,7 @@ def test_the_estimating_labels_are_the_ones_with_an_estimator():
 
 def _case(name: str, quick: bool):
     """The scenario (the ideal plant) and label settings of experiment ``name``, default or quick."""
-    exp = base.get(name)
+    exp = catalog.get(name)
     cfg = exp.default_config()
     if quick:
         cfg = exp.quick_config(cfg)

@@ -9,19 +9,15 @@ from dataclasses import replace
 
 import pytest
 
-import aerolearn.experiments.faults as campaign_mod
+import aerolearn.experiments.faults.flights as campaign_mod
 import aerolearn.sim.faults as faults_mod
 from aerolearn.experiments.base import RunContext
-from aerolearn.experiments.faults import (
-    EXCEPTION,
-    FaultCampaign,
-    FaultCampaignConfig,
-    FaultJob,
-    aggregate,
-    fly_faulted,
-)
+from aerolearn.experiments.faults.campaign import FaultCampaign
+from aerolearn.experiments.faults.config import EXCEPTION, FaultCampaignConfig
+from aerolearn.experiments.faults.flights import FaultJob, fly_faulted
+from aerolearn.experiments.faults.tables import aggregate
 from aerolearn.experiments.flight import fly_built
-from aerolearn.experiments.report import run_experiment
+from aerolearn.experiments.run import run_experiment
 from aerolearn.sim.faults import Fault, FaultKind
 from aerolearn.sim.profile import PlantProfile
 

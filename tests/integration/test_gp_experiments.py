@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from aerolearn.experiments.report import run_experiment
+from aerolearn.experiments.run import run_experiment
 from aerolearn.log import Log
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from aerolearn.experiments import base
+from aerolearn.experiments import catalog
 from aerolearn.experiments.base import RunContext
 from aerolearn.log import TRUTH_NAMES
 from aerolearn.models import rotation_zyx
@@ -15,7 +15,7 @@ CTX = RunContext(seed=0, quick=True, progress=False)
 
 
 def _run(name, profile=PlantProfile.FLIGHT):
-    exp = base.get(name)
+    exp = catalog.get(name)
     return exp.run(with_profile(exp.quick_config(exp.default_config()), profile), CTX)
 
 
@@ -45,8 +45,8 @@ def test_payload_drop_on_flight_cuts_z_error_and_tracks_the_apparent_mass():
     assert learn["z_error_mean_m"] < 0.6 * nmpc["z_error_mean_m"]
     log = res.logs["nmpc-nmhe"]
     truth = dict(zip(TRUTH_NAMES, log.truth.T, strict=True))
-    kf_model = base.get("nmhe/payload-drop").scenario(
-        base.get("nmhe/payload-drop").default_config()
+    kf_model = catalog.get("nmhe/payload-drop").scenario(
+        catalog.get("nmhe/payload-drop").default_config()
     )
     kf_model = kf_model.flight.load_vehicle().KF
     apparent = truth["m"] * kf_model / truth["KF"]
@@ -107,7 +107,7 @@ def test_sl_flc_and_nmpc_nmhe_fly_the_identical_scenario():
     """The comparison the thesis leaves as future work (§7.2): same scenario, same seed."""
     from dataclasses import replace
 
-    exp = base.get("nmhe/wind-hover")
+    exp = catalog.get("nmhe/wind-hover")
     cfg = replace(exp.quick_config(exp.default_config()), controllers=("sl-flc", "nmpc-nmhe"))
     res = exp.run(cfg, CTX)
     _check_common(res)

@@ -19,17 +19,17 @@ import pytest
 from aerolearn import atomic
 from aerolearn.cli import EXIT_ERROR, EXIT_OUTPUT, EXIT_RUNS_FAILED, main
 from aerolearn.errors import DiskFullError, OutputBusyError
-from aerolearn.experiments import metrics
+from aerolearn.experiments import aggregation
 from aerolearn.experiments.base import (
     Experiment,
     ExperimentResult,
     FailurePolicy,
     RunContext,
     failed_runs,
-    get,
     register,
 )
-from aerolearn.experiments.report import run_experiment
+from aerolearn.experiments.catalog import get
+from aerolearn.experiments.run import run_experiment
 from aerolearn.experiments.studies import LEVEL_STUDY_POLICY
 
 SRC = Path(__file__).resolve().parents[2] / "src"
@@ -115,7 +115,7 @@ def test_aggregate_combines_lists_of_tables_per_index_and_field():
         }
         for i in range(2)
     ]
-    agg = metrics.aggregate(runs)["metrics"]
+    agg = aggregation.aggregate(runs)["metrics"]
     assert agg["checks.0.rel_error"]["mean"] == pytest.approx(0.1)
     assert agg["checks.1.t_s"]["values"] == [6.0, 6.0]
     assert agg["abs"]["mean"] == [1.0, 2.0]

@@ -6,13 +6,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from aerolearn.experiments import base, flight
+from aerolearn.experiments import catalog, flight
 from aerolearn.experiments.base import RunContext, failed_runs
 
 
 def _quick_run(name, tmp_path, **changes):
     """Experiment ``name``'s quick run with ``changes`` to its configuration (warnings off)."""
-    exp = base.get(name)
+    exp = catalog.get(name)
     cfg = replace(exp.quick_config(exp.default_config()), **changes)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

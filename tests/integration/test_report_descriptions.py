@@ -15,16 +15,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from aerolearn.experiments import base
+from aerolearn.experiments import catalog
 from aerolearn.experiments.flight import FlightConfig
-from aerolearn.experiments.report import run_experiment
+from aerolearn.experiments.run import run_experiment
 from aerolearn.log import Log
 from aerolearn.sim.disturbances import WindLevel
 
 
 def _changed(name: str):
     """``(config, phrases)``: a non-default configuration and what its description must say."""
-    exp = base.get(name)
+    exp = catalog.get(name)
     cfg = exp.default_config()
     changes: dict = {}
     phrases: list[str] = []
@@ -81,7 +81,7 @@ DESCRIBED = [
 
 @pytest.mark.parametrize("name", DESCRIBED)
 def test_the_description_states_the_configured_values(name):
-    exp = base.get(name)
+    exp = catalog.get(name)
     cfg, phrases = _changed(name)
     text = exp.describe(cfg)
     for p in phrases:
@@ -94,8 +94,8 @@ def test_every_experiment_with_values_in_its_catalogue_line_describes_itself():
     # a catalogue line that names a value of a scenario (a speed, a mass, a level, a vehicle) is
     # not the report's sentence: each such experiment generates its own
     value = re.compile(r"\d+(\.\d+)? ?(m/s|m\b|g\b|kg|s\b)|level \d|M100|Talon|tricopter")
-    for name in base.names():
-        exp = base.get(name)
+    for name in catalog.names():
+        exp = catalog.get(name)
         if value.search(exp.description.split("(thesis")[0]):
             assert name in DESCRIBED, name
 
@@ -145,14 +145,14 @@ def test_wind_wall_reports_the_tilt_it_flew(tmp_path):
 
 def test_flight_default_vehicle_is_named():
     # the sentence names the configured vehicle, whichever it is
-    exp = base.get("pid/circle")
+    exp = catalog.get("pid/circle")
     cfg = replace(exp.default_config(), flight=FlightConfig(vehicle="quad-m100"))
     assert "on the quad-m100 tracking" in exp.describe(cfg)
 
 
 def test_chapter3_notes_state_the_flown_bounds_and_vehicle():
     # the mass-bound and side-force notes follow the configuration, not the thesis's defaults
-    from aerolearn.experiments.nmhe import fy_notes, mass_bounds_note
+    from aerolearn.experiments.nmhe.tables import fy_notes, mass_bounds_note
     from aerolearn.models.params import load_vehicle
     from aerolearn.recipes import LearningOptions
 

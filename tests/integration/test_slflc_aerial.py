@@ -13,20 +13,14 @@ from aerolearn.control.flc import FlcMode
 from aerolearn.control.flc_aerial import AerialFlc, ThesisCase
 from aerolearn.control.hold import FrozenHold
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import base
+from aerolearn.experiments import base, catalog
 from aerolearn.experiments.base import RunContext
 from aerolearn.experiments.flight import FlightConfig, fly
-from aerolearn.experiments.slflc_aerial import (
-    GroundEffectConfig,
-    GroundEffectExperiment,
-    InitialDisturbance,
-    MassLevelsExperiment,
-    MassVariationConfig,
-    MassVariationExperiment,
-    WindHoverExperiment,
-    WindLevelsExperiment,
-    flc_trim_disturbance,
-)
+from aerolearn.experiments.slflc.aerial import InitialDisturbance, flc_trim_disturbance
+from aerolearn.experiments.slflc.ground_effect import GroundEffectConfig, GroundEffectExperiment
+from aerolearn.experiments.slflc.levels import MassLevelsExperiment, WindLevelsExperiment
+from aerolearn.experiments.slflc.mass_variation import MassVariationConfig, MassVariationExperiment
+from aerolearn.experiments.slflc.wind_hover import WindHoverExperiment
 from aerolearn.models import GRAVITY, load_vehicle
 from aerolearn.recipes import FlcOptions, FlightSetting, LabelSettings, build
 from aerolearn.references import Hover
@@ -39,7 +33,7 @@ CTX = RunContext(seed=0, quick=True, progress=False)
 
 
 def run_quick(name: str, profile: PlantProfile = PlantProfile.FLIGHT):
-    exp = base.get(name)
+    exp = catalog.get(name)
     return exp.run(with_profile(exp.quick_config(exp.default_config()), profile), CTX)
 
 
@@ -68,9 +62,9 @@ def _flown_seconds(exp: base.Experiment, cfg) -> float:
 
 
 def test_all_aerial_experiments_are_registered():
-    assert set(AERIAL) <= set(base.names())
+    assert set(AERIAL) <= set(catalog.names())
     for name, cls in AERIAL.items():
-        exp = base.get(name)
+        exp = catalog.get(name)
         assert type(exp) is cls and exp.name == name
         cfg = exp.default_config()
         assert isinstance(cfg, exp.config_cls)
@@ -183,7 +177,7 @@ def test_ground_effect_raises_thrust_and_sl_flc_tracks_z_closer():
     vehicle = load_vehicle("tricopter-3dp")
     ratios = [float(GroundEffect(body_factor=k).ratio(0.125, vehicle)) for k in (0.0, 0.1, 0.2)]
     assert ratios == sorted(ratios) and ratios[0] < ratios[-1]
-    exp = base.get("slflc/ground-effect")
+    exp = catalog.get("slflc/ground-effect")
     (_, a), (_, b) = exp.scenario(exp.default_config()).reference.low_sections()
     assert a + 1.0 == pytest.approx(15.0, abs=0.2) and b + 1.0 == pytest.approx(30.0, abs=0.3)
 
@@ -195,7 +189,7 @@ def test_ground_effect_full_length_physics_and_direction():
     # ratio's order in K_b and the full path's section times. Physics and direction only:
     # the headline's value (the thesis's 30 % target) and the airframe's calibration belong to
     # the report, whose sensitivity table shows the headline at every value considered
-    exp = base.get("slflc/ground-effect")
+    exp = catalog.get("slflc/ground-effect")
     r = exp.run(exp.default_config(), RunContext(seed=0, quick=False, progress=False))
     flc, sl = r.runs["flc"], r.runs["sl-flc"]
     assert r.extra["z_improvement_pct"] == pytest.approx(

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
-from aerolearn.experiments.slflc import (
+from aerolearn.experiments.slflc.second_order import (
     SecondOrderConfig,
     SecondOrderExperiment,
     flc_offset_prediction,

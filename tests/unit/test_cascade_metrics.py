@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerolearn.experiments.cascade import band_entry_s, coefficient_errors, switch_times
+from aerolearn.experiments.nmhe.cascade_square import band_entry_s, coefficient_errors, switch_times
 from aerolearn.log import TRUTH_NAMES, Log
 
 

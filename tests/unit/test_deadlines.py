@@ -9,7 +9,7 @@ import pytest
 
 from aerolearn.control.nmpc import PositionNmpc, PositionNmpcConfig
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import metrics
+from aerolearn.experiments import metrics, solver_stats
 from aerolearn.models import load_vehicle
 from aerolearn.ocp import Backend, SolveStatus
 from aerolearn.references import Circle, Hover
@@ -65,14 +65,14 @@ def test_overruns_are_counted_in_the_reliability_metrics_and_notes():
     v = load_vehicle("tricopter-3dp")
     ctrl = PositionNmpc(PositionNmpcConfig(mass=v.mass, solve_budget_ms=1e-6))
     log = simulate(v, ctrl, Hover(point=(0.0, 0.0, 1.0), duration=1.0), 1.0)
-    rel = metrics.reliability(log)["solvers"]["controller"]
+    rel = solver_stats.reliability(log)["solvers"]["controller"]
     assert rel["budget_overruns"] == len(log) == rel["fallbacks"]
     assert rel["budget_overruns_per_1000"] == pytest.approx(1000.0)
     assert np.all(np.isfinite(log.command))
-    notes = metrics.reliability_notes("nmpc", metrics.reliability(log))
+    notes = solver_stats.reliability_notes("nmpc", solver_stats.reliability(log))
     assert any("overran its solve-time budget on" in n for n in notes)
     free = simulate(v, PositionNmpc(PositionNmpcConfig(mass=v.mass)), Hover((0, 0, 1), 1.0), 1.0)
-    assert metrics.reliability(free)["solvers"]["controller"]["budget_overruns"] == 0
+    assert solver_stats.reliability(free)["solvers"]["controller"]["budget_overruns"] == 0
 
 
 def test_a_flight_records_how_much_cpu_it_had_and_the_note_says_whose_overrun_it_was():
@@ -84,11 +84,11 @@ def test_a_flight_records_how_much_cpu_it_had_and_the_note_says_whose_overrun_it
     assert 0.0 < m["cpu_share"] <= 1.05 and m["cpus"] >= 1  # one thread: at most one CPU
     assert len(m["load_average"]) == 2
     loaded = {"machine": {"cpu_share": 0.42, "load_average": [5.1, 6.3], "cpus": 2}}
-    note = metrics.machine_load_note("nmpc", loaded)
+    note = solver_stats.machine_load_note("nmpc", loaded)
     assert "machine was loaded" in note and "42 %" in note and "6.3 on 2 CPUs" in note
     idle = {"machine": {"cpu_share": 0.97, "load_average": [0.4, 0.6], "cpus": 2}}
-    assert "not the machine's load" in metrics.machine_load_note("nmpc", idle)
-    assert metrics.machine_load_note("nmpc", {}) is None  # an old log: nothing to say
+    assert "not the machine's load" in solver_stats.machine_load_note("nmpc", idle)
+    assert solver_stats.machine_load_note("nmpc", {}) is None  # an old log: nothing to say
 
 
 def test_the_report_says_whether_an_overrun_was_the_machines_load(tmp_path):

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from aerolearn.config import from_mapping
-from aerolearn.experiments.base import RunContext, get
+from aerolearn.experiments.base import RunContext
+from aerolearn.experiments.catalog import get
 from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import hover_trim, load_vehicle
 from aerolearn.references import Circle, Hover

@@ -250,7 +250,7 @@ def test_reference_jump_moves_the_position_only_inside_the_window():
 
 
 def test_inertia_mismatch_scales_the_plant_and_keeps_the_low_level_torque_scale_nominal():
-    from aerolearn.experiments.faults import runner_for
+    from aerolearn.experiments.faults.flights import runner_for
 
     v = load_vehicle("tricopter-3dp")
     f = Fault(FaultKind.INERTIA_MISMATCH, magnitude=0.2, sign=-1.0)
@@ -285,7 +285,7 @@ def test_pid_keeps_the_vertical_force_when_its_tilt_saturates():
     """Regression (found by faults/campaign): at a clipped tilt the PID commanded the magnitude of
     the unclipped thrust vector, so a 5 m reference step flew it away upwards."""
     from aerolearn.control.pid import PidConfig, PidController
-    from aerolearn.experiments.faults import FaultJob, fly_faulted
+    from aerolearn.experiments.faults.flights import FaultJob, fly_faulted
     from aerolearn.models import GRAVITY
 
     v = load_vehicle("tricopter-3dp")

@@ -7,6 +7,7 @@ contract counts function-local imports as well).
 
 from __future__ import annotations
 
+import ast
 import os
 import shutil
 import subprocess
@@ -77,3 +78,39 @@ def test_a_controller_reaching_into_the_simulator_breaks_its_contract(tmp_path):
     out = _lint_with(tmp_path, "\nfrom aerolearn.sim import plant  # noqa\n")
     assert out.returncode == 1, out.stdout
     assert "aerolearn.control.pid -> aerolearn.sim.plant" in out.stdout
+
+
+def test_the_experiments_import_aerolearn_only_at_their_top():
+    # the registry's late catalog load was the last function-local import hiding a cycle: the
+    # lookups now live in experiments.catalog, which imports every experiment at its top
+    late = []
+    for path in sorted((ROOT / "src" / "aerolearn" / "experiments").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                for inner in ast.walk(node):
+                    mod = inner.module if isinstance(inner, ast.ImportFrom) else None
+                    names = [a.name for a in inner.names] if isinstance(inner, ast.Import) else []
+                    if (mod or "").startswith("aerolearn") or any(
+                        n.startswith("aerolearn") for n in names
+                    ):
+                        late.append(f"{path.relative_to(ROOT)}:{inner.lineno}")
+    assert not late, late
+
+
+def test_the_catalog_imports_every_module_that_registers_an_experiment():
+    from aerolearn.experiments import base, catalog
+
+    pkg = ROOT / "src" / "aerolearn" / "experiments"
+    registering = {
+        ".".join(p.relative_to(ROOT / "src").with_suffix("").parts)
+        for p in pkg.rglob("*.py")
+        if "\n@register\n" in p.read_text()
+    }
+    assert registering == {m.__name__ for m in catalog.MODULES}
+    assert len(catalog.names()) == len(base._REGISTRY) >= 24
+    # each registered class lives in its chapter's package, named after its registry prefix
+    for name in catalog.names():
+        mod = type(catalog.get(name)).__module__
+        prefix = name.split("/")[0]
+        if prefix != "scenario":
+            assert mod.startswith(f"aerolearn.experiments.{prefix}."), (name, mod)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import metrics
+from aerolearn.experiments import aggregation, estimation_stats, metrics, solver_stats
 from aerolearn.log import TRUTH_NAMES, Log
 from aerolearn.references import Circle
 
@@ -175,11 +175,15 @@ def test_solver_statistics() -> None:
     log = make_log(
         t, np.zeros((n, 3)), np.zeros((n, 3)), ctrl={"solve_time_ms": st, "status": status}
     )
-    assert metrics.solve_time_ms(log) == {"median": 50.0, "p99": pytest.approx(99.0), "max": 100.0}
-    assert metrics.solver_failures(log) == 3
-    assert metrics.solver_failures(log, (0.0, 0.1)) == 1
+    assert solver_stats.solve_time_ms(log) == {
+        "median": 50.0,
+        "p99": pytest.approx(99.0),
+        "max": 100.0,
+    }
+    assert solver_stats.solver_failures(log) == 3
+    assert solver_stats.solver_failures(log, (0.0, 0.1)) == 1
     bare = make_log(t, np.zeros((n, 3)), np.zeros((n, 3)))
-    assert metrics.solve_time_ms(bare) is None and metrics.solver_failures(bare) is None
+    assert solver_stats.solve_time_ms(bare) is None and solver_stats.solver_failures(bare) is None
 
 
 def estimation_log() -> Log:
@@ -215,21 +219,21 @@ def test_at_bound_fraction_is_relative_to_the_range() -> None:
         estimate_names=("Ktau",),
         estimate_bounds={"Ktau": [2.47e-7, 5.75e-7]},
     )
-    assert metrics.estimate_at_bound_fraction(log, "Ktau") == pytest.approx(0.2)
+    assert estimation_stats.estimate_at_bound_fraction(log, "Ktau") == pytest.approx(0.2)
 
 
 def test_estimation_errors_and_bounds() -> None:
     log = estimation_log()
-    assert metrics.estimation_error_mean(log, "m") == pytest.approx(0.02)
-    assert metrics.estimation_error_mean(log, "Fx", transient_s=1.0) == pytest.approx(4.0)
-    assert metrics.estimation_error_mean(log, "Fx") == pytest.approx(0.9 * 4.0)
-    assert metrics.estimate_at_bound_fraction(log, "Fx") == pytest.approx(0.9)
-    assert metrics.estimate_at_bound_fraction(log, "Fx", transient_s=1.0) == 1.0
-    assert metrics.estimate_at_bound_fraction(log, "m") == 0.0
+    assert estimation_stats.estimation_error_mean(log, "m") == pytest.approx(0.02)
+    assert estimation_stats.estimation_error_mean(log, "Fx", transient_s=1.0) == pytest.approx(4.0)
+    assert estimation_stats.estimation_error_mean(log, "Fx") == pytest.approx(0.9 * 4.0)
+    assert estimation_stats.estimate_at_bound_fraction(log, "Fx") == pytest.approx(0.9)
+    assert estimation_stats.estimate_at_bound_fraction(log, "Fx", transient_s=1.0) == 1.0
+    assert estimation_stats.estimate_at_bound_fraction(log, "m") == 0.0
     with pytest.raises(ConfigError, match="name"):
-        metrics.estimation_error_mean(log, "KF")
+        estimation_stats.estimation_error_mean(log, "KF")
     with pytest.raises(ConfigError, match="transient_s"):
-        metrics.estimation_error_mean(log, "m", transient_s=20.0)
+        estimation_stats.estimation_error_mean(log, "m", transient_s=20.0)
 
 
 def test_summary_is_json_ready_and_consistent() -> None:
@@ -268,7 +272,7 @@ def test_aggregate_repeats() -> None:
             exit_status="completed" if k < 2 else "diverged",
         )
         sums.append(metrics.summary(log))
-    agg = metrics.aggregate(sums)
+    agg = aggregation.aggregate(sums)
     assert json.loads(json.dumps(agg)) == agg
     m = agg["metrics"]
     assert agg["n_repeats"] == 3
@@ -279,7 +283,7 @@ def test_aggregate_repeats() -> None:
     assert m["solve_time_ms.median"]["mean"] == pytest.approx(2.0)
     assert m["constraint_violations.count"]["values"] == [0, 0, 0]
     assert m["exit_status"]["counts"] == {"completed": 2, "diverged": 1}
-    one = metrics.aggregate(sums[:1])["metrics"]["z_error_mean_m"]
+    one = aggregation.aggregate(sums[:1])["metrics"]["z_error_mean_m"]
     assert one["std"] == 0.0
 
 

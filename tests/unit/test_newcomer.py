@@ -10,7 +10,7 @@ import pytest
 from aerolearn.cli import main
 from aerolearn.config import to_mapping
 from aerolearn.config_doc import STATE_LABELS, dumps_commented, field_docs
-from aerolearn.experiments.base import get, names
+from aerolearn.experiments.catalog import get, names
 from aerolearn.progress import PlainProgress, progress_bar
 
 

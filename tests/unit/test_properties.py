@@ -17,7 +17,7 @@ from aerolearn.control.flc_aerial import AerialFlc, AerialFlcConfig
 from aerolearn.control.nmpc import PositionNmpcConfig
 from aerolearn.control.pid import PidConfig, PidController
 from aerolearn.errors import AerolearnError
-from aerolearn.experiments.pid import PidCircleConfig
+from aerolearn.experiments.pid.circle import PidCircleConfig
 from aerolearn.models import load_vehicle
 from aerolearn.models.params import GRAVITY
 from aerolearn.references import Circle, Hover

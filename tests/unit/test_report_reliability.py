@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from aerolearn.experiments import metrics
+from aerolearn.experiments import aggregation, metrics, solver_stats
 from aerolearn.experiments.base import ExperimentResult, ThesisRow
 from aerolearn.experiments.report import write_report
 from aerolearn.log import TRUTH_NAMES, Log
@@ -80,7 +80,7 @@ def test_fallbacks_failures_and_overruns_per_1000_steps(tmp_path):
     log = planted_log(0.0, fallbacks=3, slow_steps=6)
     log.ctrl["status"][:2] = 3.0  # NaN detected
     log.ctrl["status"][2] = 1.0  # iteration limit: applied, not a failure
-    rel = metrics.reliability(log)["solvers"]
+    rel = solver_stats.reliability(log)["solvers"]
     c = rel["controller"]
     assert c["steps"] == 300 and c["fallbacks"] == 3 and c["failures"] == 2
     assert c["fallbacks_per_1000"] == pytest.approx(10.0)
@@ -98,12 +98,12 @@ def test_cascade_sub_solvers_and_pid_timing_only():
     log = planted_log(0.0)
     log.ctrl["h_status"] = np.full(len(log), 2.0)
     log.ctrl["h_solve_time_ms"] = np.ones(len(log))
-    rel = metrics.solver_reliability(log)
+    rel = solver_stats.solver_reliability(log)
     assert rel["controller:h"]["failures"] == len(log) and rel["controller:h"]["fallbacks"] is None
     pid = planted_log(0.0)
     pid.ctrl = {"solve_time_ms": np.full(len(pid), 0.05)}
     pid.est = {}
-    r = metrics.solver_reliability(pid)
+    r = solver_stats.solver_reliability(pid)
     assert list(r) == ["controller"] and r["controller"]["failures"] is None
     assert math.isclose(r["controller"]["solve_time_p99_over_period"], 0.05 / 20.0)
 
@@ -118,8 +118,10 @@ def test_quick_run_says_it_is_not_the_thesis_flight(tmp_path):
 
 
 def test_aggregated_repeats_warn_on_the_worst_repeat():
-    agg = metrics.aggregate([metrics.summary(planted_log(0.0)), metrics.summary(planted_log(0.3))])
-    notes = metrics.reliability_notes("x", agg)
+    agg = aggregation.aggregate(
+        [metrics.summary(planted_log(0.0)), metrics.summary(planted_log(0.3))]
+    )
+    notes = solver_stats.reliability_notes("x", agg)
     assert any("30.0 %" in n for n in notes)
 
 
@@ -130,7 +132,7 @@ def test_estimator_resets_and_rejections_are_reported(tmp_path):
     rej = np.zeros(n)
     rej[[10, 11, 12]] = 1.0
     log.est["rejected"] = rej
-    rel = metrics.solver_reliability(log)["estimator"]
+    rel = solver_stats.solver_reliability(log)["estimator"]
     assert rel["resets"] == 2 and rel["rejected_fraction"] == pytest.approx(3 / n)
     text, _ = _report(tmp_path, {"nmpc-nmhe": log})
     assert "the estimator reset 2 times" in text and "1.0 % of the logged estimator" in text

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import base
+from aerolearn.experiments import catalog
 from aerolearn.models import VehicleKind
 from aerolearn.references import Circle
 from aerolearn.scenarios import (
@@ -21,8 +21,8 @@ from aerolearn.sim.disturbances import FanGust, PayloadDrop
 
 def test_every_experiment_scenario_ships_in_sync():
     checked = 0
-    for name in base.names():
-        exp = base.get(name)
+    for name in catalog.names():
+        exp = catalog.get(name)
         file = getattr(exp, "scenario_file", None)
         if file is None:
             continue

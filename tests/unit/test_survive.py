@@ -13,12 +13,12 @@ import pytest
 from aerolearn import recipes
 from aerolearn.control.pid import PidConfig, PidController
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import faults as fc
 from aerolearn.experiments.base import ExperimentResult, RunContext
+from aerolearn.experiments.faults import campaign, config, flights, tables
 from aerolearn.experiments.flight import fly_built
 from aerolearn.experiments.report import _run_notes
 from aerolearn.models import GRAVITY, load_vehicle
-from aerolearn.recipes import FlightSetting, LabelSettings, LearningOptions, build
+from aerolearn.recipes import CASCADE_LABELS, FlightSetting, LabelSettings, LearningOptions, build
 from aerolearn.references import Hover
 from aerolearn.sim.faults import Fault, FaultKind, inject
 from aerolearn.sim.runner import ThrustBoundWarning, simulate
@@ -65,9 +65,9 @@ def test_the_runner_warns_and_the_report_notes_a_bound_beyond_the_rotors():
     assert ok.meta["command_bound_problems"] == []
 
 
-def _fly(job: fc.FaultJob, unwrap: bool = False):
+def _fly(job: flights.FaultJob, unwrap: bool = False):
     """Fly ``job`` like :func:`fly_faulted`; ``unwrap``: without the frozen-measurement hold."""
-    vehicle, built, ref, _scen, duration, dist, runner, extra = fc._build(job)
+    vehicle, built, ref, _scen, duration, dist, runner, extra = flights._build(job)
     plant = extra.pop("plant")
     ctrl = built.controller.inner if unwrap else built.controller
     ff = inject(
@@ -81,7 +81,7 @@ def _fly(job: fc.FaultJob, unwrap: bool = False):
         ff.disturbances,
         job.seed,
         label=job.label,
-        config=fc.runner_for(job.fault, runner, duration),
+        config=flights.runner_for(job.fault, runner, duration),
         meta={"plant": plant},
         **extra,
     )
@@ -89,24 +89,26 @@ def _fly(job: fc.FaultJob, unwrap: bool = False):
 
 def test_a_frozen_position_is_held_through_and_counted():
     fault = Fault(FaultKind.FROZEN_SENSOR, onset_s=7.5, duration_s=4.2, channels=(0, 1, 2), seed=3)
-    job = fc.FaultJob("pid", fault, seed=11, scenario="circle", flight_time=20.0, settle_s=4.0)
+    job = flights.FaultJob("pid", fault, seed=11, scenario="circle", flight_time=20.0, settle_s=4.0)
     held = _fly(job)
     assert held.meta["exit_status"] == "ok"
-    assert fc.frozen_detections(held) == {"controller": 1}
+    assert flights.frozen_detections(held) == {"controller": 1}
     t = np.asarray(held.t)
     on = np.asarray(held.ctrl["frozen"]) > 0.5
     assert 7.5 < t[on][0] < 7.5 + 0.3 and t[on][-1] < 7.5 + 4.2 + 0.05
     # without the hold the PID flies on the stuck position and is lost
     bare = _fly(job, unwrap=True)
     assert bare.meta["exit_status"] != "ok"
-    r = fc.run_summary(held, 4.0, 7.5)
-    agg = fc.aggregate([{**r, "wall_s": 1.0}])
+    r = flights.run_summary(held, 4.0, 7.5)
+    agg = tables.aggregate([{**r, "wall_s": 1.0}])
     assert agg["runs_with_frozen_detection"] == 1 and agg["frozen_detections"] == {"controller": 1}
 
 
 def test_the_nmpc_nmhe_survives_a_vehicle_40_percent_lighter():
     fault = Fault(FaultKind.MASS_CHANGE, onset_s=6.0, magnitude=0.4, sign=-1.0, seed=5)
-    job = fc.FaultJob("nmpc-nmhe", fault, seed=7, scenario="circle", flight_time=14.0, settle_s=4.0)
+    job = flights.FaultJob(
+        "nmpc-nmhe", fault, seed=7, scenario="circle", flight_time=14.0, settle_s=4.0
+    )
     log = _fly(job)
     assert log.meta["exit_status"] == "ok"
     thrust = np.asarray(log.command)[:, 3]
@@ -116,7 +118,7 @@ def test_the_nmpc_nmhe_survives_a_vehicle_40_percent_lighter():
     # it commands less than the old lower bound: the lighter vehicle's hover thrust
     assert np.median(thrust[late]) == pytest.approx(light_hover, rel=0.1)
     assert np.median(thrust[late]) < 0.5 * 1.9 * GRAVITY
-    assert math.isfinite(fc.excursion_m(log, 4.0)) and fc.excursion_m(log, 4.0) < 1.0
+    assert math.isfinite(flights.excursion_m(log, 4.0)) and flights.excursion_m(log, 4.0) < 1.0
 
 
 def test_the_nmpc_predicts_a_declared_delay_forward_with_its_model():
@@ -145,11 +147,11 @@ def test_the_nmpc_predicts_a_declared_delay_forward_with_its_model():
 def test_a_declared_delay_keeps_the_nmpc_nmhe_flying_where_the_undeclared_one_is_lost():
     fault = Fault(FaultKind.LATE_MEASUREMENT, magnitude=0.3, seed=2)
     common = dict(seed=5, scenario="circle", flight_time=10.0, settle_s=4.0)
-    declared = _fly(fc.FaultJob("nmpc-nmhe", fault, declared_delay_s=0.3, **common))
-    undeclared = _fly(fc.FaultJob("nmpc-nmhe", fault, **common))
+    declared = _fly(flights.FaultJob("nmpc-nmhe", fault, declared_delay_s=0.3, **common))
+    undeclared = _fly(flights.FaultJob("nmpc-nmhe", fault, **common))
     assert declared.meta["exit_status"] == "ok"
     assert undeclared.meta["exit_status"] != "ok"
-    rows = fc.FaultCampaign().jobs(fc.FaultCampaignConfig(runs=1), RunContext(seed=0))
+    rows = campaign.FaultCampaign().jobs(config.FaultCampaignConfig(runs=1), RunContext(seed=0))
     late = [j for j in rows if j.row_name.startswith("late-0.3s")]
     assert [(j.row_name, j.declared_delay_s) for j in late] == [
         ("late-0.3s", 0.0),
@@ -165,15 +167,15 @@ def test_every_label_flies_the_campaigns_tilt_limit_and_a_wind_beyond_it_is_said
     assert math.degrees(same.command_bounds[1][0]) == pytest.approx(20.0)
     with pytest.raises(ConfigError, match="tilt_max_deg"):
         LabelSettings(tilt_max_deg=95.0)
-    jobs = fc.FaultCampaign().jobs(fc.FaultCampaignConfig(runs=1), RunContext(seed=0))
-    assert {j.tilt_max_deg for j in jobs if j.label not in fc.CASCADE_LABELS} == {20.0}
+    jobs = campaign.FaultCampaign().jobs(config.FaultCampaignConfig(runs=1), RunContext(seed=0))
+    assert {j.tilt_max_deg for j in jobs if j.label not in CASCADE_LABELS} == {20.0}
     ref = Hover(point=(0.0, 0.0, 1.0), duration=10.0)
     wind = Fault(FaultKind.WIND_BEYOND_BOUNDS, onset_s=2.0, duration_s=3.0, magnitude=6.0)
-    a = fc.wind_authority(wind, v.mass, ref, 10.0, 20.0)
+    a = flights.wind_authority(wind, v.mass, ref, 10.0, 20.0)
     assert a["authority_n"] == pytest.approx(v.mass * GRAVITY * math.tan(math.radians(20.0)))
     assert a["required_horizontal_force_n"] == pytest.approx(6.0)
     assert a["beyond_authority"]  # 6 N > 5.15 N
-    assert not fc.wind_authority(wind, v.mass, ref, 10.0, 40.0)["beyond_authority"]
+    assert not flights.wind_authority(wind, v.mass, ref, 10.0, 40.0)["beyond_authority"]
     runs = [
         {
             **r,
@@ -190,7 +192,7 @@ def test_every_label_flies_the_campaigns_tilt_limit_and_a_wind_beyond_it_is_said
         }
         for r, s in ((a, "fly-away"), ({**a, "beyond_authority": False}, "ok"))
     ]
-    agg = fc.aggregate(runs)
+    agg = tables.aggregate(runs)
     assert (
         agg["beyond_authority"],
         agg["beyond_authority_lost"],
@@ -200,7 +202,7 @@ def test_every_label_flies_the_campaigns_tilt_limit_and_a_wind_beyond_it_is_said
         1,
         0,
     )
-    notes = fc._notes({"wind-beyond-bounds": {"pid": agg}}, fc.FaultCampaignConfig())
+    notes = tables._notes({"wind-beyond-bounds": {"pid": agg}}, config.FaultCampaignConfig())
     assert any(
         "1 of 2 runs needed a horizontal force above m g tan(20 deg) = 5.15 N" in n for n in notes
     )
@@ -236,11 +238,11 @@ def test_the_report_carries_the_campaigns_survival_table(tmp_path):
         },
         "mass-change": {"pid": {"runs": 10, "survived": 8}},
     }
-    lines = fc.survival_table(table, ["pid", "gp-nmpc"])
+    lines = tables.survival_table(table, ["pid", "gp-nmpc"])
     assert lines[2] == "| frozen-sensor | 10/10 | **4/5** |"
     assert lines[3] == "| mass-change | **8/10** | – |"
     result = ExperimentResult(runs={}, extra={"survival_table": lines})
-    cfg = fc.FaultCampaignConfig(runs=1)
+    cfg = config.FaultCampaignConfig(runs=1)
     write_report("faults/campaign", "campaign", cfg, result, tmp_path, seed=0, quick=False)
     text = (tmp_path / "report.md").read_text()
     assert "## Survival (runs ok of N; bold: below 9 of 10)" in text

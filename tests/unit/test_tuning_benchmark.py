@@ -6,7 +6,9 @@ from types import SimpleNamespace
 import pytest
 
 from aerolearn.experiments.base import RunContext
-from aerolearn.experiments.tuning import Benchmark, BenchmarkConfig, _sim_session
+from aerolearn.experiments.tuning.benchmark import Benchmark
+from aerolearn.experiments.tuning.fine_tune import _sim_session
+from aerolearn.experiments.tuning.sessions import BenchmarkConfig
 from aerolearn.tuning.exploration import SessionStore
 
 
@@ -53,7 +55,7 @@ def test_sim_session_cuts_a_stored_session_and_names_the_stored_ones(bench):
 
 def test_scaling_flies_the_same_sessions_on_one_and_two_workers(tmp_path):
     pytest.importorskip("ray")
-    from aerolearn.experiments.tuning import _scaling
+    from aerolearn.experiments.tuning.benchmark import _scaling
 
     cfg = BenchmarkConfig(plant="physics", scaling_sessions=2, scaling_episodes=2)
     ctx = RunContext(out_dir=tmp_path, progress=False, workers=2)
@@ -70,7 +72,7 @@ def test_resume_of_a_finished_benchmark_flies_nothing_again(tmp_path):
     """--resume after a finished run starts from the sessions kept beside the report."""
     import json
 
-    from aerolearn.experiments.report import run_experiment
+    from aerolearn.experiments.run import run_experiment
     from aerolearn.tuning import exploration
 
     cfg = tmp_path / "b.toml"
@@ -97,7 +99,8 @@ def test_resume_of_a_finished_benchmark_flies_nothing_again(tmp_path):
 
 def test_space_reaches_the_benchmark_sessions_and_fine_tuning_reads_the_stored_one(tmp_path):
     from aerolearn.config import from_mapping
-    from aerolearn.experiments.tuning import _spec, session_space
+    from aerolearn.experiments.tuning.fine_tune import session_space
+    from aerolearn.experiments.tuning.sessions import _spec
     from aerolearn.tuning.exploration import SearchSpace
 
     cfg = from_mapping(BenchmarkConfig, {"space": {"int_low": 2, "int_high": 30}})

@@ -9,15 +9,14 @@ import numpy as np
 import pytest
 
 from aerolearn.experiments.base import RunContext
-from aerolearn.experiments.tuning import (
-    Benchmark,
-    BenchmarkConfig,
+from aerolearn.experiments.tuning.benchmark import Benchmark
+from aerolearn.experiments.tuning.calibrate import (
     Calibrate,
     CalibrateConfig,
-    _spec,
     calibration_draws,
     read_kappa,
 )
+from aerolearn.experiments.tuning.sessions import BenchmarkConfig, _spec
 from aerolearn.tuning import calibration as cal
 from aerolearn.tuning.exploration import ExplorationConfig, propose
 

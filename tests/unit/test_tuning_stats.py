@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from aerolearn.experiments.tuning import summarize_sessions
+from aerolearn.experiments.tuning.sessions import summarize_sessions
 from aerolearn.tuning.exploration import Episode, SessionResult
 from aerolearn.tuning.stats import (
     binomial_interval,

@@ -140,12 +140,10 @@ def test_ideal_episodes_are_unchanged(tuned):
 
 def test_profile_switches_every_tuning_flight_from_the_command_line():
     from aerolearn.cli import profile_overlay
-    from aerolearn.experiments.tuning import (
-        BenchmarkConfig,
-        EvaluateConfig,
-        FineTuneConfig,
-        TrainModelConfig,
-    )
+    from aerolearn.experiments.tuning.evaluate import EvaluateConfig
+    from aerolearn.experiments.tuning.fine_tune import FineTuneConfig
+    from aerolearn.experiments.tuning.sessions import BenchmarkConfig
+    from aerolearn.tuning.training import TrainModelConfig
 
     assert profile_overlay(TrainModelConfig(), "ideal") == {"profile": "ideal"}
     assert TrainModelConfig().profile is PlantProfile.FLIGHT

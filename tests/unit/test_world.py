@@ -240,7 +240,7 @@ def test_the_docs_page_lists_the_profile_as_the_code_has_it():
 
 def test_show_profile_and_run_profile_reach_every_flight(capsys):
     from aerolearn.cli import main, profile_overlay
-    from aerolearn.experiments.base import get
+    from aerolearn.experiments.catalog import get
 
     assert main(["show", "profile"]) == 0
     out = capsys.readouterr().out

@@ -261,8 +261,8 @@ def experiment_scenario(name: str, config: str | Path | None = None) -> Scenario
     """
     # lazy: the experiments layer (every experiment, the report writer, matplotlib) is loaded only
     # for this lookup, not by every environment (e.g. each worker of a vectorised PPO run)
-    from aerolearn.experiments.base import get
-    from aerolearn.experiments.report import resolve_config
+    from aerolearn.experiments.catalog import get
+    from aerolearn.experiments.run import resolve_config
 
     exp = get(name)
     make = getattr(exp, "scenario", None)

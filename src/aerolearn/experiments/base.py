@@ -1,6 +1,8 @@
 """Named, seeded, reproducible experiments: the registry and the contract every experiment follows.
 
-An experiment is a subclass of :class:`Experiment` registered with :func:`register`. It declares a
+An experiment is a subclass of :class:`Experiment` registered with :func:`register` (the lookups,
+``names``, ``get`` and ``describe``, are :mod:`aerolearn.experiments.catalog`'s, which imports
+every experiment). It declares a
 frozen config dataclass (its defaults are the thesis's setting; ``aerolearn show NAME`` prints them
 as TOML), a quick variant for tests, and :meth:`Experiment.run`, which flies its runs and returns an
 :class:`ExperimentResult`. :mod:`aerolearn.experiments.report` turns that into ``metrics.json``,
@@ -16,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from aerolearn.errors import UnknownExperimentError
 from aerolearn.interfaces import ComputeTiming
 from aerolearn.log import Log
 
@@ -43,7 +44,7 @@ class RunContext:
         once the checkpoints of a finished run are gone
     compute : how every flight of the run times its controller
         (:class:`~aerolearn.interfaces.ComputeTiming`; ``aerolearn run --realtime``:
-        ``REALTIME``); :func:`aerolearn.experiments.report.run_experiment` flies
+        ``REALTIME``); :func:`aerolearn.experiments.run.run_experiment` flies
         :meth:`Experiment.run` inside :func:`aerolearn.sim.runner.compute_timing` with it, so an
         experiment need not pass it on
     """
@@ -219,6 +220,9 @@ def drop_count(drops: Sequence[float]) -> str:
     return f"{words[n] if n < len(words) else n} payload drop{'' if n == 1 else 's'}"
 
 
+#: registry name -> experiment class; filled by :func:`register` as each experiment module is
+#: imported. Look experiments up through :mod:`aerolearn.experiments.catalog`, which imports them
+#: all.
 _REGISTRY: dict[str, type[Experiment]] = {}
 
 
@@ -228,31 +232,3 @@ def register(cls: type[Experiment]) -> type[Experiment]:
         raise ValueError(f"experiment {cls.name!r} registered twice")
     _REGISTRY[cls.name] = cls
     return cls
-
-
-def _load_all() -> None:
-    # The registry's one late import (a deliberate cycle): the catalog imports every experiment
-    # module, each of which imports this module to register itself, so it cannot be imported here
-    # at the top; the first lookup loads it.
-    import aerolearn.experiments.catalog  # noqa: F401
-
-
-def names() -> list[str]:
-    """All registered experiment names, sorted."""
-    _load_all()
-    return sorted(_REGISTRY)
-
-
-def get(name: str) -> Experiment:
-    """An instance of the experiment registered as ``name``."""
-    _load_all()
-    if name not in _REGISTRY:
-        raise UnknownExperimentError(
-            f"no experiment {name!r}; available: {', '.join(sorted(_REGISTRY))}"
-        )
-    return _REGISTRY[name]()
-
-
-def describe() -> list[tuple[str, str]]:
-    """``(name, description)`` of every experiment."""
-    return [(n, get(n).description) for n in names()]

@@ -15,18 +15,11 @@ from typing import Any, TypeVar
 import numpy as np
 
 from aerolearn.errors import ConfigError
-from aerolearn.experiments import metrics
+from aerolearn.experiments import estimation_stats, metrics
 from aerolearn.interfaces import Reference
 from aerolearn.log import Log
 from aerolearn.models.params import VehicleParams
-from aerolearn.recipes import (
-    KNOWN_LABELS,
-    Built,
-    FlightSetting,
-    LabelSettings,
-    build,
-    check_labels,
-)
+from aerolearn.recipes import KNOWN_LABELS, Built, FlightSetting, LabelSettings, build, check_labels
 from aerolearn.scenarios import FlightConfig, Scenario, mass_range
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.sim.runner import RunnerConfig, simulate
@@ -152,7 +145,7 @@ def learning_metrics(log: Log, transient_s: float = 3.0) -> dict[str, Any]:
     """Estimation summary and estimator solve times of ``log`` (empty without an estimator)."""
     out: dict[str, Any] = {}
     if log.estimate.shape[1]:
-        out["estimation"] = metrics.estimation_summary(log, None, transient_s)
+        out["estimation"] = estimation_stats.estimation_summary(log, None, transient_s)
     if "solve_time_ms" in log.est:
         st = log.est["solve_time_ms"][np.isfinite(log.est["solve_time_ms"])]
         if st.size:

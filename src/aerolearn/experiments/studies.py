@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from aerolearn.experiments import metrics
+from aerolearn.experiments import aggregation, metrics
 from aerolearn.experiments.base import FailurePolicy, RunContext
 from aerolearn.experiments.flight import ERROR_STATUS, fly_scenario, guarded
 from aerolearn.parallel import derive_seed, pmap
@@ -179,6 +179,6 @@ def level_study(
     for g in groups:
         for label in labels:
             per = [{k: raw[k][g.name][label][j] for k in raw} for j in range(repeats)]
-            runs[f"{label}@{g.name}"] = metrics.aggregate(per)
+            runs[f"{label}@{g.name}"] = aggregation.aggregate(per)
     statuses = raw.pop("exit_status")
     return runs, raw, statuses

@@ -17,7 +17,7 @@ opposite to the initial error; units of x1) and ``overshoot_pct`` (of ``|e1(0)|`
 ``settling_time_s`` (2 % band of ``|x1(0) - x1(T)|`` around the run's final value), ``iae``
 (integral of ``|e1|``), ``max_abs_u``, ``final_k1``, ``final_k2``.
 
-The aerial experiments of §4.5.3 live in :mod:`aerolearn.experiments.slflc_aerial`.
+The aerial experiments of §4.5.3 are the other modules of :mod:`aerolearn.experiments.slflc`.
 """
 
 from __future__ import annotations
@@ -37,13 +37,7 @@ from aerolearn.control.flc import (
     SecondOrderFlcConfig,
     sl_stability_margin,
 )
-from aerolearn.experiments.base import (
-    Experiment,
-    ExperimentResult,
-    RunContext,
-    ThesisRow,
-    register,
-)
+from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext, ThesisRow, register
 
 __all__ = [
     "SecondOrderConfig",
