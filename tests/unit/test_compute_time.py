@@ -116,9 +116,9 @@ def _applied_ticks(latency: float) -> tuple[int, int]:
     advanced: list[tuple[int, float]] = []
     advance = flight.advance
 
-    def spy(k: int, nxt: int) -> None:
+    def spy(k: int, nxt: int) -> int:
         advanced.append((k, float(flight.applied[3])))
-        advance(k, nxt)
+        return advance(k, nxt)
 
     flight.advance = spy  # type: ignore[method-assign]
     flight.run(None)

@@ -6,7 +6,8 @@ without disturbances, and reports simulated seconds per wall-clock second on one
 is flown ``repeats`` times, the cases interleaved, and the shortest wall time counts (on a shared
 machine the others include time slices of other processes). ``disturbed_over_clean`` is the wall
 time with every disturbance (payload drop, ground effect, fans, outdoor wind) over the clean
-flight's; each case's ``over_clean`` is its own ratio.
+flight's; each case's ``over_clean`` is its own ratio; ``effects_compiled`` says whether the
+disturbances ran inside the compiled plant step (:mod:`aerolearn.sim.effects`) or in Python.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ def run_sim_benchmark(
     }
     walls: dict[str, list[float]] = {name: [] for name in cases}
     compiled: dict[str, bool] = {}
+    effects_compiled: dict[str, bool] = {}
     for dist in cases.values():
         simulate(v, ctrl, ref, 0.1, disturbances=dist, config=cfg)  # compile / warm up
     for _ in range(repeats):
@@ -72,6 +74,7 @@ def run_sim_benchmark(
             log = simulate(v, ctrl, ref, duration, disturbances=dist, config=cfg)
             walls[name].append(time.perf_counter() - t0)
             compiled[name] = bool(log.meta["plant_compiled"])
+            effects_compiled[name] = bool(log.meta["effects_compiled"])
     clean = min(walls["no disturbance"])
     for name in cases:
         wall = min(walls[name])
@@ -82,6 +85,7 @@ def run_sim_benchmark(
             "real_time_factor": duration / wall,
             "over_clean": wall / clean,
             "compiled": compiled[name],
+            "effects_compiled": effects_compiled[name],
         }
     out["disturbed_over_clean"] = out["all: payload + ground effect + fans + outdoor wind"][
         "over_clean"

@@ -10,6 +10,13 @@ extra world-frame force and body-frame torque. Effects are held constant between
 Disturbances never see the controller; they see the time and the true 12-state. A disturbance's
 fields are its configuration (frozen, hashable, TOML-able); a random realisation drawn by ``reset``
 lives in a private ``_run`` table that takes no part in equality or serialisation.
+
+A disturbance may also give its time-varying effect in CasADi (:meth:`Disturbance.symbolic_apply`,
+with this run's numbers as :meth:`Disturbance.run_params` and its random series as
+:meth:`Disturbance.run_tables`): the runner then evaluates it inside the compiled plant step, at
+the same ticks and with the same operations as :meth:`Disturbance.apply`
+(:mod:`aerolearn.sim.effects`). Every disturbance of this module has that form; one without it
+(:func:`has_compiled_form`) makes its flight evaluate all its disturbances in Python.
 """
 
 from __future__ import annotations
@@ -18,14 +25,30 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from aerolearn.config import require, require_finite
-from aerolearn.models.dynamics import body_to_world_velocity
+from aerolearn.models.dynamics import body_to_world_velocity, rotation_zyx
 from aerolearn.models.params import VehicleParams
 
 #: air density, kg/m^3
 AIR_DENSITY = 1.225
+
+
+@dataclass
+class SymbolicEffect:
+    """:class:`Effect` in CasADi symbols: what :meth:`Disturbance.symbolic_apply` updates.
+
+    ``force`` and ``torque`` start as a symbolic zero (not the constant 0), so that the first
+    addition is an addition, as ``eff.force[i] += ...`` is in Python.
+    """
+
+    mass: ca.SX
+    KF: ca.SX
+    Ktau: ca.SX
+    force: list[ca.SX]
+    torque: list[ca.SX]
 
 
 @dataclass
@@ -70,9 +93,61 @@ class Disturbance:
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         """Add this disturbance's effect at time ``t`` (s) and true state ``x`` (12,) to ``eff``."""
 
+    def run_params(self) -> tuple[float, ...]:
+        """This run's numbers that :meth:`symbolic_apply` reads as ``p`` (after :meth:`reset`).
+
+        Every number of the effect goes through here (none is baked into the compiled code), so
+        one compiled function serves every configuration of the same layout.
+        """
+        return ()
+
+    def run_tables(self) -> tuple[tuple[float, np.ndarray], ...]:
+        """This run's series ``(dt, rows (n, width))`` (after :meth:`reset`): at time ``t`` the
+        compiled evaluation reads row ``min(int(t / dt), n - 1)`` of each, as :meth:`apply` does."""
+        return ()
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        """:meth:`apply` in CasADi: the same operations in the same order on ``t`` (s), the state
+        ``x`` (12,), this run's :meth:`run_params` ``p`` and the current row of each of
+        :meth:`run_tables` (``rows``). Its structure may depend only on the number of parameters
+        and the tables' widths (the key of the compiled function)."""
+
     def check_vehicle(self, vehicle: VehicleParams) -> None:
         """Raise a :class:`~aerolearn.errors.ConfigError` naming the field if this disturbance is
         physically impossible on ``vehicle`` (called by the runner before any flight)."""
+
+
+def has_compiled_form(d: Disturbance) -> bool:
+    """Whether ``d``'s :meth:`~Disturbance.apply` has its CasADi twin: the class that defines the
+    ``apply`` it runs also defines ``symbolic_apply`` (a subclass that overrides ``apply`` alone
+    has none, and is evaluated in Python)."""
+    for cls in type(d).__mro__:
+        if "apply" in cls.__dict__:
+            return "symbolic_apply" in cls.__dict__
+    return False
+
+
+def is_time_varying(d: Disturbance) -> bool:
+    """Whether ``d`` has a time-varying effect (its ``apply`` is not the base's no-op)."""
+    return type(d).apply is not Disturbance.apply
+
+
+def _world_velocity_sx(x: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``R_EB @ [u, v, w]`` of a symbolic 12-state, written out row by row.
+
+    NumPy's ``@`` on one state goes through BLAS, whose summation order (and fused multiply-adds)
+    depend on the kernel, so the compiled fans' force can differ from :meth:`FanGust.apply` in the
+    last bit of the relative velocity (about 1e-16 m/s).
+    """
+    r = rotation_zyx(x[6], x[7], x[8])
+    u, v, w = x[3], x[4], x[5]
+    return (
+        (r[0, 0] * u + r[0, 1] * v) + r[0, 2] * w,
+        (r[1, 0] * u + r[1, 1] * v) + r[1, 2] * w,
+        (r[2, 0] * u + r[2, 1] * v) + r[2, 2] * w,
+    )
 
 
 # --------------------------------------------------------------------------- mass
@@ -107,6 +182,16 @@ class PayloadDrop(Disturbance):
         for ti, d in zip(self.times, self.drops, strict=True):
             if t >= ti:
                 eff.mass -= d
+
+    def run_params(self) -> tuple[float, ...]:
+        return (*(float(v) for v in self.times), *(float(v) for v in self.drops))
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        n = len(self.times)
+        for i in range(n):
+            eff.mass = ca.if_else(t >= p[i], eff.mass - p[n + i], eff.mass)
 
 
 # --------------------------------------------------------------------------- ground effect
@@ -335,6 +420,48 @@ class FanGust(Disturbance):
         f[1] += c * ry
         f[2] += c * rz
 
+    def run_params(self) -> tuple[float, ...]:
+        # the drag factor as apply forms it: (0.5 * rho) * CdA, then times |v_rel|
+        head = (
+            self.t_start,
+            self.reference_distance,
+            self.jet_radius,
+            0.5 * AIR_DENSITY * self.cda,
+        )
+        return tuple(float(v) for v in head) + tuple(v for fan in self._run["fans"] for v in fan)
+
+    def run_tables(self) -> tuple[tuple[float, np.ndarray], ...]:
+        return ((float(self._run["gust_dt"]), self._run["gust"]),)
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        # _wind and apply, operation for operation
+        t_start, ref, jet, drag = p[0], p[1], p[2], p[3]
+        g = rows[0]
+        out: list[ca.SX] | None = None
+        for i in range(len(self.fans)):
+            sp, ox, oy, oz, dx, dy, dz = (p[4 + 7 * i + j] for j in range(7))
+            rx, ry, rz = x[0] - ox, x[1] - oy, x[2] - oz
+            axial = (rx * dx + rz * dz) + ry * dy
+            qx, qy, qz = rx - axial * dx, ry - axial * dy, rz - axial * dz
+            radial = ca.sqrt(qx * qx + qy * qy + qz * qz)
+            speed = sp * g[i] * ref / ca.fmax(axial, 0.5)
+            e = radial / jet
+            speed = speed * (ca.exp(-(e * e)) * ca.if_else(axial > 0, 1.0, 0.0))
+            if out is None:
+                out = [speed * dx, speed * dy, speed * dz]
+            else:
+                out = [out[0] + speed * dx, out[1] + speed * dy, out[2] + speed * dz]
+        zero = ca.SX(0.0)
+        before = t < t_start
+        wind = [zero] * 3 if out is None else [ca.if_else(before, zero, o) for o in out]
+        vw = _world_velocity_sx(x)
+        rx, ry, rz = wind[0] - vw[0], wind[1] - vw[1], wind[2] - vw[2]
+        c = drag * ca.sqrt(rx * rx + ry * ry + rz * rz)
+        f = eff.force
+        eff.force = [f[0] + c * rx, f[1] + c * ry, f[2] + c * rz]
+
 
 # --------------------------------------------------------------------------- outdoor wind
 @dataclass(frozen=True)
@@ -385,6 +512,29 @@ class OutdoorWind(Disturbance):
         f[1] += dy * s
         f[2] += dz * s
 
+    def run_params(self) -> tuple[float, ...]:
+        # the exponents of _scale as parameters: CasADi writes a constant power as products,
+        # Python's ``**`` calls pow(), and the two can differ in the last bit
+        return (float(self.period), float(self.f_m), *(float(v) for v in self.delta), 4.0, 3.0, 2.0)
+
+    def run_tables(self) -> tuple[tuple[float, np.ndarray], ...]:
+        noise = self._run["noise"]
+        return ((0.01, noise.reshape(len(noise), 1)),)
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        T, f_m, dx, dy, dz, four, three, two = (p[j] for j in range(8))
+        shape = (
+            0.5 * ca.sin(4 * math.pi * t / T) ** four
+            + ca.cos(math.pi * t / T) ** three
+            + ca.sin(2 * math.pi * t / T) ** two
+            + ca.sin(2 * math.pi * t / T)
+        )
+        s = f_m * shape + rows[0][0]
+        f = eff.force
+        eff.force = [f[0] + dx * s, f[1] + dy * s, f[2] + dz * s]
+
 
 # --------------------------------------------------------------------------- coefficients
 @dataclass(frozen=True)
@@ -414,6 +564,32 @@ class CoefficientDrift(Disturbance):
         eff.KF *= 1.0 + self.amplitude_kf * self.square(t, 0.0)
         eff.Ktau *= 1.0 + self.amplitude_ktau * self.square(t, self.phase_ktau)
 
+    def run_params(self) -> tuple[float, ...]:
+        return tuple(
+            float(v)
+            for v in (
+                self.amplitude_kf,
+                self.amplitude_ktau,
+                self.period,
+                self.phase_ktau,
+                self.t_start,
+            )
+        )
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        a_kf, a_ktau, period, phase, t_start = (p[j] for j in range(5))
+
+        def square(ph: ca.SX | float) -> ca.SX:
+            # Python's float % 1.0: C's fmod, moved into [0, 1) when negative
+            m = ca.fmod((t - t_start) / period + ph, 1.0)
+            m = ca.if_else(m < 0, m + 1.0, m)
+            return ca.if_else(t < t_start, 0.0, ca.if_else(m < 0.5, 1.0, -1.0))
+
+        eff.KF = eff.KF * (1.0 + a_kf * square(0.0))
+        eff.Ktau = eff.Ktau * (1.0 + a_ktau * square(phase))
+
 
 @dataclass(frozen=True)
 class BatterySag(Disturbance):
@@ -428,6 +604,14 @@ class BatterySag(Disturbance):
 
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         eff.KF *= 1.0 - self.loss * min(t / self.duration, 1.0)
+
+    def run_params(self) -> tuple[float, ...]:
+        return (float(self.loss), float(self.duration))
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        eff.KF = eff.KF * (1.0 - p[0] * ca.fmin(t / p[1], 1.0))
 
 
 @dataclass(frozen=True)
@@ -499,6 +683,14 @@ class ThrustMapError(Disturbance):
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         eff.KF *= 1.0 + self.error
 
+    def run_params(self) -> tuple[float, ...]:
+        return (float(self.error),)
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        eff.KF = eff.KF * (1.0 + p[0])
+
 
 @dataclass(frozen=True)
 class ConstantForce(Disturbance):
@@ -510,6 +702,15 @@ class ConstantForce(Disturbance):
     def apply(self, t: float, x: np.ndarray, eff: Effect) -> None:
         if t >= self.t_start:
             eff.force += np.asarray(self.force)
+
+    def run_params(self) -> tuple[float, ...]:
+        return (*(float(v) for v in self.force), float(self.t_start))
+
+    def symbolic_apply(
+        self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
+    ) -> None:
+        on = t >= p[3]
+        eff.force = [ca.if_else(on, eff.force[i] + p[i], eff.force[i]) for i in range(3)]
 
 
 def merge_static(disturbances: tuple[Disturbance, ...]) -> StaticEffect:

@@ -14,6 +14,12 @@ speed. The tick functions are generated to C with a small loop over ticks and co
 (< 1 s; cached by a hash of the generated source under ``$AEROLEARN_CACHE`` or
 ``~/.cache/aerolearn``), so a whole chunk between two controller events is one call; without a
 compiler the CasADi virtual machine evaluates them tick by tick.
+
+The runner's chunks go through :meth:`PlantModel.advance_chunk`: at every disturbance tick inside
+a chunk the C loop checks the run's physical exits (stopping there) and evaluates the disturbance
+effects with the flight's compiled effect function (:mod:`aerolearn.sim.effects`, a separate
+library whose address it is given, so that the plant's library does not depend on the
+disturbances).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import math
 import os
 import tempfile
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -180,10 +187,32 @@ def build_tick_functions(
 
 _WRAPPER = r"""
 #include <string.h>
+#include <math.h>
 #include "aerolearn_plant.c"
 #define AEROLEARN_EXT %(ext)d
 static casadi_real aerolearn_w[%(sz_w)d];
 static casadi_int aerolearn_iw[%(sz_iw)d + 1];
+typedef int (*aerolearn_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
+/* the disturbance ticks of a chunk (aerolearn.sim.plant.ChunkEvents) */
+typedef struct {
+  long long k0;          /* tick at the chunk's start */
+  long long every;       /* disturbance period, ticks */
+  double tick;           /* s */
+  double max_impact;     /* m/s: the run's crash limits */
+  double max_tilt;       /* rad */
+  void* fn;              /* the effect function (aerolearn.sim.effects) or NULL */
+  const double* base;    /* m, KF, Ktau, 0 */
+  const double* p;       /* run parameters */
+  double* rows;          /* the tables' current rows (scratch) */
+  long long ntab;
+  const double* tab_dt;
+  const long long* tab_n;
+  const long long* tab_w;
+  const double* const* tab;
+  casadi_int* iw;
+  double* w;
+} aerolearn_events;
+
 int aerolearn_advance(casadi_real* z, const casadi_real* cmd, const casadi_real* eff, int ticks, int mode) {
   casadi_real zn[AEROLEARN_EXT];
   const casadi_real* arg[8];
@@ -198,11 +227,134 @@ int aerolearn_advance(casadi_real* z, const casadi_real* cmd, const casadi_real*
   }
   return 0;
 }
+
+/* the runner's physical exit (non-finite, impact, tilt), as _Flight.physical_exit */
+static int aerolearn_exits(const casadi_real* z, const aerolearn_events* ev) {
+  int i;
+  for (i = 0; i < AEROLEARN_EXT; ++i) if (!isfinite(z[i])) return 1;
+  if (z[22] > ev->max_impact) return 1;
+  return fabs(z[6]) > ev->max_tilt || fabs(z[7]) > ev->max_tilt;
+}
+
+/* the effects at tick k into eff: the tables' rows at t = k * tick, then the effect function */
+int aerolearn_effect_at(const casadi_real* z, casadi_real* eff, long long k, const aerolearn_events* ev) {
+  const casadi_real* arg[8];
+  casadi_real* res[4];
+  double t = (double)k * ev->tick;
+  long long i, j, off = 0;
+  if (!ev->fn) return 0;
+  for (i = 0; i < ev->ntab; ++i) {
+    j = (long long)(t / ev->tab_dt[i]);
+    if (j > ev->tab_n[i] - 1) j = ev->tab_n[i] - 1;
+    if (j < 0) j = 0;
+    memcpy(ev->rows + off, ev->tab[i] + j * ev->tab_w[i], (size_t)ev->tab_w[i] * sizeof(double));
+    off += ev->tab_w[i];
+  }
+  arg[0] = &t; arg[1] = z; arg[2] = ev->base; arg[3] = ev->p; arg[4] = ev->rows;
+  res[0] = eff;
+  return ((aerolearn_fn)ev->fn)(arg, res, ev->iw, ev->w, 0);
+}
+
+/* advance by up to `ticks` ticks; at every disturbance tick inside the chunk (and at its end) check
+   the exits, stopping there, and update the effects. Returns the ticks advanced, -1 on an error. */
+int aerolearn_chunk(casadi_real* z, const casadi_real* cmd, casadi_real* eff, int ticks, int mode,
+                    const aerolearn_events* ev) {
+  casadi_real zn[AEROLEARN_EXT];
+  const casadi_real* arg[8];
+  casadi_real* res[4];
+  long long kk;
+  int k, flag = 0;
+  for (k = 1; k <= ticks; ++k) {
+    arg[0] = z; arg[1] = cmd; arg[2] = eff; res[0] = zn;
+    flag = mode ? tick_att(arg, res, aerolearn_iw, aerolearn_w, 0)
+                : tick_act(arg, res, aerolearn_iw, aerolearn_w, 0);
+    if (flag) return -1;
+    memcpy(z, zn, sizeof(zn));
+    kk = ev->k0 + k;
+    if (ev->every > 0 && kk %% ev->every == 0) {
+      if (aerolearn_exits(z, ev)) return k;
+      if (aerolearn_effect_at(z, eff, kk, ev)) return -1;
+    }
+  }
+  return ticks;
+}
 """
 
 
+class _EventsStruct(ctypes.Structure):
+    """The C ``aerolearn_events`` of the wrapper."""
+
+    _fields_ = [
+        ("k0", ctypes.c_longlong),
+        ("every", ctypes.c_longlong),
+        ("tick", ctypes.c_double),
+        ("max_impact", ctypes.c_double),
+        ("max_tilt", ctypes.c_double),
+        ("fn", ctypes.c_void_p),
+        ("base", ctypes.c_void_p),
+        ("p", ctypes.c_void_p),
+        ("rows", ctypes.c_void_p),
+        ("ntab", ctypes.c_longlong),
+        ("tab_dt", ctypes.c_void_p),
+        ("tab_n", ctypes.c_void_p),
+        ("tab_w", ctypes.c_void_p),
+        ("tab", ctypes.c_void_p),
+        ("iw", ctypes.c_void_p),
+        ("w", ctypes.c_void_p),
+    ]
+
+
+class ChunkEvents:
+    """What the plant's C loop does at the disturbance ticks of one flight.
+
+    At every tick ``k`` with ``k % every == 0`` inside a chunk (and at its end) the loop checks the
+    runner's physical exits (a non-finite state, an impact faster than ``max_impact`` m/s, roll or
+    pitch beyond ``max_tilt`` rad), stopping there, then evaluates the disturbance effects at
+    ``t = k * tick`` with ``effect`` (an :class:`aerolearn.sim.effects.CompiledEffect`; None: the
+    effects stay as they are). Holds the arrays the C side reads.
+    """
+
+    def __init__(
+        self,
+        every: int,
+        tick: float,
+        max_impact: float,
+        max_tilt: float,
+        effect=None,
+        base: Sequence[float] = (0.0, 0.0, 0.0),
+        params: np.ndarray | None = None,
+        tables: Sequence[tuple[float, np.ndarray]] = (),
+    ):
+        st = _EventsStruct()
+        st.every, st.tick = int(every), float(tick)
+        st.max_impact, st.max_tilt = float(max_impact), float(max_tilt)
+        self._keep: list = []
+
+        def addr(a: np.ndarray) -> int:
+            self._keep.append(a)
+            return int(a.ctypes.data)
+
+        if effect is not None:
+            st.fn = effect.address
+            st.base = addr(np.array([*base, 0.0], dtype=float))
+            st.p = addr(np.ascontiguousarray(params if params is not None else [0.0], dtype=float))
+            widths = [int(rows.shape[1]) for _, rows in tables]
+            st.rows = addr(np.zeros(max(1, sum(widths))))
+            st.ntab = len(tables)
+            st.tab_dt = addr(np.array([dt for dt, _ in tables] or [1.0], dtype=float))
+            st.tab_n = addr(np.array([len(r) for _, r in tables] or [1], dtype=np.int64))
+            st.tab_w = addr(np.array(widths or [1], dtype=np.int64))
+            datas = [np.ascontiguousarray(r, dtype=float) for _, r in tables]
+            st.tab = addr(np.array([addr(d) for d in datas] or [0], dtype=np.uintp))
+            st.iw = addr(np.zeros(max(1, effect.sz_iw) + 1, dtype=np.int64))
+            st.w = addr(np.zeros(max(1, effect.sz_w) + 1))
+        self.struct = st
+        self.ref = ctypes.byref(st)
+        self.has_effect = effect is not None
+
+
 def _compile(att: ca.Function, act: ca.Function):
-    """Compile both tick functions and a C loop over ticks; returns the ctypes function or None."""
+    """Compile both tick functions and the C loops over ticks; returns the library or None."""
     if c_compiler() is None:
         return None
     cg = ca.CodeGenerator("aerolearn_plant.c", {"with_header": False})
@@ -226,12 +378,15 @@ def _compile(att: ca.Function, act: ca.Function):
             warnings.warn(f"plant compilation failed ({exc}); using CasADi's VM", stacklevel=3)
             return None
     lib = ctypes.CDLL(str(so))
-    fn = lib.aerolearn_advance
     # addresses as plain ints: ``ndarray.ctypes.data_as`` costs ~10 us a call, three per advance
-    vp = ctypes.c_void_p
-    fn.argtypes = [vp, vp, vp, ctypes.c_int, ctypes.c_int]
-    fn.restype = ctypes.c_int
-    return fn
+    vp, ci = ctypes.c_void_p, ctypes.c_int
+    lib.aerolearn_advance.argtypes = [vp, vp, vp, ci, ci]
+    lib.aerolearn_advance.restype = ci
+    lib.aerolearn_chunk.argtypes = [vp, vp, vp, ci, ci, vp]
+    lib.aerolearn_chunk.restype = ci
+    lib.aerolearn_effect_at.argtypes = [vp, vp, ctypes.c_longlong, vp]
+    lib.aerolearn_effect_at.restype = ci
+    return lib
 
 
 class PlantModel:
@@ -249,8 +404,9 @@ class PlantModel:
     ):
         self.vehicle, self.cfg = vehicle, cfg
         self._att, self._act = build_tick_functions(vehicle, cfg, ground_effect, motor_tau, drag)
-        self._c = _compile(self._att, self._act) if cfg.compile else None
-        self.compiled = self._c is not None
+        self._lib = _compile(self._att, self._act) if cfg.compile else None
+        self._c = self._lib.aerolearn_advance if self._lib is not None else None
+        self.compiled = self._lib is not None
         fz, tau = ca.SX.sym("fz"), ca.SX.sym("tau", 3)
         self._alloc = ca.Function("alloc", [fz, tau], [_allocation_expr(vehicle, fz, tau)])
 
@@ -307,3 +463,45 @@ class PlantModel:
         for _ in range(ticks):
             z = fn(z, cmd, eff).full().ravel()
         return z
+
+    def advance_chunk(
+        self,
+        z: np.ndarray,
+        cmd: np.ndarray,
+        eff: np.ndarray,
+        k0: int,
+        ticks: int,
+        attitude_mode: bool,
+        events: ChunkEvents,
+    ) -> int:
+        """Advance ``z`` (EXT_SIZE,) in place from tick ``k0`` by up to ``ticks`` ticks with the
+        constant command ``cmd``, doing ``events``' work at each disturbance tick (the exits,
+        where it stops, and the effects, written into ``eff`` (EFFECT_SIZE,) in place).
+
+        Compiled plants only (``compiled``); ``z``, ``cmd`` and ``eff`` are C-contiguous float64.
+        Returns the ticks advanced (``ticks`` unless an exit stopped it); an error of the
+        generated code sets ``z`` to NaN.
+        """
+        assert self._lib is not None
+        if ticks <= 0:
+            return 0
+        events.struct.k0 = int(k0)
+        done = self._lib.aerolearn_chunk(
+            z.ctypes.data,
+            cmd.ctypes.data,
+            eff.ctypes.data,
+            int(ticks),
+            int(attitude_mode),
+            events.ref,
+        )
+        if done < 0:
+            z[:] = np.nan
+            return int(ticks)
+        return int(done)
+
+    def effect_at(self, z: np.ndarray, eff: np.ndarray, k: int, events: ChunkEvents) -> None:
+        """Write the effects at tick ``k`` of the state ``z`` into ``eff`` (compiled plants; what
+        :meth:`advance_chunk` does at a disturbance tick)."""
+        assert self._lib is not None
+        if self._lib.aerolearn_effect_at(z.ctypes.data, eff.ctypes.data, int(k), events.ref):
+            eff[:] = np.nan

@@ -3,7 +3,11 @@
 Time advances in plant *ticks* (one low-level period, 2 ms by default). The controller, the
 estimator and the disturbance updates are events on that grid (a rate that does not divide the tick
 rate is rounded to the nearest whole number of ticks; the rate actually used is in the log's meta).
-Between events the compiled plant advances in one call. Commands may be delayed
+Between events the compiled plant advances in one call. The disturbance updates need no event
+of their own where every disturbance of the flight has a compiled form
+(:mod:`aerolearn.sim.effects`): the plant's C loop evaluates them at their ticks, and checks the
+physical exits there, as the Python loop would (a sensor with a delay and no rate still makes the
+loop visit them, since its measurement is the latest visited state). Commands may be delayed
 (:class:`~aerolearn.sim.disturbances.CommandDelay`). A run never raises on a physical failure: it
 stops and records an :class:`ExitStatus` (fly-away, crash, non-finite state) in ``log.meta``.
 
@@ -71,7 +75,8 @@ from aerolearn.log import TRUTH_NAMES, Log
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.progress import progress_bar
 from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect, merge_static
-from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
+from aerolearn.sim.effects import CompiledEffect, run_inputs, time_varying
+from aerolearn.sim.plant import EXT_SIZE, ChunkEvents, PlantConfig, PlantModel
 from aerolearn.sim.sensors import Sensor, SensorConfig
 
 
@@ -353,6 +358,8 @@ class _Schedule:
     every_d: int
     delay_ticks: int
     every_s: int = 0  # sensor sample instants (0: no rate, the sensor samples on request)
+    #: whether the loop stops at the disturbance ticks (False: the plant's C loop handles them)
+    disturbance_stops: bool = True
 
     @classmethod
     def of(
@@ -362,6 +369,7 @@ class _Schedule:
         estimator: Estimator | None,
         static: StaticEffect,
         duration: float,
+        disturbance_stops: bool = True,
     ) -> _Schedule:
         tick = cfg.plant.tick
         return cls(
@@ -374,6 +382,7 @@ class _Schedule:
             every_s=(
                 max(1, round(1.0 / (cfg.sensors.rate_hz * tick))) if cfg.sensors.rate_hz else 0
             ),
+            disturbance_stops=disturbance_stops,
         )
 
     @property
@@ -385,7 +394,7 @@ class _Schedule:
         n = self.n_ticks
         return min(
             (k // self.every_c + 1) * self.every_c,
-            (k // self.every_d + 1) * self.every_d,
+            (k // self.every_d + 1) * self.every_d if self.disturbance_stops else n,
             (k // self.every_e + 1) * self.every_e if self.every_e else n,
             (k // self.every_s + 1) * self.every_s if self.every_s else n,
             pending[0][0] if pending else n,
@@ -394,16 +403,60 @@ class _Schedule:
 
 
 class _Effects:
-    """The time-varying disturbance effects, re-evaluated at the disturbance events."""
+    """The time-varying disturbance effects, re-evaluated at the disturbance ticks.
 
-    def __init__(self, vehicle: VehicleParams, disturbances: tuple[Disturbance, ...]):
+    ``vec`` is the plant's effect vector ``[m, KF, Ktau, force (3), torque (3)]``. With a
+    compiled plant and every time-varying disturbance compiled (``in_loop``), the plant's C loop
+    updates it at the disturbance ticks (``events``); otherwise :meth:`update` evaluates the
+    disturbances in Python at each of them.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        disturbances: tuple[Disturbance, ...],
+        model: PlantModel,
+        cfg: RunnerConfig,
+        every_d: int,
+    ):
         self.vehicle = vehicle
         self.disturbances = disturbances
-        self.eff = Effect(vehicle.mass, vehicle.KF, vehicle.Ktau)
+        self._eff = Effect(vehicle.mass, vehicle.KF, vehicle.Ktau)
         self.vec = np.zeros(9)
+        varying = time_varying(disturbances)
+        effect = CompiledEffect.get(disturbances) if model.compiled and varying else None
+        self.in_loop = model.compiled and (effect is not None or not varying)
+        self.events: ChunkEvents | None = None
+        if model.compiled:
+            params, tables = run_inputs(disturbances) if effect is not None else (None, [])
+            self.events = ChunkEvents(
+                every_d,
+                cfg.plant.tick,
+                cfg.max_impact_speed,
+                math.radians(cfg.max_tilt_deg),
+                effect,
+                (vehicle.mass, vehicle.KF, vehicle.Ktau),
+                params,
+                tables,
+            )
+
+    @property
+    def eff(self) -> Effect:
+        """The current effects as an :class:`Effect` (a copy where the C loop keeps them)."""
+        if not self.in_loop:
+            return self._eff
+        v = self.vec
+        return Effect(float(v[0]), float(v[1]), float(v[2]), v[3:6].copy(), v[6:9].copy())
+
+    def start(self, x: np.ndarray, z: np.ndarray, model: PlantModel) -> None:
+        """The effects at ``t = 0`` (state ``x``; ``z`` the plant's extended state)."""
+        if self.in_loop and self.events is not None and self.events.has_effect:
+            model.effect_at(z, self.vec, 0, self.events)
+        else:
+            self.update(0.0, x)
 
     def update(self, t: float, x: np.ndarray) -> None:
-        v, eff, vec = self.vehicle, self.eff, self.vec
+        v, eff, vec = self.vehicle, self._eff, self.vec
         # the one Effect is reset in place (a new one per event cost more than most disturbances)
         eff.mass, eff.KF, eff.Ktau = v.mass, v.KF, v.Ktau
         eff.force[:] = 0.0
@@ -416,8 +469,8 @@ class _Effects:
 
     def truth(self) -> tuple[float, ...]:
         """The logged true values, in the order of :data:`~aerolearn.log.TRUTH_NAMES`."""
-        e = self.eff
-        return (e.mass, *e.force, e.KF, e.Ktau)
+        v = self.vec
+        return (v[0], v[3], v[4], v[5], v[1], v[2])
 
 
 class _Recorder:
@@ -548,7 +601,7 @@ class _Flight:
         controller: Controller,
         reference: Reference,
         estimator: Estimator | None,
-        disturbances: tuple[Disturbance, ...],
+        effects: _Effects,
         cfg: RunnerConfig,
         schedule: _Schedule,
         model: PlantModel,
@@ -578,11 +631,11 @@ class _Flight:
         # from rest under a vehicle already in the air)
         self.z[18:22] = model.steady_actuators(self.applied, attitude_mode=True)
         self.pending: deque[tuple[int, np.ndarray, CommandKind]] = deque()
-        self.effects = _Effects(vehicle, disturbances)
+        self.effects = effects
         self.rec = _Recorder(schedule.n_log)
         self.estimate: EstimateOutput | None = None
         self.status, self.exit_time = ExitStatus.OK, duration
-        self.effects.update(0.0, x)
+        self.effects.start(x, self.z, model)
         self.compute, self.compute_latency_s = compute, float(compute_latency_s)
         self.declared_ticks = latency_ticks(self.compute_latency_s, schedule.tick)
         #: tick from which the controller is free again (its last step's command has applied)
@@ -682,14 +735,24 @@ class _Flight:
         while self.pending and self.pending[0][0] <= k:
             _, self.applied, self.applied_kind = self.pending.popleft()
 
-    def advance(self, k: int, nxt: int) -> None:
-        self.z = self.model.advance(
-            self.z,
-            self.applied,
-            self.effects.vec,
-            nxt - k,
-            self.applied_kind is CommandKind.ATTITUDE_THRUST,
+    def advance(self, k: int, nxt: int) -> int:
+        """Advance the plant from tick ``k`` towards ``nxt``; returns the tick reached (before
+        ``nxt`` where the C loop found a physical exit at a disturbance tick)."""
+        attitude = self.applied_kind is CommandKind.ATTITUDE_THRUST
+        events = self.effects.events
+        if events is None:
+            self.z = self.model.advance(self.z, self.applied, self.effects.vec, nxt - k, attitude)
+            return nxt
+        if self.applied.dtype != np.float64 or not self.applied.flags.c_contiguous:
+            self.applied = np.ascontiguousarray(self.applied, dtype=float)
+        z = (
+            self.z.copy()
+        )  # a new array per chunk, as before: views of the last one stay as they were
+        done = self.model.advance_chunk(
+            z, self.applied, self.effects.vec, k, nxt - k, attitude, events
         )
+        self.z = z
+        return k + done
 
     # ---------------------------------------------------------------------- loop
     def events(self, bar: Any | None = None) -> Generator[ControllerEvent, ControlOutput, None]:
@@ -711,7 +774,7 @@ class _Flight:
             if status is not None:
                 self.status, self.exit_time = status, t
                 return
-            if k % sch.every_d == 0:
+            if k % sch.every_d == 0 and not self.effects.in_loop:
                 self.effects.update(t, x)
             self.sensor.record(t, x)
             if self.estimator and k % sch.every_e == 0:
@@ -732,8 +795,7 @@ class _Flight:
             if k >= sch.n_ticks:
                 return
             nxt = sch.next_event(k, self.pending)
-            self.advance(k, nxt)
-            k = nxt
+            k = self.advance(k, nxt)
 
     def run(self, bar: Any | None) -> None:
         """Fly to the end with ``self.controller`` answering every controller event."""
@@ -787,6 +849,8 @@ def _meta(
         "exit_status": flight.status.value,
         "exit_time": float(flight.exit_time),
         "plant_compiled": flight.model.compiled,
+        # the disturbance effects updated (and the exits checked) by the plant's C loop
+        "effects_compiled": flight.effects.in_loop,
         "hover_thrust": vehicle.hover_thrust,
         "gravity": GRAVITY,
         "compute": compute_meta(flight),
@@ -867,13 +931,22 @@ def start_flight(
         d.check_vehicle(vehicle)
     static = merge_static(disturbances)
     model = build_plant(vehicle, cfg, static)
-    schedule = _Schedule.of(cfg, controller, estimator, static, duration)
 
     ss = np.random.SeedSequence(seed)
     sensor_ss, *dist_ss = ss.spawn(1 + len(disturbances))
     sensor = Sensor(cfg.sensors, np.random.default_rng(sensor_ss), tick=cfg.plant.tick)
     for d, s in zip(disturbances, dist_ss, strict=True):
         d.reset(np.random.default_rng(s), duration)
+    every_d = _every(cfg.disturbance_rate_hz, cfg.plant.tick, "disturbance")
+    effects = _Effects(vehicle, disturbances, model, cfg, every_d)
+    schedule = _Schedule.of(
+        cfg,
+        controller,
+        estimator,
+        static,
+        duration,
+        disturbance_stops=not effects.in_loop or sensor.needs_every_visit,
+    )
     controller.reset()
     mode = flown_compute_timing(cfg)
     hook = getattr(controller, "use_compute_timing", None)
@@ -895,7 +968,7 @@ def start_flight(
         controller,
         reference,
         estimator,
-        disturbances,
+        effects,
         cfg,
         schedule,
         model,

@@ -122,6 +122,13 @@ class Sensor:
         self._tau = cfg.taus
         self._coloured = bool(np.any(self._tau > 0))
 
+    @property
+    def needs_every_visit(self) -> bool:
+        """Whether a measurement depends on which ticks the runner visited: with a delay and no
+        rate, it is the latest *recorded* state before ``t - delay_s``. With a rate, a sample is
+        the state at a sample instant (a visited tick) whatever else was visited."""
+        return self._keep and self.period_s is None
+
     def record(self, t: float, x: np.ndarray) -> None:
         """Remember the true state at ``t`` (for delayed or sampled measurements)."""
         if self._keep:
