@@ -28,7 +28,8 @@ from aerolearn.envs import (  # noqa: E402
 from aerolearn.errors import ConfigError  # noqa: E402
 from aerolearn.models import GRAVITY, hover_trim, load_vehicle  # noqa: E402
 from aerolearn.scenarios import load_shipped  # noqa: E402
-from aerolearn.sim.runner import max_total_thrust, simulate  # noqa: E402
+from aerolearn.sim.outcome import max_total_thrust  # noqa: E402
+from aerolearn.sim.runner import simulate  # noqa: E402
 
 
 def _check(env):

@@ -11,11 +11,10 @@ from aerolearn.experiments.base import RunContext, get
 from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import hover_trim, load_vehicle
 from aerolearn.references import Circle, Hover
+from aerolearn.sim.outcome import ExitStatus, max_total_thrust
 from aerolearn.sim.runner import (
-    ExitStatus,
     FeasibilityWarning,
     RunnerConfig,
-    max_total_thrust,
     reference_feasibility,
     simulate,
 )

@@ -26,8 +26,9 @@ from aerolearn.sim.disturbances import (
     ground_effect_ratio,
     thesis_fans,
 )
+from aerolearn.sim.outcome import ExitStatus
 from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
-from aerolearn.sim.runner import ExitStatus, RunnerConfig, simulate
+from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import DropoutMode, SensorConfig
 
 V = load_vehicle("tricopter-3dp")

@@ -5,7 +5,7 @@ An agent takes the place of the controller: at every controller event (``control
 ``[phi, theta, psi, F_z]`` (rad, rad, rad, N) that the runner's low-level attitude loop (500 Hz)
 turns into rotor commands. Plant, disturbances, sensors and exit checks are those of
 :func:`aerolearn.sim.runner.simulate`: the environment steps the runner's own flight loop
-(:meth:`aerolearn.sim.runner._Flight.events`), so an episode flown with a controller's commands is
+(:meth:`aerolearn.sim.loop.Flight.events`), so an episode flown with a controller's commands is
 the flight ``simulate`` gives for that controller, scenario and seed.
 
 Vehicle
@@ -82,15 +82,14 @@ from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.models.trim import hover_trim
 from aerolearn.references import Hover
 from aerolearn.scenarios import FlightConfig, Scenario, resolve, scenario_from_mapping
+from aerolearn.sim.loop import ControllerEvent
+from aerolearn.sim.outcome import ExitStatus, tracking_figures
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.sim.runner import (
-    ControllerEvent,
-    ExitStatus,
     FeasibilityWarning,
     _meta,
     reference_feasibility,
     start_flight,
-    tracking_figures,
     tracking_status,
 )
 

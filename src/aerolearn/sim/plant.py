@@ -228,7 +228,7 @@ int aerolearn_advance(casadi_real* z, const casadi_real* cmd, const casadi_real*
   return 0;
 }
 
-/* the runner's physical exit (non-finite, impact, tilt), as _Flight.physical_exit */
+/* the runner's physical exit (non-finite, impact, tilt), as Flight.physical_exit */
 static int aerolearn_exits(const casadi_real* z, const aerolearn_events* ev) {
   int i;
   for (i = 0; i < AEROLEARN_EXT; ++i) if (!isfinite(z[i])) return 1;

@@ -9,7 +9,7 @@ of their own where every disturbance of the flight has a compiled form
 physical exits there, as the Python loop would (a sensor with a delay and no rate still makes the
 loop visit them, since its measurement is the latest visited state). Commands may be delayed
 (:class:`~aerolearn.sim.disturbances.CommandDelay`). A run never raises on a physical failure: it
-stops and records an :class:`ExitStatus` (fly-away, crash, non-finite state) in ``log.meta``.
+stops and records an :class:`~aerolearn.sim.outcome.ExitStatus` (fly-away, crash, non-finite state) in ``log.meta``.
 
 A run that flew to its end is ``ok`` only if it tracked: with the default
 :class:`RunnerConfig` thresholds, a mean position error over the run above 1 m, a peak above
@@ -45,13 +45,11 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-import enum
 import math
 import os
 import time
 import warnings
-from collections import deque
-from collections.abc import Generator, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -61,34 +59,24 @@ from aerolearn.config import require
 from aerolearn.errors import ConfigError, ShapeError
 from aerolearn.interfaces import (
     MAX_REFERENCE_SPEED_M_S,
-    OFFLOOP_WAIT_KEY,
-    CommandKind,
     ComputeTiming,
     Controller,
-    ControlOutput,
-    EstimateOutput,
     Estimator,
     Reference,
-    RefSample,
 )
 from aerolearn.log import TRUTH_NAMES, Log
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.progress import progress_bar
-from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect, merge_static
-from aerolearn.sim.effects import CompiledEffect, run_inputs, time_varying
-from aerolearn.sim.plant import EXT_SIZE, ChunkEvents, PlantConfig, PlantModel
+from aerolearn.sim.disturbances import Disturbance, StaticEffect, merge_static
+from aerolearn.sim.loop import Effects, Flight, Schedule, ticks_per_event
+from aerolearn.sim.outcome import (
+    ExitStatus,
+    max_total_thrust,
+    thrust_bound_problem,
+    tracking_figures,
+)
+from aerolearn.sim.plant import PlantConfig, PlantModel
 from aerolearn.sim.sensors import Sensor, SensorConfig
-
-
-class ExitStatus(enum.Enum):
-    """How a run ended."""
-
-    OK = "ok"
-    FLY_AWAY = "fly-away"
-    CRASH = "crash"
-    NON_FINITE = "non-finite"
-    #: flew to the end without tracking (see :class:`RunnerConfig`'s ``diverged_*`` thresholds)
-    DIVERGED = "diverged"
 
 
 class FeasibilityWarning(UserWarning):
@@ -97,21 +85,6 @@ class FeasibilityWarning(UserWarning):
 
 class ThrustBoundWarning(UserWarning):
     """A controller's thrust bound exceeds what the vehicle's rotors deliver."""
-
-
-def thrust_bound_problem(vehicle: VehicleParams, kind: str, upper: Sequence[float]) -> str | None:
-    """Where an attitude-thrust command's upper thrust bound ``upper[3]`` (N) exceeds the rotors'
-    total thrust :func:`max_total_thrust`: the sentence that says so (None otherwise, and for an
-    actuator command)."""
-    if kind != CommandKind.ATTITUDE_THRUST.value or len(upper) != 4:
-        return None
-    hi, cap = float(upper[3]), max_total_thrust(vehicle)
-    if not math.isfinite(hi) or hi <= cap * (1.0 + 1e-9):
-        return None
-    return (
-        f"the configured bound {hi:.1f} N exceeds the rotors' {cap:.1f} N "
-        f"(n K_F omega_max^2 of {vehicle.name}): commands above it are not delivered"
-    )
 
 
 @dataclass(frozen=True)
@@ -204,19 +177,6 @@ def flown_compute_timing(cfg: RunnerConfig) -> ComputeTiming:
     return _COMPUTE_OVERRIDE.get() or cfg.compute
 
 
-def latency_ticks(latency_s: float, tick: float) -> int:
-    """``ceil(latency_s / tick)``: whole plant ticks until a command computed in ``latency_s``
-    seconds applies (a latency within 1e-9 ticks of a whole number is that number)."""
-    if not latency_s > 0:
-        return 0
-    return max(0, math.ceil(latency_s / tick - 1e-9))
-
-
-def max_total_thrust(vehicle: VehicleParams) -> float:
-    """The rotors' maximum total thrust ``n KF omega_max^2``, N (tail tilt ignored)."""
-    return vehicle.n_rotors * vehicle.KF * vehicle.omega_max**2
-
-
 def reference_feasibility(
     vehicle: VehicleParams,
     reference: Reference,
@@ -277,27 +237,6 @@ def reference_feasibility(
     return fig, problems
 
 
-def tracking_figures(log_pos: np.ndarray, ref_pos: np.ndarray) -> dict[str, float]:
-    """Mean and peak position error and the altitude excursion ``max |z - z_ref|`` (m).
-
-    Rows with a non-finite value are skipped; without any row every figure is NaN.
-    """
-    ok = np.all(np.isfinite(log_pos), axis=1) & np.all(np.isfinite(ref_pos), axis=1)
-    if not np.any(ok):
-        return {
-            "mean_error_m": math.nan,
-            "peak_error_m": math.nan,
-            "altitude_excursion_m": math.nan,
-        }
-    e = log_pos[ok] - ref_pos[ok]
-    n = np.linalg.norm(e, axis=1)
-    return {
-        "mean_error_m": float(np.mean(n)),
-        "peak_error_m": float(np.max(n)),
-        "altitude_excursion_m": float(np.max(np.abs(e[:, 2]))),
-    }
-
-
 def tracking_status(figures: Mapping[str, float], cfg: RunnerConfig) -> ExitStatus:
     """``DIVERGED`` if any of :func:`tracking_figures` is above its threshold, else ``OK``."""
     if (
@@ -315,13 +254,6 @@ def initial_state(position: Sequence[float], yaw: float = 0.0) -> np.ndarray:
     x[0:3] = position
     x[8] = yaw
     return x
-
-
-def _every(rate_hz: float, tick: float, what: str) -> int:
-    n = round(1.0 / (rate_hz * tick))
-    if n < 1:
-        raise ConfigError(f"{what} rate {rate_hz} Hz exceeds the low-level rate {1 / tick:g} Hz")
-    return n
 
 
 def _as_state(x0: np.ndarray) -> np.ndarray:
@@ -347,475 +279,11 @@ def build_plant(vehicle: VehicleParams, cfg: RunnerConfig, static: StaticEffect)
     )
 
 
-@dataclass(frozen=True)
-class _Schedule:
-    """The event grid of one flight, in plant ticks."""
-
-    tick: float
-    n_ticks: int
-    every_c: int
-    every_e: int  # 0 without an estimator
-    every_d: int
-    delay_ticks: int
-    every_s: int = 0  # sensor sample instants (0: no rate, the sensor samples on request)
-    #: whether the loop stops at the disturbance ticks (False: the plant's C loop handles them)
-    disturbance_stops: bool = True
-
-    @classmethod
-    def of(
-        cls,
-        cfg: RunnerConfig,
-        controller: Controller,
-        estimator: Estimator | None,
-        static: StaticEffect,
-        duration: float,
-        disturbance_stops: bool = True,
-    ) -> _Schedule:
-        tick = cfg.plant.tick
-        return cls(
-            tick=tick,
-            n_ticks=round(duration / tick),
-            every_c=_every(controller.rate_hz, tick, "controller"),
-            every_e=_every(estimator.rate_hz, tick, "estimator") if estimator else 0,
-            every_d=_every(cfg.disturbance_rate_hz, tick, "disturbance"),
-            delay_ticks=round(static.command_delay_s / tick),
-            every_s=(
-                max(1, round(1.0 / (cfg.sensors.rate_hz * tick))) if cfg.sensors.rate_hz else 0
-            ),
-            disturbance_stops=disturbance_stops,
-        )
-
-    @property
-    def n_log(self) -> int:
-        return self.n_ticks // self.every_c + 1
-
-    def next_event(self, k: int, pending: deque[tuple[int, np.ndarray, CommandKind]]) -> int:
-        """The first tick after ``k`` at which something happens."""
-        n = self.n_ticks
-        return min(
-            (k // self.every_c + 1) * self.every_c,
-            (k // self.every_d + 1) * self.every_d if self.disturbance_stops else n,
-            (k // self.every_e + 1) * self.every_e if self.every_e else n,
-            (k // self.every_s + 1) * self.every_s if self.every_s else n,
-            pending[0][0] if pending else n,
-            n,
-        )
-
-
-class _Effects:
-    """The time-varying disturbance effects, re-evaluated at the disturbance ticks.
-
-    ``vec`` is the plant's effect vector ``[m, KF, Ktau, force (3), torque (3)]``. With a
-    compiled plant and every time-varying disturbance compiled (``in_loop``), the plant's C loop
-    updates it at the disturbance ticks (``events``); otherwise :meth:`update` evaluates the
-    disturbances in Python at each of them.
-    """
-
-    def __init__(
-        self,
-        vehicle: VehicleParams,
-        disturbances: tuple[Disturbance, ...],
-        model: PlantModel,
-        cfg: RunnerConfig,
-        every_d: int,
-    ):
-        self.vehicle = vehicle
-        self.disturbances = disturbances
-        self._eff = Effect(vehicle.mass, vehicle.KF, vehicle.Ktau)
-        self.vec = np.zeros(9)
-        varying = time_varying(disturbances)
-        effect = CompiledEffect.get(disturbances) if model.compiled and varying else None
-        self.in_loop = model.compiled and (effect is not None or not varying)
-        self.events: ChunkEvents | None = None
-        if model.compiled:
-            params, tables = run_inputs(disturbances) if effect is not None else (None, [])
-            self.events = ChunkEvents(
-                every_d,
-                cfg.plant.tick,
-                cfg.max_impact_speed,
-                math.radians(cfg.max_tilt_deg),
-                effect,
-                (vehicle.mass, vehicle.KF, vehicle.Ktau),
-                params,
-                tables,
-            )
-
-    @property
-    def eff(self) -> Effect:
-        """The current effects as an :class:`Effect` (a copy where the C loop keeps them)."""
-        if not self.in_loop:
-            return self._eff
-        v = self.vec
-        return Effect(float(v[0]), float(v[1]), float(v[2]), v[3:6].copy(), v[6:9].copy())
-
-    def start(self, x: np.ndarray, z: np.ndarray, model: PlantModel) -> None:
-        """The effects at ``t = 0`` (state ``x``; ``z`` the plant's extended state)."""
-        if self.in_loop and self.events is not None and self.events.has_effect:
-            model.effect_at(z, self.vec, 0, self.events)
-        else:
-            self.update(0.0, x)
-
-    def update(self, t: float, x: np.ndarray) -> None:
-        v, eff, vec = self.vehicle, self._eff, self.vec
-        # the one Effect is reset in place (a new one per event cost more than most disturbances)
-        eff.mass, eff.KF, eff.Ktau = v.mass, v.KF, v.Ktau
-        eff.force[:] = 0.0
-        eff.torque[:] = 0.0
-        for d in self.disturbances:
-            d.apply(t, x, eff)
-        vec[0], vec[1], vec[2] = eff.mass, eff.KF, eff.Ktau
-        vec[3:6] = eff.force
-        vec[6:9] = eff.torque
-
-    def truth(self) -> tuple[float, ...]:
-        """The logged true values, in the order of :data:`~aerolearn.log.TRUTH_NAMES`."""
-        v = self.vec
-        return (v[0], v[3], v[4], v[5], v[1], v[2])
-
-
-class _Recorder:
-    """Preallocated log rows, one per controller event."""
-
-    def __init__(self, n_log: int):
-        self.n_log = n_log
-        self.rows: dict[str, np.ndarray] = {
-            "t": np.full(n_log, np.nan),
-            "state": np.full((n_log, 12), np.nan),
-            "meas": np.full((n_log, 12), np.nan),
-            "ref_pos": np.full((n_log, 3), np.nan),
-            "ref_vel": np.full((n_log, 3), np.nan),
-            "ref_yaw": np.full(n_log, np.nan),
-            "command": np.full((n_log, 4), np.nan),
-            "actuators": np.full((n_log, 4), np.nan),
-            "truth": np.full((n_log, len(TRUTH_NAMES)), np.nan),
-        }
-        self.est_rows: np.ndarray | None = None
-        self.est_names: tuple[str, ...] = ()
-        self.ctrl_cols: dict[str, np.ndarray] = {}
-        self.est_cols: dict[str, np.ndarray] = {}
-        #: per row: the step's measured computation time (ms, NaN where the controller did not
-        #: run or was not timed), the time until its command applied (ms, whole ticks, NaN where
-        #: skipped) and whether the event was skipped (1.0) because the controller was busy
-        self.compute = {
-            "compute_ms": np.full(n_log, np.nan),
-            "compute_latency_ms": np.full(n_log, np.nan),
-            "compute_skipped": np.zeros(n_log),
-        }
-        self.n = 0
-
-    @property
-    def full(self) -> bool:
-        return self.n >= self.n_log
-
-    def first_estimate(self, estimate: EstimateOutput) -> None:
-        if self.est_rows is None:
-            self.est_names = tuple(estimate.names)
-            self.est_rows = np.full((self.n_log, len(self.est_names)), np.nan)
-
-    @staticmethod
-    def _put(cols: dict[str, np.ndarray], info: Mapping[str, float], i: int, n_log: int) -> None:
-        for key, val in info.items():
-            if key not in cols:
-                cols[key] = np.full(n_log, np.nan)
-            cols[key][i] = val
-
-    def record(
-        self,
-        t: float,
-        x: np.ndarray,
-        meas: np.ndarray,
-        ref: RefSample,
-        cmd: np.ndarray,
-        actuators: np.ndarray,
-        truth: tuple[float, ...],
-        info: Mapping[str, float],
-        estimate: EstimateOutput | None,
-    ) -> None:
-        i, r = self.n, self.rows
-        r["t"][i] = t
-        r["state"][i] = x
-        r["meas"][i] = meas
-        r["ref_pos"][i] = ref.pos[0]
-        r["ref_vel"][i] = ref.vel[0]
-        r["ref_yaw"][i] = ref.yaw[0]
-        r["command"][i] = cmd
-        r["actuators"][i] = actuators
-        r["truth"][i] = truth
-        self._put(self.ctrl_cols, info, i, self.n_log)
-        if estimate is not None and self.est_rows is not None:
-            self.est_rows[i] = estimate.params
-            self._put(self.est_cols, estimate.info, i, self.n_log)
-        self.n += 1
-
-    def timing(self, compute_ms: float, latency_ms: float, skipped: bool) -> None:
-        """The computation timing of the row just recorded."""
-        i, c = self.n - 1, self.compute
-        c["compute_ms"][i] = compute_ms
-        c["compute_latency_ms"][i] = latency_ms
-        c["compute_skipped"][i] = 1.0 if skipped else 0.0
-
-    def to_log(self, meta: dict[str, Any]) -> Log:
-        n, r = self.n, self.rows
-        ctrl = {k: v[:n] for k, v in self.ctrl_cols.items()}
-        ctrl.update({k: v[:n] for k, v in self.compute.items()})
-        return Log(
-            **{k: v[:n] for k, v in r.items()},
-            estimate=(self.est_rows[:n] if self.est_rows is not None else np.zeros((n, 0))),
-            ctrl=ctrl,
-            est={k: v[:n] for k, v in self.est_cols.items()},
-            meta=meta,
-        )
-
-
-@dataclass(frozen=True)
-class ControllerEvent:
-    """What a controller sees at one of its events (yielded by :meth:`_Flight.events`).
-
-    Attributes
-    ----------
-    k : plant tick of the event
-    t : time, s
-    measurement : the measured 12-state (see :mod:`aerolearn.interfaces`)
-    ref : the reference at ``t``
-    """
-
-    k: int
-    t: float
-    measurement: np.ndarray
-    ref: RefSample
-
-
-class _Flight:
-    """One flight in progress: the plant's extended state and each event of the loop.
-
-    The loop (:meth:`events`, driven by :meth:`run`) visits only event ticks; at each it runs, in
-    this order, the exit checks, the disturbance update, the sensor's history, the estimator event,
-    the controller event (measurement, fly-away check, command, logging; or, while the controller
-    is still busy with an earlier step, a logged row without a step) and the release of due
-    (computed and delayed) commands, then advances the plant to the next event.
-    """
-
-    def __init__(
-        self,
-        vehicle: VehicleParams,
-        controller: Controller,
-        reference: Reference,
-        estimator: Estimator | None,
-        effects: _Effects,
-        cfg: RunnerConfig,
-        schedule: _Schedule,
-        model: PlantModel,
-        sensor: Sensor,
-        x: np.ndarray,
-        initial_command: Sequence[float] | None,
-        duration: float,
-        compute: ComputeTiming = ComputeTiming.DECLARED,
-        compute_latency_s: float = 0.0,
-    ):
-        self.vehicle, self.controller, self.reference = vehicle, controller, reference
-        self.estimator, self.cfg, self.sch, self.model, self.sensor = (
-            estimator,
-            cfg,
-            schedule,
-            model,
-            sensor,
-        )
-        self.z = np.zeros(EXT_SIZE)
-        self.z[0:12] = x
-        hover = np.array([0.0, 0.0, x[8], vehicle.hover_thrust])
-        self.applied = np.asarray(
-            initial_command if initial_command is not None else hover, dtype=float
-        )
-        self.applied_kind = CommandKind.ATTITUDE_THRUST
-        # the rotors start at the initial command's speeds (a lagged motor would otherwise spin up
-        # from rest under a vehicle already in the air)
-        self.z[18:22] = model.steady_actuators(self.applied, attitude_mode=True)
-        self.pending: deque[tuple[int, np.ndarray, CommandKind]] = deque()
-        self.effects = effects
-        self.rec = _Recorder(schedule.n_log)
-        self.estimate: EstimateOutput | None = None
-        self.status, self.exit_time = ExitStatus.OK, duration
-        self.effects.start(x, self.z, model)
-        self.compute, self.compute_latency_s = compute, float(compute_latency_s)
-        self.declared_ticks = latency_ticks(self.compute_latency_s, schedule.tick)
-        #: tick from which the controller is free again (its last step's command has applied)
-        self.busy_until = 0
-        #: wall time of the step being answered, s (set by :meth:`run`; None: not timed)
-        self.step_wall_s: float | None = None
-        self.late_steps = self.skipped_events = self.steps = 0
-
-    # ---------------------------------------------------------------------- events
-    def physical_exit(self) -> ExitStatus | None:
-        """Non-finite state, a crash (impact speed or tilt), or None."""
-        z, x, cfg = self.z, self.z[0:12], self.cfg
-        if not np.all(np.isfinite(z)):
-            return ExitStatus.NON_FINITE
-        if z[22] > cfg.max_impact_speed or max(abs(x[6]), abs(x[7])) > math.radians(
-            cfg.max_tilt_deg
-        ):
-            return ExitStatus.CRASH
-        return None
-
-    def estimator_event(self, t: float, x: np.ndarray) -> None:
-        assert self.estimator is not None
-        m_e = self.sensor.measure(t, x)
-        self.estimate = self.estimator.update(t, m_e, self.applied.copy())
-        self.rec.first_estimate(self.estimate)
-
-    def observe(self, t: float, x: np.ndarray) -> tuple[np.ndarray, RefSample] | ExitStatus:
-        """The controller event's first half: measure, evaluate the reference, check for a fly-away.
-
-        Returns ``(measurement, reference sample)``, or ``FLY_AWAY`` when the true position is
-        more than ``fly_away_m`` from the reference.
-        """
-        meas = self.sensor.measure(t, x)
-        ref = self.reference.evaluate(t)
-        if np.linalg.norm(x[0:3] - ref.pos[0]) > self.cfg.fly_away_m:
-            return ExitStatus.FLY_AWAY
-        return meas, ref
-
-    def command(
-        self,
-        k: int,
-        t: float,
-        x: np.ndarray,
-        meas: np.ndarray,
-        ref: RefSample,
-        out: ControlOutput,
-    ) -> None:
-        """The controller event's second half: queue the command ``out`` and log the row.
-
-        The command applies ``ceil(latency / tick)`` ticks after ``k`` (plus the command delay):
-        the declared latency, or in ``REALTIME`` the step's measured wall time less its
-        ``offloop_wait_ms``; the controller is busy until then.
-        """
-        cmd = np.asarray(out.command, dtype=float)
-        if cmd.shape != (4,):
-            raise ShapeError(
-                f"controller {self.controller.name} returned a command of shape {cmd.shape}"
-            )
-        compute_s = math.nan
-        if self.step_wall_s is not None:
-            wait_ms = float(out.info.get(OFFLOOP_WAIT_KEY, 0.0))
-            wait_s = wait_ms / 1e3 if math.isfinite(wait_ms) and wait_ms > 0 else 0.0
-            compute_s = max(0.0, self.step_wall_s - wait_s)
-        if self.compute is ComputeTiming.REALTIME and math.isfinite(compute_s):
-            ticks = latency_ticks(compute_s, self.sch.tick)
-        else:
-            ticks = self.declared_ticks
-        self.busy_until = k + ticks
-        self.steps += 1
-        if ticks > self.sch.every_c:
-            self.late_steps += 1
-        self.pending.append((k + ticks + self.sch.delay_ticks, cmd, out.kind))
-        self.rec.record(
-            t, x, meas, ref, cmd, self.z[18:22], self.effects.truth(), out.info, self.estimate
-        )
-        self.rec.timing(compute_s * 1e3, ticks * self.sch.tick * 1e3, skipped=False)
-
-    def busy(self, k: int, t: float, x: np.ndarray, meas: np.ndarray, ref: RefSample) -> None:
-        """A controller event while the controller still computes an earlier step: no step runs,
-        the applied command stays, and the row logs it (NaN controller info)."""
-        self.release_due_commands(k)
-        self.skipped_events += 1
-        self.rec.record(
-            t,
-            x,
-            meas,
-            ref,
-            self.applied.copy(),
-            self.z[18:22],
-            self.effects.truth(),
-            {},
-            self.estimate,
-        )
-        self.rec.timing(math.nan, math.nan, skipped=True)
-
-    def release_due_commands(self, k: int) -> None:
-        while self.pending and self.pending[0][0] <= k:
-            _, self.applied, self.applied_kind = self.pending.popleft()
-
-    def advance(self, k: int, nxt: int) -> int:
-        """Advance the plant from tick ``k`` towards ``nxt``; returns the tick reached (before
-        ``nxt`` where the C loop found a physical exit at a disturbance tick)."""
-        attitude = self.applied_kind is CommandKind.ATTITUDE_THRUST
-        events = self.effects.events
-        if events is None:
-            self.z = self.model.advance(self.z, self.applied, self.effects.vec, nxt - k, attitude)
-            return nxt
-        if self.applied.dtype != np.float64 or not self.applied.flags.c_contiguous:
-            self.applied = np.ascontiguousarray(self.applied, dtype=float)
-        z = (
-            self.z.copy()
-        )  # a new array per chunk, as before: views of the last one stay as they were
-        done = self.model.advance_chunk(
-            z, self.applied, self.effects.vec, k, nxt - k, attitude, events
-        )
-        self.z = z
-        return k + done
-
-    # ---------------------------------------------------------------------- loop
-    def events(self, bar: Any | None = None) -> Generator[ControllerEvent, ControlOutput, None]:
-        """The loop as a generator, one step per controller event.
-
-        It yields a :class:`ControllerEvent` (tick, time, measurement, reference sample) at each
-        controller event and expects the :class:`ControlOutput` for it back (``send``); it returns
-        when the flight ends (``status`` and ``exit_time`` then say how). :meth:`run` drives it with
-        ``self.controller``; :mod:`aerolearn.envs` drives it with an agent's actions.
-        """
-        sch = self.sch
-        k = 0
-        while True:
-            if bar is not None and int(k * sch.tick) > bar.n:
-                bar.update(int(k * sch.tick) - bar.n)
-            t = k * sch.tick
-            x = self.z[0:12]
-            status = self.physical_exit()
-            if status is not None:
-                self.status, self.exit_time = status, t
-                return
-            if k % sch.every_d == 0 and not self.effects.in_loop:
-                self.effects.update(t, x)
-            self.sensor.record(t, x)
-            if self.estimator and k % sch.every_e == 0:
-                self.estimator_event(t, x)
-            if k % sch.every_c == 0 and not self.rec.full:
-                seen = self.observe(t, x)
-                if isinstance(seen, ExitStatus):
-                    self.status, self.exit_time = seen, t
-                    return
-                meas, ref = seen
-                if k < self.busy_until:
-                    self.busy(k, t, x, meas, ref)
-                else:
-                    self.step_wall_s = None
-                    out = yield ControllerEvent(k, t, meas, ref)
-                    self.command(k, t, x, meas, ref, out)
-            self.release_due_commands(k)
-            if k >= sch.n_ticks:
-                return
-            nxt = sch.next_event(k, self.pending)
-            k = self.advance(k, nxt)
-
-    def run(self, bar: Any | None) -> None:
-        """Fly to the end with ``self.controller`` answering every controller event."""
-        loop = self.events(bar)
-        ev = next(loop, None)
-        while ev is not None:
-            t0 = time.perf_counter()
-            out = self.controller.step(ev.t, ev.measurement, self.reference, self.estimate)
-            self.step_wall_s = time.perf_counter() - t0
-            try:
-                ev = loop.send(out)
-            except StopIteration:
-                ev = None
-
-
 def _meta(
     vehicle: VehicleParams,
     controller: Controller,
     estimator: Estimator | None,
-    flight: _Flight,
+    flight: Flight,
     cfg: RunnerConfig,
     seed: int,
     duration: float,
@@ -860,7 +328,7 @@ def _meta(
     return meta_out
 
 
-def compute_meta(flight: _Flight) -> dict[str, Any]:
+def compute_meta(flight: Flight) -> dict[str, Any]:
     """How ``flight`` timed its controller: ``log.meta["compute"]`` (see the module docstring).
 
     ``mode`` (``declared``/``realtime``), ``declared_ms`` (the declared latency, ms),
@@ -896,14 +364,14 @@ def start_flight(
     seed: int = 0,
     initial_command: Sequence[float] | None = None,
     compute_latency_s: float | None = None,
-) -> _Flight:
+) -> Flight:
     """The seeded flight that :func:`simulate` flies, ready at ``t = 0`` (nothing run yet).
 
     Checks the inputs, builds the plant, the event grid, the sensor and the disturbances' random
     streams (``SeedSequence(seed)`` spawns one for the sensor, then one per disturbance), resets the
     controller and estimator and places the vehicle at ``x0`` (default: at rest at the reference's
     start). :func:`simulate` runs it with ``controller``; :mod:`aerolearn.envs` steps its
-    :meth:`_Flight.events` generator with an agent's commands (``controller`` then only gives the
+    :meth:`Flight.events` generator with an agent's commands (``controller`` then only gives the
     rate; its steps are not timed, so they apply after the declared latency in either mode).
     Parameters as :func:`simulate`. The controller's ``use_compute_timing(mode)``, where it has
     one, is called after its ``reset()`` with the flight's :class:`ComputeTiming`.
@@ -937,9 +405,9 @@ def start_flight(
     sensor = Sensor(cfg.sensors, np.random.default_rng(sensor_ss), tick=cfg.plant.tick)
     for d, s in zip(disturbances, dist_ss, strict=True):
         d.reset(np.random.default_rng(s), duration)
-    every_d = _every(cfg.disturbance_rate_hz, cfg.plant.tick, "disturbance")
-    effects = _Effects(vehicle, disturbances, model, cfg, every_d)
-    schedule = _Schedule.of(
+    every_d = ticks_per_event(cfg.disturbance_rate_hz, cfg.plant.tick, "disturbance")
+    effects = Effects(vehicle, disturbances, model, cfg, every_d)
+    schedule = Schedule.of(
         cfg,
         controller,
         estimator,
@@ -963,7 +431,7 @@ def start_flight(
         estimator.reset()
     ref0 = reference.evaluate(0.0)
     x = _as_state(x0) if x0 is not None else initial_state(ref0.pos[0], float(ref0.yaw[0]))
-    return _Flight(
+    return Flight(
         vehicle,
         controller,
         reference,
