@@ -25,9 +25,7 @@ from aerolearn.models.layout import POS, VEL
 from aerolearn.models.params import GRAVITY
 from aerolearn.references import Hover
 from aerolearn.scenarios import FlightConfig, Scenario, resolve, scenario_from_mapping
-from aerolearn.sim.runner import (
-    ExitStatus,
-)
+from aerolearn.sim.outcome import ExitStatus
 
 #: the vehicle every environment flies unless ``vehicle=`` names another (a 0.89 kg quadrotor)
 DEFAULT_VEHICLE = "quad-micro"

@@ -12,7 +12,7 @@ model-mismatch faults (mass change, inertia mismatch, unmodelled drag; ``cascade
 square with the thesis's K_F / K_tau drift and noise: its NMHE models the plant exactly and has no
 process noise, so a mismatch shows what it does when the plant is not its model.
 
-A run *survives* when its exit status is ``ok`` (:class:`~aerolearn.sim.runner.ExitStatus`: no
+A run *survives* when its exit status is ``ok`` (:class:`~aerolearn.sim.outcome.ExitStatus`: no
 crash, fly-away, non-finite state, and it tracked within the runner's ``diverged`` thresholds). A
 run that raises is recorded as the status ``exception`` with its type and message, never raised.
 For a reference jump the runner's peak and fly-away thresholds are raised by the jump and its mean
