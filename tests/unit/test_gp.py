@@ -93,7 +93,7 @@ def test_incremental_window_equals_full_refactorization(kernel):
     assert mix.ready and mix.fallback_count == 0
     mean, var = mix.predict()
     a = mix.features()
-    t_next = mix._times[-1] + dt
+    t_next = mix._t_last + dt
     for i in range(3):
         A, y, T, jit = mix.merged_data(i)
         assert A.shape[0] == mix._t1.size + 40
@@ -103,8 +103,8 @@ def test_incremental_window_equals_full_refactorization(kernel):
         assert mean[i] == pytest.approx(mf[0], abs=1e-8)
         assert var[i] == pytest.approx(vf[0], abs=1e-8)
     # the window slid: sub-GP1 keeps its first data, the window its newest
-    assert np.max(mix._t2) == pytest.approx(mix._times[-1])
-    assert np.min(mix._t2) == pytest.approx(mix._times[-1] - 39 * dt)
+    assert np.max(mix._t2) == pytest.approx(mix._t_last)
+    assert np.min(mix._t2) == pytest.approx(mix._t_last - 39 * dt)
     assert np.min(mix._t2) > mix._t1[-1] + 20 * dt  # the oldest window samples were dropped
 
 

@@ -32,13 +32,11 @@ def test_mixture_bench_runs_at_thesis_size(monkeypatch):
     # reference path on the bench's own state (same arrays, the compiled kernels unbound)
     assert r["compiled"] is gp_native.available() is mix.compiled
     if mix.compiled:
-        native = mix._native
         compiled = [mix.predict_horizon(16, mm) for mm in (True, False)]
-        mix._native = None
-        try:
+        with mix.reference_path():
+            assert not mix.compiled
             reference = [mix.predict_horizon(16, mm) for mm in (True, False)]
-        finally:
-            mix._native = native
+        assert mix.compiled
         (mc, vc), (nc, _) = compiled
         (mr, vr), (nr, _) = reference
         np.testing.assert_allclose(mc, mr, rtol=0, atol=1e-9)  # moment-matched mean

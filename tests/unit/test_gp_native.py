@@ -69,7 +69,10 @@ def test_compiled_mixture_agrees_with_numpy_to_1e9(moment_matching):
             worst = max(worst, float(np.max(np.abs(a - b))))
             assert np.max(np.abs(a)) > 0.1  # a real prediction, not the nominal zero
     np.testing.assert_allclose(mc._beta, mn._beta, rtol=0, atol=1e-9 * np.max(np.abs(mn._beta)))
-    np.testing.assert_allclose(mc._Sinv, mn._Sinv, rtol=0, atol=1e-9 * np.max(np.abs(mn._Sinv)))
+    # the compiled path keeps the lower triangle of the symmetric S^-1 current
+    np.testing.assert_allclose(
+        np.tril(mc._Sinv), np.tril(mn._Sinv), rtol=0, atol=1e-9 * np.max(np.abs(mn._Sinv))
+    )
     np.testing.assert_array_equal(mc._active, mn._active)
     assert mc.jitter_count == mn.jitter_count and mc.fallback_count == mn.fallback_count == 0
     # the one-step prediction at an arbitrary input
@@ -111,3 +114,37 @@ def test_pseudo_periodic_kernel_stays_on_numpy_path():
         np.arange(20) * 0.06,
     )
     assert mix.ready and not mix.compiled
+
+
+@pytest.mark.parametrize("jitter", [(0.0, 1e-4), (0.0,)])
+def test_window_pivots_on_the_ladder_like_numpy(jitter):
+    # noise-free targets that repeat: the window's new samples duplicate old ones, their Schur
+    # pivots are ~0. With a rung above 0 both paths take it (the compiled one in its one-call
+    # update); with none the compiled call hands the sample to the step-by-step path, which
+    # recomputes the inverse exactly, retries and falls the axis back, as the NumPy path does
+    rng = np.random.default_rng(3)
+    A = rng.uniform(-1, 1, (3, 40, 10))
+    Y = rng.standard_normal((3, 40))
+    hyper = Hyperparameters(lengthscales=(1.0,) * 10, signal_var=1.0, noise_var=0.0)
+    pattern = np.tile(rng.standard_normal((4, 3)), (30, 1))  # period 4: inputs repeat exactly
+    runs = []
+    for compiled in (True, False):
+        cfg = MixtureConfig(window=30, jitter=jitter, refresh_every=0, compiled=compiled)
+        mix = DisturbanceMixture(cfg, dt=0.02)
+        mix.set_long_term([hyper] * 3, A, Y, np.arange(40) * 0.02)
+        assert mix.compiled is compiled
+        means = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", GpNumericalWarning)
+            for k, xi in enumerate(pattern):
+                mix.add(1.0 + k * 0.02, xi)
+                means.append(mix.predict_horizon(4)[0])
+        runs.append((mix.jitter_count, mix.fallback_count, np.array(means), mix.healthy))
+    (jc, fc, mc, hc), (jn, fn, mn, hn) = runs
+    assert (jc, fc) == (jn, fn)
+    np.testing.assert_array_equal(hc, hn)
+    np.testing.assert_allclose(mc, mn, rtol=0, atol=1e-6)
+    if len(jitter) > 1:
+        assert jc > 0 and fc == 0  # the jitter rung was taken, no axis fell back
+    else:
+        assert fc == 3 and not hc.any()  # no rung: every axis fell back to the nominal model

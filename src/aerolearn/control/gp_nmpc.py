@@ -111,7 +111,7 @@ class BufferedFunction:
     def __call__(self, *args: np.ndarray) -> np.ndarray:
         """``fun(*args)``'s first output as a flat array."""
         for a, v in zip(self._ins, args, strict=True):
-            a[:] = np.asarray(v, dtype=float).reshape(-1)
+            a[:] = np.ravel(v)
         self._eval()
         return self._out.copy()
 
@@ -243,10 +243,14 @@ class GpNmpc(ClosesSolvers):
         else:
             self.mixture = DisturbanceMixture(self.config.mixture, n_axes=3, dt=dt)
         self.mixture.fit_realtime = self._fit_realtime
+        c = self.config.nmpc
+        #: the steps of the mixture's horizon prediction that are the NMPC's stages
+        self._stage_idx = np.floor(np.arange(c.N + 1) * c.Ts / self.mixture.dt + 1e-9).astype(int)
         self._prev: tuple[float, np.ndarray, np.ndarray, float] | None = None
         # undo a previous flight's bound back-off
         self.nmpc.lbu, self.nmpc.ubu = self._base_lbu.copy(), self._base_ubu.copy()
         self.nmpc.solver.set_bounds(lbu=self.nmpc.lbu, ubu=self.nmpc.ubu)
+        self._backed_off = (0.0, 0.0)  # the tilt (rad) and thrust (N) back-off of the bounds
 
     def use_compute_timing(self, mode: ComputeTiming) -> None:
         """The runner's computation timing of this flight: in ``REALTIME`` the background fit's
@@ -279,31 +283,35 @@ class GpNmpc(ClosesSolvers):
 
     def stage_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-stage forces (N+1, 3) from the mixture's horizon prediction, and their variance."""
-        c = self.config.nmpc
-        dt = self.mixture.dt
-        idx = np.floor(np.arange(c.N + 1) * c.Ts / dt + 1e-9).astype(int)
+        idx = self._stage_idx
         mean, var = self.mixture.predict_horizon(
             int(idx[-1]) + 1, moment_matching=self.config.moment_matching
         )
         lim = self.config.force_limit
-        return np.clip(mean[idx], -lim, lim), var[idx]
+        return np.minimum(np.maximum(mean[idx], -lim), lim), var[idx]
 
     def _backoff(self, std: np.ndarray) -> None:
         cfg = self.config
-        lb, ub = self._base_lbu.copy(), self._base_ubu.copy()
+        d_tilt = d_f = 0.0
+        base_lb, base_ub = self._base_lbu, self._base_ubu
         if cfg.variance_use is VarianceUse.TIGHTEN and cfg.confidence > 0:
             mg = self.mass * GRAVITY
-            tilt = ub[0]
+            tilt = float(base_ub[0])
             d_tilt = math.atan(cfg.confidence * float(max(std[0], std[1])) / mg)
             d_tilt = min(d_tilt, cfg.max_backoff * tilt)
-            lb[0:2] += d_tilt
-            ub[0:2] -= d_tilt
-            d_f = min(cfg.confidence * float(std[2]), cfg.max_backoff * (ub[3] - lb[3]))
-            lb[3] += d_f
-            ub[3] -= d_f
-        if np.array_equal(lb, self.nmpc.lbu) and np.array_equal(ub, self.nmpc.ubu):
-            return
+            d_f = min(
+                cfg.confidence * float(std[2]),
+                cfg.max_backoff * float(base_ub[3] - base_lb[3]),
+            )
+        if (d_tilt, d_f) == self._backed_off:
+            return  # the bounds the solver has
+        lb, ub = base_lb.copy(), base_ub.copy()
+        lb[0:2] += d_tilt
+        ub[0:2] -= d_tilt
+        lb[3] += d_f
+        ub[3] -= d_f
         self.nmpc.solver.set_bounds(lbu=lb, ubu=ub)
+        self._backed_off = (d_tilt, d_f)
         self.nmpc.lbu, self.nmpc.ubu = lb, ub
 
     def step(
@@ -320,7 +328,8 @@ class GpNmpc(ClosesSolvers):
         info_gp = dict.fromkeys(self.GP_KEYS, 0.0)
         xi = None
         wait_ms = 0.0  # ms blocked joining the background fit (not computation)
-        if np.all(np.isfinite(meas)):
+        finite = all(map(math.isfinite, meas.tolist()))
+        if finite:
             x6 = to_translational(meas)
             att = meas[6:9].copy()
             xi = self.target(t, x6, att)
@@ -357,8 +366,8 @@ class GpNmpc(ClosesSolvers):
         info_gp["gp_fit_arrived_s"] = math.nan if mix.fit_arrived_s is None else mix.fit_arrived_s
         info_gp["gp_time_ms"] = max(0.0, (time.perf_counter() - t_gp) * 1e3 - wait_ms)
         out = self.nmpc.step(t, meas, reference, None)
-        if np.all(np.isfinite(meas)):
-            self._prev = (t, to_translational(meas), meas[6:9].copy(), float(out.command[3]))
+        if finite:
+            self._prev = (t, x6, att, float(out.command[3]))
         else:
             self._prev = None
         return ControlOutput(command=out.command, kind=out.kind, info={**out.info, **info_gp})

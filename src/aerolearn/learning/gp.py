@@ -54,6 +54,7 @@ import math
 import multiprocessing as mp
 import time
 import warnings
+from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
@@ -515,6 +516,7 @@ class DisturbanceMixture:
         require(dt > 0, "dt", "must be positive (s)")
         self.n_axes, self.dt = n_axes, dt
         self.dim = 2 * self.config.lags
+        self._jitter = np.asarray(self.config.jitter, float)  # the ladder, for the compiled path
         if self.config.compiled and self.config.kernel is KernelKind.SE:
             gp_native.available()  # compile the C kernels now, not in the step that needs them
         _threadpools()  # and find the BLAS pools now, not in the first refresh
@@ -533,8 +535,10 @@ class DisturbanceMixture:
         self.fit_arrived_s: float | None = None
         #: ms the last :meth:`add` was blocked joining the background fit (not computation)
         self.last_wait_ms = 0.0
-        self._hist: list[np.ndarray] = []  # past targets (n_axes,), newest last
-        self._times: list[float] = []
+        #: the last ``lags + 2`` targets (n_axes,), oldest first; the last ``_nh`` rows are filled
+        self._H = np.zeros((self.config.lags + 2, self.n_axes))
+        self._nh = 0
+        self._t_last: float | None = None  # time of the last target, s
         self._long_A: list[np.ndarray] = []
         self._long_y: list[np.ndarray] = []
         self._long_t: list[float] = []
@@ -563,7 +567,9 @@ class DisturbanceMixture:
     def features(self, hist: np.ndarray | None = None) -> np.ndarray | None:
         """Input ``a`` (n_axes, D) for the *next* target from the last ``L + 1`` targets."""
         L = self.config.lags
-        H = np.asarray(self._hist[-(L + 1) :] if hist is None else hist, float)
+        if hist is None and self._nh < L + 1:
+            return None
+        H = np.asarray(self._H[-(L + 1) :] if hist is None else hist, float)
         if H.shape[0] < L + 1:
             return None
         xi = H[::-1]  # newest first
@@ -595,14 +601,23 @@ class DisturbanceMixture:
         """
         self.last_wait_ms = 0.0
         xi = np.asarray(xi, float).reshape(self.n_axes)
+        nat, c = self._native, self.config
+        if (
+            nat is not None
+            and self._nh == self._H.shape[0]
+            and not self._refresh_pending
+            and not (c.refresh_every > 0 and self._since_refresh + 1 >= c.refresh_every)
+        ):
+            self._native_add(nat, float(t), xi)
+            return
         if not np.all(np.isfinite(xi)):
             return
         a = self.features()
-        self._hist.append(xi.copy())
-        self._times.append(float(t))
-        if len(self._hist) > self.config.lags + 2:
-            del self._hist[0]
-            del self._times[0]
+        H = self._H
+        H[:-1] = H[1:]
+        H[-1] = xi
+        self._nh = min(self._nh + 1, H.shape[0])
+        self._t_last = float(t)
         if a is None:
             return
         self.n_samples += 1
@@ -623,6 +638,27 @@ class DisturbanceMixture:
                     self._take_fit(float(t))  # a fit_latency_s of 0: joined at once
                 return
         self._window_add(a, xi, float(t))
+
+    def _native_add(self, nat: gp_native.NativeMixture, t: float, xi: np.ndarray) -> None:
+        """:meth:`add` of a window sample in one compiled call (no refresh due at it)."""
+        j = self._slot
+        code, jumps, bad = nat.add(j, xi, t)
+        if code == gp_native.SKIPPED:
+            return
+        self._t_last = t
+        self.n_samples += 1
+        self._slot = (j + 1) % self.config.window
+        self._since_refresh += 1
+        if code == gp_native.ADDED:
+            self.jitter_count += jumps
+            if bad.any():
+                for i in np.flatnonzero(bad):
+                    self._fail(int(i), "non-finite weights")
+            return
+        # a pivot no rung of the ladder admits: the step-by-step path (the history is pushed)
+        a = self.features(self._H[:-1])
+        assert a is not None  # the history is full
+        self._window_tail(j, a, xi, t)
 
     def _start_fit(self, t: float) -> None:
         """Snapshot sub-GP1's data and start the hyperparameter fit off the loop
@@ -762,14 +798,34 @@ class DisturbanceMixture:
             "prior": self._prior,
             "active": self._active,
             "healthy": self._healthy,
+            "Aall": self._Aall,
+            "t2": self._t2,
+            "tall": self._tall,
+            "H": self._H,
+            "jitter": self._jitter,
         }
         dims = (self.n_axes, self._t1.size, self.config.window, self.dim, self.config.lags)
         try:
-            return gp_native.NativeMixture(
-                {k: np.ascontiguousarray(v) for k, v in arrays.items()}, dims
-            )
+            return gp_native.NativeMixture(arrays, dims, self.config.pivot_min)
         except SolverError:
             return None
+
+    @contextlib.contextmanager
+    def reference_path(self) -> Iterator[DisturbanceMixture]:
+        """A block in which the mixture runs on the NumPy reference path (the compiled kernels
+        unbound, then bound again to the state the block leaves): to compare the two paths on
+        one state. The compiled path keeps only the lower triangle of ``S^-1`` current; it is
+        mirrored here first."""
+        bound = self._native is not None
+        if bound:
+            S = self._Sinv
+            S[...] = np.tril(S) + np.swapaxes(np.tril(S, -1), 1, 2)
+        self._native = None
+        try:
+            yield self
+        finally:
+            if bound:
+                self._native = self._bind_native()
 
     @property
     def compiled(self) -> bool:
@@ -799,10 +855,15 @@ class DisturbanceMixture:
         return K[:, 0, :] if single else K
 
     def _window_add(self, a: np.ndarray, xi: np.ndarray, t: float) -> None:
-        c = self.config
         j = self._slot
-        self._slot = (self._slot + 1) % c.window
+        self._slot = (self._slot + 1) % self.config.window
         self._since_refresh += 1
+        self._window_tail(j, a, xi, t)
+
+    def _window_tail(self, j: int, a: np.ndarray, xi: np.ndarray, t: float) -> None:
+        """Slot ``j``'s old sample leaves, the new one (input ``a``, targets ``xi``, time ``t``)
+        enters, a due exact refresh is made, the weights are solved."""
+        c = self.config
         if self._active[j]:
             self._downdate(j)
         self._update(j, a, xi, t)
@@ -872,11 +933,7 @@ class DisturbanceMixture:
                     self._fail(i, f"window pivot {base[i]:.3g} not positive with jitter {c.jitter}")
         n1, D = self._t1.size, self.dim
         if native is not None:
-            native.update_apply(j, a, y, d, jit)
-            self._t2[j] = t
-            self._Aall[:, n1 + j, :D] = a * a
-            self._Aall[:, n1 + j, D:] = a
-            self._tall[n1 + j] = t
+            native.update_apply(j, a, y, d, jit, t)
             return
         ok = self._healthy
         b = b * ok[:, None]
@@ -931,6 +988,8 @@ class DisturbanceMixture:
             Sinv = np.eye(W)
             Sinv[np.ix_(act, act)] = sla.cho_solve((L, True), np.eye(act.size))
             self._Sinv[i] = Sinv
+        if self._native is not None:
+            self._native.invalidate()  # its kept prediction used the old inverse
 
     def _solve_beta(self) -> None:
         """beta = K~^-1 y of the merged set by block elimination."""
@@ -999,7 +1058,7 @@ class DisturbanceMixture:
         next sample time. Unhealthy axes and a mixture that is not ready give ``(0, 0)``.
         """
         a = self.features() if a is None else np.asarray(a, float)
-        t = (self._times[-1] + self.dt if self._times else 0.0) if t is None else float(t)
+        t = (0.0 if self._t_last is None else self._t_last + self.dt) if t is None else float(t)
         if self.hypers is None or a is None:
             return np.zeros(self.n_axes), np.zeros(self.n_axes)
         if self._native is not None and a.shape == (self.n_axes, self.dim):
@@ -1035,28 +1094,39 @@ class DisturbanceMixture:
         mean = np.zeros((steps, self.n_axes))
         var = np.zeros((steps, self.n_axes))
         L = self.config.lags
-        if self.hypers is None or len(self._hist) < L + 1 or steps < 1:
+        if self.hypers is None or self._nh < L + 1 or steps < 1:
             return mean, var
-        H = np.asarray(self._hist[-(L + 1) :])
-        t_next = self._times[-1] + self.dt
+        if self._native is not None:
+            mean, var, flags = self._native.horizon(self._H[-(L + 1) :], steps, moment_matching)
+            if flags:
+                for i in range(self.n_axes):
+                    if flags >> i & 1:
+                        self._fail(i, "non-finite prediction")
+            if np.isfinite(mean).all() and self._healthy.all():
+                return mean, var
+            return self._zero_failed(mean, var)
+        H = self._H[-(L + 1) :].copy()
+        assert self._t_last is not None  # the history is not empty
+        t_next = self._t_last + self.dt
         m0, v0 = self.predict(self.features(H), t_next)
         mean[0] = m0
         var[:] = v0
         vin = v0 + self._noise
         sv = np.zeros((self.n_axes, self.dim))
-        if self._native is not None:
-            mean = self._native.rollout(H, m0, vin, steps, moment_matching)
-        else:
-            for k in range(1, steps):
-                H = np.vstack([H[1:], mean[k - 1]])
-                a = self.features(H)
-                assert a is not None  # H keeps its L + 1 rows
-                if moment_matching:
-                    npred = min(k, L)
-                    sv[:, 0 : 2 * npred : 2] = vin[:, None]
-                    sv[:, 1 : 2 * npred : 2] = 2 * vin[:, None]
-                q = self._expected_kernel(a, sv if moment_matching else None, t_next + k * self.dt)
-                mean[k] = (q * self._beta).sum(1)
+        for k in range(1, steps):
+            H = np.vstack([H[1:], mean[k - 1]])
+            a = self.features(H)
+            assert a is not None  # H keeps its L + 1 rows
+            if moment_matching:
+                npred = min(k, L)
+                sv[:, 0 : 2 * npred : 2] = vin[:, None]
+                sv[:, 1 : 2 * npred : 2] = 2 * vin[:, None]
+            q = self._expected_kernel(a, sv if moment_matching else None, t_next + k * self.dt)
+            mean[k] = (q * self._beta).sum(1)
+        return self._zero_failed(mean, var)
+
+    def _zero_failed(self, mean: np.ndarray, var: np.ndarray):
+        """The horizon with the axes that are not finite failed and those that failed zeroed."""
         bad = ~np.isfinite(mean).all(0)
         for i in np.flatnonzero(bad):
             self._fail(int(i), "non-finite horizon prediction")
