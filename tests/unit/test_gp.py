@@ -10,7 +10,6 @@ import pytest
 
 from aerolearn.config import ConfigError
 from aerolearn.learning.gp import (
-    DisturbanceMixture,
     GaussianProcess,
     GpNumericalError,
     GpNumericalWarning,
@@ -19,6 +18,7 @@ from aerolearn.learning.gp import (
     MixtureConfig,
     fit_hyperparameters,
 )
+from aerolearn.learning.mixture import DisturbanceMixture
 
 
 def _planted(A):
@@ -211,7 +211,8 @@ def test_config_validation():
 def test_the_background_job_builds_the_same_sub_gp1_as_set_long_term():
     """The fit's thread also factorizes sub-GP1 (so that the control step that takes the result
     only swaps arrays): the adopted mixture predicts exactly what set_long_term builds."""
-    from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+    from aerolearn.learning.gp import MixtureConfig
+    from aerolearn.learning.mixture import DisturbanceMixture
 
     rng = np.random.default_rng(4)
     cfg = MixtureConfig(long_s=2.0, window=20, fit_latency_s=0.0, fit_samples=60)
@@ -238,7 +239,7 @@ def test_the_off_loop_job_runs_in_another_process_where_the_platform_forks():
     import multiprocessing as mp
     import os
 
-    from aerolearn.learning.gp import _fit_executor
+    from aerolearn.learning.mixture import _fit_executor
 
     pool = _fit_executor()
     try:

@@ -9,12 +9,12 @@ import pytest
 
 from aerolearn.learning import gp_native
 from aerolearn.learning.gp import (
-    DisturbanceMixture,
     GpNumericalWarning,
     Hyperparameters,
     KernelKind,
     MixtureConfig,
 )
+from aerolearn.learning.mixture import DisturbanceMixture
 
 pytestmark = pytest.mark.skipif(not gp_native.available(), reason="no C compiler")
 

@@ -16,7 +16,8 @@ from aerolearn.bench.ocp import CircleReference, measurement12
 from aerolearn.control.gp_nmpc import GpNmpc, GpNmpcConfig, VarianceUse, chapter5_nmpc
 from aerolearn.control.nmpc import InputReference, PositionNmpc
 from aerolearn.interfaces import Controller
-from aerolearn.learning.gp import DisturbanceMixture, Hyperparameters, MixtureConfig
+from aerolearn.learning.gp import Hyperparameters, MixtureConfig
+from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.models import GRAVITY, rk4, translational_ode
 
 MASS = 1.442

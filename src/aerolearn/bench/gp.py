@@ -2,7 +2,7 @@
 
 Two parts:
 
-* **mixture** — the LSTM mixture of :mod:`aerolearn.learning.gp` at the thesis's size (sub-GP1 =
+* **mixture** — the LSTM mixture of :mod:`aerolearn.learning.mixture` at the thesis's size (sub-GP1 =
   15 s at 50 Hz kept at every 3rd sample, 250 points; a full 200-sample window; D = 10, three
   axes), filled with (5.22) wind targets plus white noise (1 N). Timed, per control step: one
   three-axis update (a new sample into the mixture), the 16-step horizon prediction (the NMPC's
@@ -45,7 +45,8 @@ from aerolearn.atomic import write_text
 from aerolearn.bench.ocp import measurement12
 from aerolearn.control.gp_nmpc import GpNmpc, GpNmpcConfig, chapter5_nmpc
 from aerolearn.errors import BackendUnavailableError
-from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+from aerolearn.learning.gp import MixtureConfig
+from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.models import GRAVITY, rk4, translational_ode
 from aerolearn.ocp import Backend
 from aerolearn.references.paths import WallSurvey

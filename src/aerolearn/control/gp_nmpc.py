@@ -1,7 +1,7 @@
 """GP-NMPC of thesis §5.4 ((5.18)–(5.21)): the position NMPC with learned per-stage wind forces.
 
 :class:`GpNmpc` composes :class:`aerolearn.control.nmpc.PositionNmpc` with one
-:class:`aerolearn.learning.gp.DisturbanceMixture` (three GPs, x/y/z). At every control step:
+:class:`aerolearn.learning.mixture.DisturbanceMixture` (three GPs, x/y/z). At every control step:
 
 1. the target of the last interval is formed from the measured state and the nominal 6-state
    model (:func:`aerolearn.models.translational_ode`, the single source of truth):
@@ -29,7 +29,7 @@ the nominal model (zero disturbance), collecting data all the while (the thesis'
 (the nominal model) with a warning and a counter (``gp_fallback_count`` in the log): the NMPC never
 sees a NaN.
 
-The hyperparameter fit runs off the loop, in a child process (:mod:`aerolearn.learning.gp`); the info
+The hyperparameter fit runs off the loop, in a child process (:mod:`aerolearn.learning.mixture`); the info
 record's ``gp_fit_started_s`` and ``gp_fit_arrived_s`` (s, NaN until then) say when it started and
 when its result was used, and ``offloop_wait_ms`` the ms this step was blocked joining it (the
 runner does not count it as the step's computation; ``gp_time_ms`` excludes it too). In the
@@ -58,7 +58,8 @@ from aerolearn.interfaces import (
     Reference,
     state_measurement,
 )
-from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+from aerolearn.learning.gp import MixtureConfig
+from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
 from aerolearn.ocp.solver import ClosesSolvers

@@ -13,7 +13,7 @@ does that step on a *logged* flight instead:
    :class:`~aerolearn.io.learning.ThrustModel`);
 2. the targets ``xi`` are formed per interval exactly as the controller forms them
    (:func:`aerolearn.learning.prior.residual_force`), and the mixture's inputs (the lagged
-   targets and their differences, :meth:`aerolearn.learning.gp.DisturbanceMixture.features`);
+   targets and their differences, :meth:`aerolearn.learning.mixture.DisturbanceMixture.features`);
 3. sub-GP1's data (as many samples as ``long_s`` seconds at ``long_stride`` would give, evenly
    spaced over the whole log) and the per-axis hyperparameters (:func:`fit_hyperparameters`).
 
@@ -36,11 +36,8 @@ import numpy as np
 from aerolearn.config import require
 from aerolearn.errors import LogFormatError
 from aerolearn.io.learning import ThrustModel, learning_segments
-from aerolearn.learning.gp import (
-    DisturbanceMixture,
-    MixtureConfig,
-    fit_hyperparameters,
-)
+from aerolearn.learning.gp import MixtureConfig, fit_hyperparameters
+from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.log import Log
 from aerolearn.models import rk4, to_translational, translational_ode

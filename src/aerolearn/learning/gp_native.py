@@ -1,11 +1,11 @@
-"""Compiled path of the GP mixture's hot loop (:class:`aerolearn.learning.gp.DisturbanceMixture`).
+"""Compiled path of the GP mixture's hot loop (:class:`aerolearn.learning.mixture.DisturbanceMixture`).
 
 The per-sample work of the mixture — the rank-one downdate and update of every axis's inverse
 Schur complement, the weights by block elimination, the one-step prediction (5.11)–(5.12) and the
 moment-matched horizon recursion (5.14) — written once more in C (:mod:`aerolearn.learning.gp_native_c`)
 over the mixture's own NumPy arrays (no copies: the C code reads and writes them in place),
 batched over the axes and the horizon steps. The formulas are those of the NumPy reference in
-:mod:`aerolearn.learning.gp`; what differs is rounding only:
+:mod:`aerolearn.learning.mixture_window`; what differs is rounding only:
 
 * the quadratic forms of the SE kernel are summed as ``sum_d (a_d - b_d)^2 / l_d^2`` instead of
   NumPy's expanded ``|a|^2 + |b|^2 - 2 a.b`` (more accurate), and ``exp`` is the library's own
@@ -22,7 +22,7 @@ batched over the axes and the horizon steps. The formulas are those of the NumPy
   then and kept (``S^-1`` is read three times per sample instead of six, ``C`` once instead of
   twice, ``L11^-1`` once instead of three times);
 * ``S^-1`` is symmetric and only its lower triangle is kept current (half the memory traffic);
-  :meth:`aerolearn.learning.gp.DisturbanceMixture.reference_path` mirrors it for the NumPy path;
+  :meth:`aerolearn.learning.mixture.DisturbanceMixture.reference_path` mirrors it for the NumPy path;
 * the hot functions are built twice, for the baseline x86-64 and for AVX2/FMA, and the loader
   picks the CPU's (GNU ``target_clones``; other platforms get the baseline build only).
 

@@ -1,10 +1,11 @@
 """The C source of the GP mixture's compiled path (:mod:`aerolearn.learning.gp_native` builds and
-binds it; the formulas are those of the NumPy reference in :mod:`aerolearn.learning.gp`).
+binds it; the formulas are those of the NumPy reference in
+:mod:`aerolearn.learning.mixture_window`).
 
 Layout: every array is the mixture's own (stacked over the axes, C order); the inverse Schur
 complement ``S^-1`` is symmetric and only its lower triangle is read and written here (the
 NumPy path, which reads the whole matrix, gets the upper triangle mirrored first:
-:meth:`aerolearn.learning.gp.DisturbanceMixture.reference_path`).
+:meth:`aerolearn.learning.mixture.DisturbanceMixture.reference_path`).
 """
 
 SOURCE = r"""

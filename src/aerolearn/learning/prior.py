@@ -18,12 +18,12 @@ import numpy as np
 from aerolearn.atomic import atomic_open
 from aerolearn.errors import ConfigError, LogFormatError
 from aerolearn.learning.gp import (
-    DisturbanceMixture,
     GaussianProcess,
     Hyperparameters,
     KernelKind,
     MixtureConfig,
 )
+from aerolearn.learning.mixture import DisturbanceMixture
 
 __all__ = ["GpPrior", "residual_force"]
 
