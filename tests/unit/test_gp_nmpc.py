@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import textwrap
@@ -199,3 +200,46 @@ def test_gp_nmpc_on_acados():
     # before sub-GP1 is built the per-stage (zero) forces give exactly the NMPC's plan
     assert res["U_early"] < 1e-9
     assert res["E_gp"] < 0.5 * res["E_nm"]
+
+
+class _FixedVariance(DisturbanceMixture):
+    """A ready mixture predicting zero force with a given one-step variance (N^2) per axis."""
+
+    var = np.zeros(3)
+
+    @property
+    def ready(self) -> bool:
+        return True
+
+    def predict_horizon(self, steps, moment_matching=True):
+        return np.zeros((steps, 3)), np.tile(self.var, (steps, 1))
+
+
+@pytest.mark.parametrize("use", [VarianceUse.TIGHTEN, VarianceUse.NONE])
+def test_bound_backoff_follows_the_variance_and_is_set_only_when_it_changes(use):
+    mix = _FixedVariance(MixtureConfig(), n_axes=3, dt=0.02)
+    cfg = GpNmpcConfig(nmpc=_nmpc_cfg(), rate_hz=50.0, variance_use=use)
+    ctrl = GpNmpc(cfg, mixture=mix)
+    base_lb, base_ub = ctrl.nmpc.lbu.copy(), ctrl.nmpc.ubu.copy()
+    calls = []
+    set_bounds = ctrl.nmpc.solver.set_bounds
+    ctrl.nmpc.solver.set_bounds = lambda **kw: (calls.append(kw), set_bounds(**kw))
+    ref = CircleReference()
+    x = measurement12(np.array([*ref.evaluate(0.0).pos[0], 0, 0, 0]), np.zeros(4))
+    mg = MASS * GRAVITY
+    for k, var in enumerate(([0.04, 0.09, 0.25], [0.04, 0.09, 0.25], [1.0, 0.0, 4.0])):
+        mix.var = np.array(var)
+        ctrl.step(0.02 * k, x, ref, None)
+        d_tilt = math.atan(1.96 * np.sqrt(max(var[0], var[1])) / mg)
+        d_f = 1.96 * np.sqrt(var[2])
+        if use is VarianceUse.NONE:
+            d_tilt = d_f = 0.0
+        delta = np.array([d_tilt, d_tilt, 0.0, d_f])
+        want_lb = base_lb + delta
+        want_ub = base_ub - delta
+        np.testing.assert_allclose(ctrl.nmpc.lbu, want_lb, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ctrl.nmpc.ubu, want_ub, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(ctrl.nmpc.solver.lbu, ctrl.nmpc.lbu)
+        np.testing.assert_array_equal(ctrl.nmpc.solver.ubu, ctrl.nmpc.ubu)
+    # TIGHTEN: set at the first step and when the variance changed, not for the same variance
+    assert len(calls) == (2 if use is VarianceUse.TIGHTEN else 0)
