@@ -10,7 +10,6 @@ import pytest
 
 from aerolearn.config import ConfigError
 from aerolearn.learning.gp import (
-    DisturbanceMixture,
     GaussianProcess,
     GpNumericalError,
     GpNumericalWarning,
@@ -19,6 +18,7 @@ from aerolearn.learning.gp import (
     MixtureConfig,
     fit_hyperparameters,
 )
+from aerolearn.learning.mixture import DisturbanceMixture
 
 
 def _planted(A):
@@ -93,7 +93,7 @@ def test_incremental_window_equals_full_refactorization(kernel):
     assert mix.ready and mix.fallback_count == 0
     mean, var = mix.predict()
     a = mix.features()
-    t_next = mix._times[-1] + dt
+    t_next = mix._t_last + dt
     for i in range(3):
         A, y, T, jit = mix.merged_data(i)
         assert A.shape[0] == mix._t1.size + 40
@@ -103,8 +103,8 @@ def test_incremental_window_equals_full_refactorization(kernel):
         assert mean[i] == pytest.approx(mf[0], abs=1e-8)
         assert var[i] == pytest.approx(vf[0], abs=1e-8)
     # the window slid: sub-GP1 keeps its first data, the window its newest
-    assert np.max(mix._t2) == pytest.approx(mix._times[-1])
-    assert np.min(mix._t2) == pytest.approx(mix._times[-1] - 39 * dt)
+    assert np.max(mix._t2) == pytest.approx(mix._t_last)
+    assert np.min(mix._t2) == pytest.approx(mix._t_last - 39 * dt)
     assert np.min(mix._t2) > mix._t1[-1] + 20 * dt  # the oldest window samples were dropped
 
 
@@ -211,7 +211,8 @@ def test_config_validation():
 def test_the_background_job_builds_the_same_sub_gp1_as_set_long_term():
     """The fit's thread also factorizes sub-GP1 (so that the control step that takes the result
     only swaps arrays): the adopted mixture predicts exactly what set_long_term builds."""
-    from aerolearn.learning.gp import DisturbanceMixture, MixtureConfig
+    from aerolearn.learning.gp import MixtureConfig
+    from aerolearn.learning.mixture import DisturbanceMixture
 
     rng = np.random.default_rng(4)
     cfg = MixtureConfig(long_s=2.0, window=20, fit_latency_s=0.0, fit_samples=60)
@@ -238,7 +239,7 @@ def test_the_off_loop_job_runs_in_another_process_where_the_platform_forks():
     import multiprocessing as mp
     import os
 
-    from aerolearn.learning.gp import _fit_executor
+    from aerolearn.learning.mixture import _fit_executor
 
     pool = _fit_executor()
     try:
