@@ -42,6 +42,19 @@ def test_switch_times() -> None:
     np.testing.assert_allclose(switch_times(log, ("KF", "Ktau")), [0.0, 1.0, 2.0, 3.0])
 
 
+def test_a_slow_drift_of_the_truth_is_no_switch() -> None:
+    # the flight profile's battery sag: K_F falls by 15 % over 600 s, a little at every sample
+    log = coefficient_log()
+    sag = 1.0 - 0.15 * log.t / 600.0
+    log.truth[:, TRUTH_NAMES.index("KF")] *= sag
+    log.estimate[:, 0] *= sag
+    np.testing.assert_allclose(switch_times(log, ("KF",)), [0.0, 2.0])
+    err = coefficient_errors(log, "KF", settle_s=0.6)
+    assert err["own"]["mean"] == pytest.approx(
+        coefficient_errors(coefficient_log(), "KF", 0.6)["own"]["mean"], rel=1e-6
+    )
+
+
 def test_own_and_any_switch_readings() -> None:
     e = coefficient_errors(coefficient_log(), "KF", settle_s=1.0)
     # own switches (0 s, 2 s): samples 1.0-2.0 s and 3.0-5.0 s; the 10 % transient counts

@@ -124,10 +124,19 @@ class CascadeSquareConfig:
 BAND = 0.05
 
 
+#: a change of a coefficient's truth between two samples larger than this share is a switch (the
+#: flight profile's battery sag moves K_F by ~1e-6 per sample; the square waves by 20-40 %)
+SWITCH_THRESHOLD = 1e-3
+
+
 def switch_times(log: Log, names: tuple[str, ...]) -> np.ndarray:
-    """Start of the log and every instant at which one of the truth columns ``names`` jumps, s."""
+    """Start of the log and every instant at which one of the truth columns ``names`` jumps (by
+    more than :data:`SWITCH_THRESHOLD` of its value), s."""
     t = log.t
-    jumps = [t[1:][np.diff(log.truth_of(n)) != 0] for n in names]
+    jumps = []
+    for n in names:
+        x = log.truth_of(n)
+        jumps.append(t[1:][np.abs(np.diff(x)) > SWITCH_THRESHOLD * np.abs(x[1:])])
     return np.unique(np.r_[t[0], *jumps])
 
 
