@@ -38,6 +38,7 @@ late iterates stay the warm starts.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +46,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from aerolearn.config import from_mapping, load_toml, require, require_positive
+from aerolearn.config import from_mapping, load_toml, require, require_number, require_positive
+from aerolearn.control.delay import DelayPredictor
 from aerolearn.errors import ShapeError
 from aerolearn.interfaces import (
     CommandKind,
@@ -63,7 +65,7 @@ from aerolearn.models import (
     to_translational,
     translational_ode,
 )
-from aerolearn.models.dynamics import rigid_body_from_wrench, wrench_expr
+from aerolearn.models.dynamics import rigid_body_from_wrench, rigid_body_ode, wrench_expr
 from aerolearn.ocp import (
     Backend,
     HpipmMode,
@@ -79,6 +81,20 @@ from aerolearn.ocp.solver import ClosesSolvers
 THESIS_U_REF_LOW = (595.0, 605.0, 544.0, 0.173)
 #: scale of the L-NMPC's rotor-speed inputs inside its solver, rad/s
 _OMEGA_SCALE = 100.0
+
+
+class LowReference(enum.Enum):
+    """Where the L-NMPC's rotor-speed reference ``Omega+^r`` comes from."""
+
+    #: a share of the total thrust the vehicle has needed (the commanded total thrust, low-passed
+    #: over ``low_thrust_tau_s``; from the model's hover weight at the start), distributed over the
+    #: rotors as in the hover trim at the coefficient in use, and no more than ``u_ref_low`` per
+    #: rotor: the L-loop does not carry more thrust than the flown vehicle needs, whatever its
+    #: mass, nor more than the thesis's reference (the default)
+    THRUST_SHARE = "thrust-share"
+    #: the constant ``u_ref_low`` (thesis: :data:`THESIS_U_REF_LOW`, half the weight of the
+    #: nominal Talon at the nominal K_F)
+    CONSTANT = "constant"
 
 
 def combine_rotor_speeds(omega_star: np.ndarray, omega_plus: np.ndarray) -> np.ndarray:
@@ -131,7 +147,15 @@ class CascadeNmpcConfig:
     fz_ref : thrust reference of ``Fz*`` as a multiple of ``m g`` (thesis: 0.5)
     tilt_max_deg : bound of ``|phi*|, |theta*|``, deg (3.9: 45)
     W_x_low, W_u_low, W_N_low : L-NMPC diagonal weights ((3.11) text)
-    u_ref_low : L-NMPC input reference ``[Omega+_1..3 (rad/s), mu+ (rad)]``
+    u_ref_low : L-NMPC input reference ``[Omega+_1..3 (rad/s), mu+ (rad)]``; with
+        ``low_reference = thrust-share`` only its tilt ``mu+`` is used
+    low_reference : where the rotor-speed part of the L-NMPC's reference comes from
+        (:class:`LowReference`)
+    low_thrust_share : the share of the H-NMPC's planned total thrust that the L-NMPC's
+        rotor-speed reference carries (``thrust-share``; thesis: 0.5, the L-NMPC's ``u^r`` and
+        the H-NMPC's ``F_z^r`` each half the weight)
+    low_thrust_tau_s : time constant of the low-pass of the commanded total thrust that
+        ``thrust-share`` takes a share of, s
     omega_plus_max : bound of ``Omega+_i``, rad/s (3.11: 700)
     mu_max_deg : bound of ``|mu+|``, deg (3.11: 25)
     KF_range, Ktau_range : admissible coefficients (estimates are clipped into them), N s^2, N m s^2
@@ -139,6 +163,15 @@ class CascadeNmpcConfig:
     yaw_from_reference : track the reference yaw with ``psi*`` (else 0)
     use_state_estimate : feed back the estimator's state (``xhat_*`` info keys) when present
     solve_budget_ms : time budget of one step's two solves, ms (None: none)
+    measurement_delay_s : declared age of a measurement, s (the estimate's latency; 0: none)
+    actuator_delay_s : declared time from sending a command to the rotors, s (the computation and
+        the actuator chain; 0: none). With either set, the measured state is predicted forward over
+        their sum with the rigid-body model and the commands sent (:mod:`aerolearn.control.delay`),
+        and the H-NMPC's reference starts ``actuator_delay_s`` later, when the command acts
+    motor_time_constant_s : declared first-order lag of the rotors (and the tilt servo), s (0:
+        none); the prediction over the delay filters the sent commands through it
+    prediction_bias_tau_s : time constant of the prediction's learned bias of the velocity and
+        rate derivatives, s (0: none; :class:`~aerolearn.control.delay.DelayPredictor`)
     """
 
     backend: Backend = Backend.CASADI_RTI
@@ -159,6 +192,9 @@ class CascadeNmpcConfig:
     W_u_low: tuple[float, ...] = (1e-4, 1.3e-4, 1.3e-5, 20.0)
     W_N_low: tuple[float, ...] = (30.0, 40.0, 25.0, 1.0, 1.0, 1.0)
     u_ref_low: tuple[float, float, float, float] = THESIS_U_REF_LOW
+    low_reference: LowReference = LowReference.THRUST_SHARE
+    low_thrust_share: float = 0.5
+    low_thrust_tau_s: float = 1.0
     omega_plus_max: float = 700.0
     mu_max_deg: float = 25.0
     KF_range: tuple[float, float] = (4.11e-6, 9.59e-6)
@@ -167,9 +203,20 @@ class CascadeNmpcConfig:
     yaw_from_reference: bool = True
     use_state_estimate: bool = False
     solve_budget_ms: float | None = None
+    measurement_delay_s: float = 0.0
+    actuator_delay_s: float = 0.0
+    motor_time_constant_s: float = 0.0
+    prediction_bias_tau_s: float = 0.5
 
     def __post_init__(self) -> None:
         require(self.Ts > 0, "Ts", "must be positive (s)")
+        for name in ("measurement_delay_s", "actuator_delay_s", "motor_time_constant_s"):
+            require_number(getattr(self, name), name)
+            require(0 <= getattr(self, name) <= 0.5, name, "must be in [0, 0.5] s")
+        require_number(self.prediction_bias_tau_s, "prediction_bias_tau_s")
+        require(
+            0 <= self.prediction_bias_tau_s <= 10, "prediction_bias_tau_s", "must be in [0, 10] s"
+        )
         if self.solve_budget_ms is not None:
             require_positive(self.solve_budget_ms, "solve_budget_ms", "ms")
         require(self.rk4_steps >= 1, "rk4_steps", "must be >= 1")
@@ -184,6 +231,10 @@ class CascadeNmpcConfig:
         require(self.fz_min <= self.fz_ref <= self.fz_max, "fz_ref", "must lie in the bounds")
         require(0 < self.tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
         require(self.omega_plus_max > 0, "omega_plus_max", "must be positive (rad/s)")
+        require(isinstance(self.low_reference, LowReference), "low_reference", "a LowReference")
+        require_number(self.low_thrust_share, "low_thrust_share")
+        require(0 < self.low_thrust_share < 1, "low_thrust_share", "must be in (0, 1)")
+        require_positive(self.low_thrust_tau_s, "low_thrust_tau_s", "s")
         require(0 < self.mu_max_deg < 90, "mu_max_deg", "must be in (0, 90) deg")
         for name in ("KF_range", "Ktau_range"):
             lo, hi = getattr(self, name)
@@ -253,6 +304,15 @@ class CascadeNmpc(ClosesSolvers):
         )
         self.high: OcpSolver = build_solver(self.desc_high, c.backend, c.hpipm_mode)
         self.low: OcpSolver = build_solver(self.desc_low, c.backend, c.hpipm_mode)
+        #: the declared loop delay's prediction (rigid body at the coefficients in use)
+        self.predictor = DelayPredictor(
+            rigid_body_ode(v),
+            c.measurement_delay_s + c.actuator_delay_s,
+            c.Ts,
+            c.motor_time_constant_s if c.measurement_delay_s + c.actuator_delay_s > 0 else 0.0,
+            bias_states=(3, 4, 5, 9, 10, 11),
+            bias_tau_s=c.prediction_bias_tau_s,
+        )
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -265,10 +325,15 @@ class CascadeNmpc(ClosesSolvers):
         self._nominal = True
         self._plan: np.ndarray | None = None
         self._low_plan = np.tile(np.asarray(self.config.u_ref_low, float), (self.config.N_low, 1))
+        #: the body thrust of the L-loop's plan per H-NMPC stage (N), as last handed to it
+        self._f_low = np.zeros(self.config.N_high + 1)
+        #: the commanded total thrust, low-passed (N; ``thrust-share``)
+        self.thrust_needed = self.vehicle.mass * GRAVITY
         self._last_cmd = self.hover_command()
         self._fallback = 0
         self._overruns = 0
         self._cold = True
+        self.predictor.clear()
 
     def hover_command(self) -> np.ndarray:
         """The hover trim at the current coefficient estimate (rotor speeds scaled by sqrt(KF))."""
@@ -312,7 +377,7 @@ class CascadeNmpc(ClosesSolvers):
     def _solve_high(self, t: float, x: np.ndarray, reference: Reference) -> SolveInfo:
         c, v = self.config, self.vehicle
         n = c.N_high
-        ref = reference.window(t, c.Ts, n + 1)
+        ref = reference.window(t + c.actuator_delay_s, c.Ts, n + 1)
         pos, vel = np.asarray(ref.pos, float), np.asarray(ref.vel, float)
         yaw = np.asarray(ref.yaw, float) if c.yaw_from_reference else np.zeros(n + 1)
         if pos.shape != (n + 1, 3) or vel.shape != (n + 1, 3) or yaw.shape != (n + 1,):
@@ -330,7 +395,8 @@ class CascadeNmpc(ClosesSolvers):
         f_low = kf * (lp[:, 0] ** 2 + lp[:, 1] ** 2 + lp[:, 2] ** 2 * np.cos(lp[:, 3]))
         f_low = np.r_[f_low, f_low[-1]]
         f_low = np.r_[f_low[: n + 1], np.full(max(0, n + 1 - len(f_low)), f_low[-1])]
-        P = np.column_stack([np.full(n + 1, v.mass), np.tile(side, (n + 1, 1)), f_low[: n + 1]])
+        self._f_low = f_low[: n + 1]
+        P = np.column_stack([np.full(n + 1, v.mass), np.tile(side, (n + 1, 1)), self._f_low])
         self.high.set_parameters(P)
         x6 = to_translational(x)
         if self._cold:
@@ -353,12 +419,28 @@ class CascadeNmpc(ClosesSolvers):
         ubu[:3] = np.minimum(ubu[:3], room)
         self.low.set_bounds(ubu=ubu / self.su_low)
         zeros = np.zeros((n, 3))
-        u_ref = np.tile(np.asarray(c.u_ref_low, float) / self.su_low, (n, 1))
+        u_ref = np.tile(np.asarray(c.u_ref_low, float), (n, 1))
+        if c.low_reference is LowReference.THRUST_SHARE:
+            total = float(plan_high[0, 3] + self._f_low[0])
+            if math.isfinite(total):
+                a = min(1.0, c.Ts / c.low_thrust_tau_s)
+                self.thrust_needed += a * (total - self.thrust_needed)
+            share = self.share_reference(self.thrust_needed)
+            u_ref[:, :3] = np.minimum(share, np.asarray(c.u_ref_low[:3], float))
+        u_ref /= self.su_low
         self.low.set_reference(np.hstack([att[:n], zeros, u_ref]), np.r_[att[n], 0.0, 0.0, 0.0])
         self.low.set_parameters(np.column_stack([np.tile(self.coeffs, (n + 1, 1)), star]))
         if self._cold:
             self.low.set_initial_guess(np.tile(x[6:12], (n + 1, 1)), self._low_plan / self.su_low)
         return self.low.solve(x[6:12]), star
+
+    def share_reference(self, thrust: float) -> np.ndarray:
+        """Rotor speeds (3,) rad/s that carry ``low_thrust_share`` of the total thrust ``thrust``
+        (N), distributed over the rotors as in the hover trim at the coefficient in use."""
+        v, u = self.vehicle, self.trim.actuators
+        trim_thrust = v.KF * (u[0] ** 2 + u[1] ** 2 + u[2] ** 2 * math.cos(u[3]))
+        scale = self.config.low_thrust_share * max(thrust, 0.0) / trim_thrust
+        return u[:3] * math.sqrt(scale * v.KF / self.coeffs[0])
 
     # ------------------------------------------------------------------ step
     def step(
@@ -372,6 +454,10 @@ class CascadeNmpc(ClosesSolvers):
         meas = state_measurement(measurement, "measurement")
         rejected = self._update_coeffs(estimate)
         x = self._state(meas, estimate)
+        if np.all(np.isfinite(x)):
+            v = self.vehicle
+            p = np.r_[v.mass, self.coeffs, np.zeros(6)]
+            x = self.predictor.predict(t, x, p)
         hi = lo = SolveInfo(SolveStatus.INVALID_INPUT)
         plan_high = star = None
         if np.all(np.isfinite(x)):
@@ -406,7 +492,7 @@ class CascadeNmpc(ClosesSolvers):
                 self.high.shift()
                 self.low.shift()
                 return self._output(
-                    self._plan[0], hi, lo, plan_high[0], star[0], rejected, False, False
+                    t, self._plan[0], hi, lo, plan_high[0], star[0], rejected, False, False
                 )
             lo = SolveInfo(SolveStatus.NAN_DETECTED, time_prep_ms=lo.time_prep_ms)
         # fallback: shifted previous plan for a bounded number of steps, then hover
@@ -421,10 +507,11 @@ class CascadeNmpc(ClosesSolvers):
         else:
             u = self.hover_command()
         nan4 = np.full(4, np.nan)
-        return self._output(u, hi, lo, nan4, nan4[:3], rejected, True, overrun)
+        return self._output(t, u, hi, lo, nan4, nan4[:3], rejected, True, overrun)
 
     def _output(
         self,
+        t: float,
         u: np.ndarray,
         hi: SolveInfo,
         lo: SolveInfo,
@@ -436,6 +523,7 @@ class CascadeNmpc(ClosesSolvers):
     ) -> ControlOutput:
         u = np.clip(np.asarray(u, dtype=float), self.lbu, self.ubu)
         self._last_cmd = u.copy()
+        self.predictor.remember(t, u)
         status = hi.status if not hi.ok else lo.status
         record = SolveInfo(
             status,
