@@ -1,4 +1,5 @@
-"""``nmhe/cascade-square`` in quick mode: runs, bounded commands, learning helps (§3.4.2)."""
+"""``nmhe/cascade-square`` in quick mode on the default ``flight`` world: runs, bounded commands,
+learning helps (§3.4.2), and flies only with the loop's delays declared (issue 23)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import sys
 import warnings
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 import aerolearn.experiments.cascade as cascade
@@ -16,7 +18,9 @@ from aerolearn.errors import ConfigError
 from aerolearn.experiments import base
 from aerolearn.experiments.base import RunContext
 from aerolearn.ocp import Backend
+from aerolearn.recipes import build_cascade, declared_delays
 from aerolearn.sim.profile import PlantProfile
+from aerolearn.sim.runner import RunnerConfig, simulate
 
 
 @pytest.fixture(scope="module")
@@ -24,12 +28,8 @@ def result():
     # in-process: casadi-rti (acados must not be loaded beside casadi's hpipm; the default acados
     # run is exercised in a subprocess below)
     exp = base.get("nmhe/cascade-square")
-    # the ideal plant: on the flight profile the cascade crashes within 1 s (docs/world.md)
-    cfg = replace(
-        exp.quick_config(exp.default_config()),
-        backend=Backend.CASADI_RTI,
-        profile=PlantProfile.IDEAL,
-    )
+    cfg = replace(exp.quick_config(exp.default_config()), backend=Backend.CASADI_RTI)
+    assert cfg.profile is PlantProfile.FLIGHT
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return exp.run(cfg, RunContext(seed=0, progress=False))
@@ -53,6 +53,40 @@ def test_learning_helps(result):
         assert err < 0.05 < 0.19 < nominal["coefficient_rel_error_mean"][name]
 
 
+def test_without_the_declared_delays_the_flight_world_crashes_it():
+    # the mechanism: the L-NMPC closes the attitude loop on rotor speeds through 20 ms of
+    # estimate latency, 20 ms of actuator delay and a 40 ms motor lag; not told of them, the
+    # cascade crashes within about a second (with them, the fixture's flight is ok)
+    cfg = replace(
+        cascade.CascadeSquareConfig(controllers=("cascade",)),
+        backend=Backend.CASADI_RTI,
+        laps=1,
+        speed=1.0,
+        t_start=1.5,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        vehicle = cascade.flown_vehicle(cfg)
+        scen = cascade.cascade_scenario(cfg)
+        world = scen.flight.resolve_world(vehicle)
+        assert declared_delays(world).any
+        built = build_cascade("cascade", vehicle, cfg.backend)  # no delays declared
+        log = simulate(
+            vehicle,
+            built.controller,
+            scen.reference,
+            3.0,
+            x0=np.zeros(12),
+            disturbances=(*scen.disturbances, *world.disturbances),
+            config=RunnerConfig(sensors=world.sensors),
+            seed=0,
+            initial_command=[0.0] * 4,
+            compute_latency_s=built.compute_latency_s,
+        )
+    assert log.meta["exit_status"] == "crash"
+    assert log.t[-1] < 2.0
+
+
 def test_config_is_toml_loadable():
     cfg = from_mapping(cascade.CascadeSquareConfig, {"laps": 1, "controllers": ["cascade"]})
     assert cfg.controllers == ("cascade",)
@@ -64,9 +98,9 @@ def test_config_is_toml_loadable():
 
 @pytest.mark.acados
 def test_default_acados_run_in_a_fresh_process(tmp_path):
-    # `aerolearn run nmhe/cascade-square --quick` as a user runs it: acados by default
+    # `aerolearn run nmhe/cascade-square --quick` as a user runs it: acados and the flight world
+    # by default
     cmd = [sys.executable, "-m", "aerolearn.cli", "run", "nmhe/cascade-square", "--quick"]
-    cmd += ["--profile", "ideal"]  # on flight the cascade crashes (docs/world.md)
     proc = subprocess.run(
         [*cmd, "--out", str(tmp_path), "--no-progress"],
         capture_output=True,

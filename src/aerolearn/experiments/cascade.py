@@ -37,7 +37,7 @@ from aerolearn.log import Log
 from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
-from aerolearn.recipes import CASCADE_LABELS, build_cascade
+from aerolearn.recipes import CASCADE_LABELS, build_cascade, declared_delays
 from aerolearn.references import Square
 from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
@@ -268,10 +268,11 @@ def cascade_scenario(cfg: CascadeSquareConfig) -> Scenario:
 def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
     """One seeded flight of run label ``label``."""
     vehicle = flown_vehicle(cfg)
-    built = build_cascade(label, vehicle, cfg.backend, cfg.use_state_estimate)
     scenario = cascade_scenario(cfg)
-    ref = scenario.reference
     world = scenario.flight.resolve_world(vehicle)
+    delays = declared_delays(world)
+    built = build_cascade(label, vehicle, cfg.backend, cfg.use_state_estimate, delays)
+    ref = scenario.reference
     drift = scenario.disturbances[0]
     return simulate(
         vehicle,

@@ -65,6 +65,7 @@ from aerolearn.recipes import (
     build,
     build_cascade,
     check_labels,
+    declared_delays,
 )
 from aerolearn.scenarios import mass_range, resolve
 from aerolearn.sim.faults import Fault, FaultKind, applies, inject, low_level_scale
@@ -434,9 +435,10 @@ def _build(job: FaultJob) -> tuple[Any, Any, Any, Any, float, tuple, RunnerConfi
             ccfg = replace(ccfg, backend=Backend.CASADI_RTI)
         vehicle = cas.flown_vehicle(ccfg)
         scen = cas.cascade_scenario(ccfg)
-        built = build_cascade(job.label, vehicle, ccfg.backend, ccfg.use_state_estimate)
-        ref = scen.reference
         world = scen.flight.resolve_world(vehicle)
+        delays = declared_delays(world)
+        built = build_cascade(job.label, vehicle, ccfg.backend, ccfg.use_state_estimate, delays)
+        ref = scen.reference
         runner = RunnerConfig(sensors=world.sensors)
         extra = {"x0": np.zeros(12), "initial_command": np.zeros(4), "plant": world.meta()}
         dists = (*scen.disturbances, *world.disturbances)
