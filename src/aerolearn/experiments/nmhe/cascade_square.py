@@ -37,7 +37,7 @@ from aerolearn.log import Log
 from aerolearn.models import VehicleParams, load_vehicle
 from aerolearn.ocp import Backend, acados_available
 from aerolearn.parallel import derive_seed
-from aerolearn.recipes import CASCADE_LABELS, build_cascade
+from aerolearn.recipes import CASCADE_LABELS, build_cascade, declared_delays
 from aerolearn.references import Square
 from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
@@ -124,10 +124,19 @@ class CascadeSquareConfig:
 BAND = 0.05
 
 
+#: a change of a coefficient's truth between two samples larger than this share is a switch (the
+#: flight profile's battery sag moves K_F by ~1e-6 per sample; the square waves by 20-40 %)
+SWITCH_THRESHOLD = 1e-3
+
+
 def switch_times(log: Log, names: tuple[str, ...]) -> np.ndarray:
-    """Start of the log and every instant at which one of the truth columns ``names`` jumps, s."""
+    """Start of the log and every instant at which one of the truth columns ``names`` jumps (by
+    more than :data:`SWITCH_THRESHOLD` of its value), s."""
     t = log.t
-    jumps = [t[1:][np.diff(log.truth_of(n)) != 0] for n in names]
+    jumps = []
+    for n in names:
+        x = log.truth_of(n)
+        jumps.append(t[1:][np.abs(np.diff(x)) > SWITCH_THRESHOLD * np.abs(x[1:])])
     return np.unique(np.r_[t[0], *jumps])
 
 
@@ -259,10 +268,11 @@ def cascade_scenario(cfg: CascadeSquareConfig) -> Scenario:
 def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
     """One seeded flight of run label ``label``."""
     vehicle = flown_vehicle(cfg)
-    built = build_cascade(label, vehicle, cfg.backend, cfg.use_state_estimate)
     scenario = cascade_scenario(cfg)
-    ref = scenario.reference
     world = scenario.flight.resolve_world(vehicle)
+    delays = declared_delays(world)
+    built = build_cascade(label, vehicle, cfg.backend, cfg.use_state_estimate, delays)
+    ref = scenario.reference
     drift = scenario.disturbances[0]
     return simulate(
         vehicle,
