@@ -107,10 +107,11 @@ def test_the_catalog_imports_every_module_that_registers_an_experiment():
         if "\n@register\n" in p.read_text()
     }
     assert registering == {m.__name__ for m in catalog.MODULES}
-    assert len(catalog.names()) == len(base._REGISTRY) >= 24
-    # each registered class lives in its chapter's package, named after its registry prefix
-    for name in catalog.names():
-        mod = type(catalog.get(name)).__module__
+    # the shipped experiments (tests may register their own beside them)
+    shipped = {n: c.__module__ for n, c in base._REGISTRY.items() if c.__module__ in registering}
+    assert len(shipped) >= 24 and set(shipped) <= set(catalog.names())
+    # each lives in its chapter's package, named after its registry prefix
+    for name, mod in shipped.items():
         prefix = name.split("/")[0]
         if prefix != "scenario":
             assert mod.startswith(f"aerolearn.experiments.{prefix}."), (name, mod)
