@@ -83,7 +83,7 @@ def test_a_slow_controller_flown_realtime_applies_late_and_skips_events():
     # its 30 ms: the plant flew on under the old command meanwhile
     assert _effect_delay(instant, hover) == pytest.approx(PERIOD)
     assert _effect_delay(slow, hover) >= 1.5 * PERIOD
-    comp = metrics.summary(slow)["compute"]
+    comp = metrics.summary(slow).compute
     assert comp["mode"] == "realtime" and comp["period_ms"] == pytest.approx(20.0)
     assert comp["median_ms"] >= 1.5 * PERIOD * 1e3
     assert comp["late_per_1000"] >= 900
@@ -97,7 +97,7 @@ def test_a_slow_controller_flown_realtime_applies_late_and_skips_events():
     assert np.all(np.isfinite(slow.meas[skipped]))
     assert slow.meta["compute"]["skipped_events"] == comp["skipped_events"]
     # the instant controller's commands are on time
-    assert metrics.summary(instant)["compute"]["late_per_1000"] == 0.0
+    assert metrics.summary(instant).compute["late_per_1000"] == 0.0
 
 
 def _applied_ticks(latency: float) -> tuple[int, int]:
@@ -137,7 +137,7 @@ def test_declared_latency_applies_whole_ticks_later():
     log = _fly(StepController(), latency=4.3e-3)
     assert log.meta["compute"]["declared_ticks"] == 3
     assert np.all(log.ctrl["compute_latency_ms"] == pytest.approx(6.0))
-    comp = metrics.summary(log)["compute"]
+    comp = metrics.summary(log).compute
     assert comp["declared_ms"] == pytest.approx(4.3) and comp["late_per_1000"] == 0.0
 
 
@@ -151,7 +151,7 @@ def test_declared_runs_are_bitwise_identical_even_with_a_sleeping_controller(tmp
     # the log keeps the timing through a save and load
     back = Log.load(a.save(tmp_path / "a.npz"))
     assert back.equals(a) and back.meta["compute"] == a.meta["compute"]
-    assert metrics.summary(back)["compute"] == metrics.summary(a)["compute"]
+    assert metrics.summary(back).compute == metrics.summary(a).compute
 
 
 def test_compute_timing_context_overrides_every_flight():
@@ -215,7 +215,7 @@ def test_gp_fit_runs_off_the_loop_and_its_wait_is_not_computation(monkeypatch):
     join = np.flatnonzero(log.t >= ready - 1e-9)[0]
     assert ctrl["offloop_wait_ms"][join] > 300.0
     assert ctrl["compute_ms"][join] < 500.0
-    comp = metrics.summary(log)["compute"]
+    comp = metrics.summary(log).compute
     assert comp["max_ms"] < 500.0
     assert comp["declared_ms"] == pytest.approx(6.3)
 

@@ -100,7 +100,7 @@ def test_the_report_says_whether_an_overrun_was_the_machines_load(tmp_path):
     log = simulate(v, ctrl, Hover(point=(0.0, 0.0, 1.0), duration=1.0), 1.0)
     log.meta["machine"] = {"cpu_share": 0.3, "load_average": [4.0, 4.5], "cpus": 2}
     log.meta["backend"] = ctrl.config.backend.value  # as a recipe's flight records it
-    res = ExperimentResult(runs={"nmpc": metrics.summary(log)}, logs={"nmpc": log})
+    res = ExperimentResult(runs={"nmpc": metrics.summary(log).to_json()}, logs={"nmpc": log})
     write_report("deadline", "a planted overrun", {}, res, tmp_path, seed=0, quick=False)
     text = (tmp_path / "report.md").read_text()
     assert "overran its solve-time budget" in text

@@ -238,7 +238,8 @@ def test_estimation_errors_and_bounds() -> None:
 
 def test_summary_is_json_ready_and_consistent() -> None:
     log = estimation_log()
-    s = metrics.summary(log, transient_s=1.0)
+    typed = metrics.summary(log, transient_s=1.0)
+    s = typed.to_json()
     assert json.loads(json.dumps(s)) == s
     for k in (
         "euclidean_error_mean_m",
@@ -253,10 +254,17 @@ def test_summary_is_json_ready_and_consistent() -> None:
     assert s["exit_status"] == "completed"
     assert s["estimation"]["Fx"] == {"mae": pytest.approx(4.0), "at_bound_fraction": 1.0}
     assert s["n_samples"] == 100
+    # the typed fields are the row's values; the row is a fresh dict each time
+    assert typed.exit_status == "completed" and typed.n_samples == 100
+    assert typed.has_estimates and typed.estimation == s["estimation"]
+    assert typed.solve_time_ms is None and typed.compute is None
+    s["extra"] = 1
+    assert "extra" not in typed.to_json()
     s2 = metrics.summary(offset_log(), window=(0.5, 1.0))
-    assert s2["euclidean_error_mean_m"] == pytest.approx(0.2)
-    assert s2["path_error_mean_m"] <= s2["euclidean_error_mean_m"] + 1e-12
-    assert isinstance(s2["abs_error_mean_m"][0], float)
+    assert s2.euclidean_error_mean_m == pytest.approx(0.2)
+    assert s2.path_error_mean_m <= s2.euclidean_error_mean_m + 1e-12
+    assert isinstance(s2.abs_error_mean_m[0], float)
+    assert not s2.has_estimates and "estimation" not in s2.to_json()
 
 
 def test_aggregate_repeats() -> None:
@@ -271,7 +279,7 @@ def test_aggregate_repeats() -> None:
             ctrl={"solve_time_ms": np.full(n, 1.0 + k), "status": np.zeros(n)},
             exit_status="completed" if k < 2 else "diverged",
         )
-        sums.append(metrics.summary(log))
+        sums.append(metrics.summary(log).to_json())
     agg = aggregation.aggregate(sums)
     assert json.loads(json.dumps(agg)) == agg
     m = agg["metrics"]

@@ -54,7 +54,7 @@ def planted_log(at_bound: float, fallbacks: int = 0, slow_steps: int = 0) -> Log
 
 
 def _report(tmp_path, logs, quick=False, thesis=()):
-    runs = {k: metrics.summary(v) for k, v in logs.items()}
+    runs = {k: metrics.summary(v).to_json() for k, v in logs.items()}
     res = ExperimentResult(runs=runs, logs=logs, thesis=list(thesis), notes=["own note"])
     write_report("test/x", "planted", {}, res, tmp_path, seed=0, quick=quick)
     return (tmp_path / "report.md").read_text(), json.loads((tmp_path / "metrics.json").read_text())
@@ -119,7 +119,7 @@ def test_quick_run_says_it_is_not_the_thesis_flight(tmp_path):
 
 def test_aggregated_repeats_warn_on_the_worst_repeat():
     agg = aggregation.aggregate(
-        [metrics.summary(planted_log(0.0)), metrics.summary(planted_log(0.3))]
+        [metrics.summary(planted_log(0.0)).to_json(), metrics.summary(planted_log(0.3)).to_json()]
     )
     notes = solver_stats.reliability_notes("x", agg)
     assert any("30.0 %" in n for n in notes)

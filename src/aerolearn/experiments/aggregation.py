@@ -80,7 +80,8 @@ def _aggregate_values(vals: list[Any]) -> dict[str, Any]:
 
 
 def aggregate(summaries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Combine the :func:`~aerolearn.experiments.metrics.summary` dicts of repeated runs.
+    """Combine the metrics rows of repeated runs
+    (:meth:`~aerolearn.experiments.metrics.RunSummary.to_json`).
 
     Nested dicts are flattened with dots (``constraint_violations.count``,
     ``solve_time_ms.p99``, ``estimation.m.mae``), and so are lists of dicts, by index

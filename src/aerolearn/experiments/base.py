@@ -77,7 +77,7 @@ class ExperimentResult:
 
     Attributes
     ----------
-    runs : run label -> metrics summary (see :func:`aerolearn.experiments.metrics.summary`),
+    runs : run label -> metrics row (see :meth:`aerolearn.experiments.metrics.RunSummary.to_json`),
         possibly extended with experiment-specific metrics
     logs : run label -> log (saved beside the report, used for the standard figures)
     figures : file stem -> matplotlib figure (experiment-specific figures)

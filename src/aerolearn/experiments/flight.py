@@ -215,7 +215,7 @@ def fly_labels(
 
     Returns
     -------
-    logs, runs : label -> log, and label -> :func:`aerolearn.experiments.metrics.summary` plus
+    logs, runs : label -> log, and label -> :func:`aerolearn.experiments.metrics.summary`'s row plus
         the estimation summary and ``z_error_max_m`` (m). A label whose flight raised (a user's
         controller, say) has no log and the row of :func:`error_run`; the others still fly. A
         :class:`~aerolearn.errors.ConfigError` is raised as it is.
@@ -239,7 +239,7 @@ def fly_labels(
             runs[label] = error or {}
             continue
         logs[label] = log
-        run = metrics.summary(log, window=window, reference=scenario.reference)
+        run = metrics.summary(log, window=window, reference=scenario.reference).to_json()
         run |= learning_metrics(log, transient_s)
         run["z_error_max_m"] = float(np.max(np.abs(log.pos[:, 2] - log.ref_pos[:, 2])))
         if log.meta.get("recipe_notes"):

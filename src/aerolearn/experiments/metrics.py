@@ -6,7 +6,8 @@ dropouts), and takes an optional evaluation ``window = (t0, t1)`` in s selecting
 plain Python floats, ints, lists and dicts, ready for JSON. A non-finite true state (a diverged
 run) propagates as NaN rather than being hidden.
 
-:func:`summary` gives the standard per-run dict. The metrics it gathers from elsewhere:
+:func:`summary` gives the standard metrics of a run (a :class:`RunSummary`; ``to_json()`` is
+its row of ``metrics.json``). The metrics it gathers from elsewhere:
 :mod:`aerolearn.experiments.solver_stats` (how long each solver took, failed and fell back, the
 runner's compute timing, :func:`~aerolearn.experiments.solver_stats.reliability` and its
 sentences), :mod:`aerolearn.experiments.estimation_stats` (estimation errors and estimates at
@@ -15,9 +16,11 @@ their bounds); :func:`aerolearn.experiments.aggregation.aggregate` combines repe
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -236,23 +239,89 @@ def constraint_violations(
 
 
 # --------------------------------------------------------------------------------------- summary
+@dataclass(frozen=True)
+class RunSummary:
+    """The standard metrics of one run (:func:`summary`); :meth:`to_json` is its row of
+    ``metrics.json``.
+
+    Attributes
+    ----------
+    euclidean_error_mean_m : mean Euclidean position error, m
+    path_error_mean_m : mean distance to the reference's path, m
+    z_error_mean_m : mean |z error|, m
+    abs_error_mean_m : mean |error| per axis [x, y, z], m
+    constraint_violations : ``{count, worst, nonfinite}`` of the commands against their bounds
+    exit_status : the runner's exit status (``log.meta["exit_status"]``; None if absent)
+    n_samples : samples in the window
+    window : [t0, t1] actually covered, s
+    reliability : :func:`~aerolearn.experiments.solver_stats.reliability` over the window
+    solve_time_ms : ``{median, p99, max}`` of the controller's solve times (None: not logged)
+    solver_failures : the controller's solver failures (None: not logged)
+    has_estimates : the log has estimates (then ``estimation`` is in the JSON row)
+    estimation : :func:`~aerolearn.experiments.estimation_stats.estimation_summary` after the
+        transient (None: no estimates, or a run that ended within the transient)
+    compute : :func:`~aerolearn.experiments.solver_stats.compute_summary` (None: the runner did
+        not time the controller)
+    """
+
+    euclidean_error_mean_m: float
+    path_error_mean_m: float
+    z_error_mean_m: float
+    abs_error_mean_m: list[float]
+    constraint_violations: dict[str, Any]
+    exit_status: str | None
+    n_samples: int
+    window: list[float]
+    reliability: dict[str, Any]
+    solve_time_ms: dict[str, float] | None = None
+    solver_failures: int | None = None
+    has_estimates: bool = False
+    estimation: dict[str, Any] | None = None
+    compute: dict[str, Any] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON-ready row (a fresh dict: callers extend it with their own metrics); the
+        optional keys only where they apply, in the order ``metrics.json`` has always had."""
+        out: dict[str, Any] = {
+            "euclidean_error_mean_m": self.euclidean_error_mean_m,
+            "path_error_mean_m": self.path_error_mean_m,
+            "z_error_mean_m": self.z_error_mean_m,
+            "abs_error_mean_m": list(self.abs_error_mean_m),
+            "constraint_violations": copy.deepcopy(self.constraint_violations),
+            "exit_status": self.exit_status,
+            "n_samples": self.n_samples,
+            "window": list(self.window),
+        }
+        if self.solve_time_ms is not None:
+            out["solve_time_ms"] = dict(self.solve_time_ms)
+        if self.solver_failures is not None:
+            out["solver_failures"] = self.solver_failures
+        if self.has_estimates:
+            out["estimation"] = copy.deepcopy(self.estimation)
+        out["reliability"] = copy.deepcopy(self.reliability)
+        if self.compute is not None:
+            out["compute"] = copy.deepcopy(self.compute)
+        return out
+
+
 def summary(
     log: Log,
     window: Window = None,
     reference: Reference | None = None,
     transient_s: float = 0.0,
-) -> dict[str, Any]:
-    """The standard per-run metrics dict (JSON-ready).
+) -> RunSummary:
+    """The standard metrics of one run (:class:`RunSummary`; ``.to_json()`` is its JSON row).
 
-    Keys: ``euclidean_error_mean_m``, ``path_error_mean_m``, ``z_error_mean_m``,
+    Keys of the row: ``euclidean_error_mean_m``, ``path_error_mean_m``, ``z_error_mean_m``,
     ``abs_error_mean_m`` ([x, y, z]), ``constraint_violations`` ({count, worst, nonfinite}),
     ``exit_status`` (``log.meta["exit_status"]``, None if absent), ``n_samples``, ``window``
     ([t0, t1] actually covered, s); where logged, ``solve_time_ms`` ({median, p99, max}) and
     ``solver_failures``; where the log has estimates, ``estimation`` (see
-    :func:`~aerolearn.experiments.estimation_stats.estimation_summary`, after ``transient_s`` s); ``reliability`` (see
-    :func:`~aerolearn.experiments.solver_stats.reliability`, over the window without the transient); where the runner timed the
-    controller, ``compute`` (see :func:`~aerolearn.experiments.solver_stats.compute_summary`: mode, declared and measured step times
-    in ms, late commands per 1,000 events, skipped events, the period in ms).
+    :func:`~aerolearn.experiments.estimation_stats.estimation_summary`, after ``transient_s``
+    s); ``reliability`` (see :func:`~aerolearn.experiments.solver_stats.reliability`, over the
+    window without the transient); where the runner timed the controller, ``compute`` (see
+    :func:`~aerolearn.experiments.solver_stats.compute_summary`: mode, declared and measured step
+    times in ms, late commands per 1,000 events, skipped events, the period in ms).
 
     Parameters
     ----------
@@ -262,31 +331,28 @@ def summary(
     transient_s : estimation transient skipped at the start of the window, s
     """
     sub = _select(log, window)
-    out: dict[str, Any] = {
-        "euclidean_error_mean_m": euclidean_error_mean_m(log, window),
-        "path_error_mean_m": path_error_mean_m(log, window, reference),
-        "z_error_mean_m": z_error_mean_m(log, window),
-        "abs_error_mean_m": abs_error_mean_m(log, window),
-        "constraint_violations": constraint_violations(log, window),
-        "exit_status": log.meta.get("exit_status"),
-        "n_samples": len(sub),
-        "window": [float(sub.t[0]), float(sub.t[-1])],
-    }
-    st = solve_time_ms(log, window)
-    if st is not None:
-        out["solve_time_ms"] = st
-    fails = solver_failures(log, window)
-    if fails is not None:
-        out["solver_failures"] = fails
-    if _estimate_names(log):
+    estimation = None
+    has_estimates = bool(_estimate_names(log))
+    if has_estimates:
         # a run that ended (crashed, flew away) within the transient has no estimation figures
         late = sub.window(float(sub.t[0]) + float(transient_s), np.inf) if len(sub) else sub
-        out["estimation"] = estimation_summary(log, window, transient_s) if len(late) else None
-    out["reliability"] = reliability(log, window)
-    comp = compute_summary(log, window)
-    if comp is not None:
-        out["compute"] = comp
-    return out
+        estimation = estimation_summary(log, window, transient_s) if len(late) else None
+    return RunSummary(
+        euclidean_error_mean_m=euclidean_error_mean_m(log, window),
+        path_error_mean_m=path_error_mean_m(log, window, reference),
+        z_error_mean_m=z_error_mean_m(log, window),
+        abs_error_mean_m=abs_error_mean_m(log, window),
+        constraint_violations=constraint_violations(log, window),
+        exit_status=log.meta.get("exit_status"),
+        n_samples=len(sub),
+        window=[float(sub.t[0]), float(sub.t[-1])],
+        solve_time_ms=solve_time_ms(log, window),
+        solver_failures=solver_failures(log, window),
+        has_estimates=has_estimates,
+        estimation=estimation,
+        reliability=reliability(log, window),
+        compute=compute_summary(log, window),
+    )
 
 
 def command_at_bound(log: Log, from_s: float = 0.0, rel_tol: float = 1e-3) -> dict[str, float]:

@@ -192,7 +192,8 @@ def reliability(log: Log, window: Window = None) -> dict[str, Any]:
     -------
     dict
         ``at_bound_fraction``: per estimated parameter, the fraction of the (finite) samples at a
-        bound (see :func:`~aerolearn.experiments.estimation_stats.estimate_at_bound_fraction`; None when the log records no bounds for it);
+        bound (see :func:`~aerolearn.experiments.estimation_stats.estimate_at_bound_fraction`;
+        None when the log records no bounds for it);
         ``solvers``: :func:`solver_reliability`.
     """
     return {
@@ -204,7 +205,8 @@ def reliability(log: Log, window: Window = None) -> dict[str, Any]:
 
 
 def flat_reliability(rel: Mapping[str, Any]) -> dict[str, Any]:
-    """Flatten a :func:`reliability` dict, or the ``reliability.*`` metrics of :func:`~aerolearn.experiments.aggregation.aggregate`
+    """Flatten a :func:`reliability` dict, or the ``reliability.*`` metrics of
+    :func:`~aerolearn.experiments.aggregation.aggregate`
     (worst repeat: the largest value), into ``{dotted key: value}``."""
     if "metrics" in rel:  # aggregated over repeats
         flat: dict[str, Any] = {}
@@ -223,7 +225,8 @@ def reliability_notes(
     """Plain sentences for a report: each estimate at a bound for more than ``at_bound_warn`` of
     the flight, each solver that fell back or failed, and each p99 solve time above its period.
 
-    ``rel`` is a :func:`reliability` dict, or an aggregated run of :func:`~aerolearn.experiments.aggregation.aggregate` (then each
+    ``rel`` is a :func:`reliability` dict, or an aggregated run of
+    :func:`~aerolearn.experiments.aggregation.aggregate` (then each
     figure is its worst repeat's).
     """
     flat = flat_reliability(rel)

@@ -88,12 +88,14 @@ class QuarrySwitchExperiment(Experiment):
             s = metrics.summary(log, window=(cfg.switch_s, math.inf), reference=ref)
             b = metrics.summary(log, window=(0.0, cfg.switch_s), reference=ref)
             runs[key]["after_switch"] = {
-                k: s[k] for k in ("euclidean_error_mean_m", "abs_error_mean_m")
+                "euclidean_error_mean_m": s.euclidean_error_mean_m,
+                "abs_error_mean_m": s.abs_error_mean_m,
             }
             runs[key]["before_switch"] = {
-                k: b[k] for k in ("euclidean_error_mean_m", "abs_error_mean_m")
+                "euclidean_error_mean_m": b.euclidean_error_mean_m,
+                "abs_error_mean_m": b.abs_error_mean_m,
             }
-            after[key] = s["euclidean_error_mean_m"]
+            after[key] = s.euclidean_error_mean_m
         rows = [
             ThesisRow("NMPC Euclidean mean error [cm]", "50.24", _cm(runs, "nmpc")),
             ThesisRow(

@@ -351,7 +351,7 @@ def _fly_set(
             runs[key] = error or {}
             continue
         logs[key] = log
-        runs[key] = metrics.summary(log, window=window, reference=ref) | _gp_metrics(
+        runs[key] = metrics.summary(log, window=window, reference=ref).to_json() | _gp_metrics(
             log, wind, t_from
         )
     return logs, runs

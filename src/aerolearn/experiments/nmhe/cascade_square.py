@@ -358,7 +358,7 @@ class CascadeSquareExperiment(Experiment):
         for label in cfg.controllers:
             log = fly_cascade(label, cfg, seed, ctx.progress)
             logs[label] = log
-            runs[label] = metrics.summary(log, reference=ref, transient_s=cfg.settle_s)
+            runs[label] = metrics.summary(log, reference=ref, transient_s=cfg.settle_s).to_json()
             runs[label] |= cascade_metrics(log, cfg.settle_s, nominal)
         rows = self._rows(runs)
         extra: dict[str, Any] = {
