@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -250,3 +252,17 @@ def test_the_off_loop_job_runs_in_another_process_where_the_platform_forks():
         assert pid != os.getpid()
     else:
         assert pid == os.getpid()
+
+
+def test_a_mixture_loads_scikit_learn_before_its_fit_child_is_forked():
+    # the forked fit child must not import scikit-learn itself (a child importing it, forked from
+    # a process with torch's and Ray's threads, crashed); a fresh interpreter shows the mixture
+    # loads it at construction, and that importing the module alone does not
+    code = (
+        "import sys\n"
+        "from aerolearn.learning.mixture import DisturbanceMixture\n"
+        "assert 'sklearn.gaussian_process' not in sys.modules\n"
+        "DisturbanceMixture()\n"
+        "assert 'sklearn.gaussian_process' in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

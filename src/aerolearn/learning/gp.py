@@ -141,6 +141,18 @@ def pp_kernel(ta: np.ndarray, tb: np.ndarray, hyper: Hyperparameters) -> np.ndar
     )
 
 
+def preload_fit() -> None:
+    """Import what :func:`fit_hyperparameters` needs (scikit-learn's GP) now.
+
+    A :class:`~aerolearn.learning.mixture.DisturbanceMixture` runs its fit in a forked child
+    process. A child that imports scikit-learn itself, forked from a process whose other threads
+    (torch's, Ray's) held locks, was seen to crash in that import; with the modules loaded before
+    the fork, the child only runs the fit. Also keeps the import's ~1 s out of the control loop.
+    """
+    # lazy: the optional heavy dependency, loaded where a mixture is built, not at package import
+    import sklearn.gaussian_process  # noqa: F401
+
+
 def fit_hyperparameters(
     A: np.ndarray,
     y: np.ndarray,
@@ -168,6 +180,8 @@ def fit_hyperparameters(
     -------
     Hyperparameters with the maximum-evidence values.
     """
+    # lazy: scikit-learn (about 1 s to import) loads only where a fit runs; a mixture loads it at
+    # construction (preload_fit), so that its forked fit child never imports it
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, ExpSineSquared, WhiteKernel
 

@@ -151,6 +151,7 @@ class DisturbanceMixture(MergedWindow):
         if self.config.compiled and self.config.kernel is KernelKind.SE:
             gp_native.available()  # compile the C kernels now, not in the step that needs them
         _threadpools()  # and find the BLAS pools now, not in the first refresh
+        gp.preload_fit()  # and scikit-learn, so that the forked fit child never imports it
         self._fit: _PendingFit | None = None
         #: the fit's latency is its measured wall time (the runner's REALTIME timing)
         self.fit_realtime = False
