@@ -9,16 +9,17 @@ import pytest
 from aerolearn import recipes
 from aerolearn.errors import ConfigError
 from aerolearn.models import load_vehicle
-from aerolearn.recipes import FlightSetting, LabelSettings, LearningOptions, build
+from aerolearn.ocp import Backend
+from aerolearn.recipes import FlightSetting, LabelSettings, LearningOptions, build, registry
 
 
 def test_entry_point_labels_are_registered(monkeypatch):
     ep = metadata.EntryPoint(
         name="ep-pid", value="aerolearn.control.pid:PidController", group=recipes.ENTRY_POINT_GROUP
     )
-    monkeypatch.setattr(recipes, "_ENTRY_POINTS_LOADED", False)
-    monkeypatch.setattr(recipes.metadata, "entry_points", lambda group: [ep])
-    monkeypatch.setattr(recipes, "_RECIPES", dict(recipes._RECIPES))
+    monkeypatch.setattr(registry, "_ENTRY_POINTS_LOADED", False)
+    monkeypatch.setattr(registry.metadata, "entry_points", lambda group: [ep])
+    monkeypatch.setattr(registry, "_RECIPES", dict(registry._RECIPES))
     assert "ep-pid" in recipes.registered_labels()
     recipes.check_labels(["ep-pid", "sl-flc"])
     built = build("ep-pid", FlightSetting(load_vehicle("quad-micro")))
@@ -26,7 +27,7 @@ def test_entry_point_labels_are_registered(monkeypatch):
 
 
 def test_thrust_bounds_scale_with_the_flown_vehicle():
-    opts = LabelSettings(learning=LearningOptions(backend=recipes.Backend.CASADI_RTI))
+    opts = LabelSettings(learning=LearningOptions(backend=Backend.CASADI_RTI))
     tri = build("nmpc", FlightSetting(load_vehicle("tricopter-3dp")), opts).controller
     quad = build("nmpc", FlightSetting(load_vehicle("quad-m100")), opts).controller
     assert tri.config.bound_mass == pytest.approx(1.9)  # the thesis's value for its tricopter
@@ -36,7 +37,7 @@ def test_thrust_bounds_scale_with_the_flown_vehicle():
 
 def test_explicit_bounds_that_miss_the_scenario_warn_and_are_noted():
     opts = LabelSettings(
-        learning=LearningOptions(backend=recipes.Backend.CASADI_RTI, mass_bounds=(1.35, 2.0))
+        learning=LearningOptions(backend=Backend.CASADI_RTI, mass_bounds=(1.35, 2.0))
     )
     setting = FlightSetting(load_vehicle("tricopter-3dp"), mass_range=(0.985, 1.442))
     with pytest.warns(recipes.BoundsWarning, match="mass_bounds"):

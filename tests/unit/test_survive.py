@@ -18,12 +18,13 @@ from aerolearn.experiments.faults import campaign, config, flights, tables
 from aerolearn.experiments.flight import fly_built
 from aerolearn.experiments.report import _run_notes
 from aerolearn.models import GRAVITY, load_vehicle
+from aerolearn.ocp import Backend
 from aerolearn.recipes import CASCADE_LABELS, FlightSetting, LabelSettings, LearningOptions, build
 from aerolearn.references import Hover
 from aerolearn.sim.faults import Fault, FaultKind, inject
 from aerolearn.sim.runner import ThrustBoundWarning, simulate
 
-RTI = LabelSettings(learning=LearningOptions(backend=recipes.Backend.CASADI_RTI))
+RTI = LabelSettings(learning=LearningOptions(backend=Backend.CASADI_RTI))
 
 
 def test_nmpc_thrust_bounds_come_from_the_flown_vehicle():
