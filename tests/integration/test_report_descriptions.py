@@ -19,7 +19,7 @@ from aerolearn.experiments import catalog
 from aerolearn.experiments.flight import FlightConfig
 from aerolearn.experiments.run import run_experiment
 from aerolearn.log import Log
-from aerolearn.sim.disturbances import WindLevel
+from aerolearn.sim.wind import WindLevel
 
 
 def _changed(name: str):

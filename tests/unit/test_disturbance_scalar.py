@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 
 from aerolearn.models.dynamics import rotation_zyx
-from aerolearn.sim.disturbances import (
-    AIR_DENSITY,
-    Effect,
-    Fan,
-    FanGust,
-    OutdoorWind,
-    thesis_fans,
-)
+from aerolearn.sim.disturbances import AIR_DENSITY, Effect
+from aerolearn.sim.wind import Fan, FanGust, OutdoorWind, thesis_fans
 
 
 def _array_wind(fan: FanGust, t: float, p: np.ndarray) -> np.ndarray:

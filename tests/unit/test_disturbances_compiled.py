@@ -19,19 +19,16 @@ from aerolearn.sim.disturbances import (
     ConstantForce,
     Disturbance,
     Effect,
-    Fan,
-    FanGust,
     GroundEffect,
-    OutdoorWind,
     PayloadDrop,
     ThrustMapError,
     has_compiled_form,
-    thesis_fans,
 )
 from aerolearn.sim.effects import CompiledEffect, compilable, run_inputs
 from aerolearn.sim.plant import EXT_SIZE, ChunkEvents, PlantConfig, PlantModel
 from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import SensorConfig
+from aerolearn.sim.wind import Fan, FanGust, OutdoorWind, thesis_fans
 
 V = load_vehicle("tricopter-3dp")
 CFG = PlantConfig()

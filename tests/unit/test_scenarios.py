@@ -16,7 +16,8 @@ from aerolearn.scenarios import (
     scenario_from_mapping,
     shipped_scenarios,
 )
-from aerolearn.sim.disturbances import FanGust, PayloadDrop
+from aerolearn.sim.disturbances import PayloadDrop
+from aerolearn.sim.wind import FanGust
 
 
 def test_every_experiment_scenario_ships_in_sync():

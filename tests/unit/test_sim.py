@@ -17,19 +17,17 @@ from aerolearn.sim.disturbances import (
     CoefficientDrift,
     CommandDelay,
     ConstantForce,
-    FanGust,
     GroundEffect,
     GroundEffectModel,
     MotorLag,
-    OutdoorWind,
     PayloadDrop,
     ground_effect_ratio,
-    thesis_fans,
 )
 from aerolearn.sim.outcome import ExitStatus
 from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
 from aerolearn.sim.runner import RunnerConfig, simulate
 from aerolearn.sim.sensors import DropoutMode, SensorConfig
+from aerolearn.sim.wind import FanGust, OutdoorWind, thesis_fans
 
 V = load_vehicle("tricopter-3dp")
 Q = load_vehicle("quad-micro")

@@ -50,7 +50,7 @@ from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.models import GRAVITY, rk4, translational_ode
 from aerolearn.ocp import Backend
 from aerolearn.references.paths import WallSurvey
-from aerolearn.sim.disturbances import OutdoorWind
+from aerolearn.sim.wind import OutdoorWind
 
 MASS_M100 = 3.8
 HORIZON_STEPS = 16

@@ -2,7 +2,7 @@
 
 Flies the ``nmpc-nmhe`` recipe (acados where it loads, else the backend that flies, named in
 the result) on the 3D-printed tricopter around a 1 m circle at 0.5 m/s through the thesis's two
-fans (level 2, with turbulence: :class:`~aerolearn.sim.disturbances.FanGust`) for ``steps``
+fans (level 2, with turbulence: :class:`~aerolearn.sim.wind.FanGust`) for ``steps``
 controller steps (50 Hz: 10^5 steps are 2,000 s of flight). The controller is wrapped in a probe
 that times every loop step (the wall time from one controller call to the next: plant, low-level
 loop, estimator, controller and logging) and samples the resident set size (``/proc/self/statm``)
@@ -33,8 +33,8 @@ from aerolearn.models import load_vehicle
 from aerolearn.ocp import Backend
 from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references import Circle, Reference
-from aerolearn.sim.disturbances import FanGust
 from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.wind import FanGust
 
 
 def rss_mib() -> float:

@@ -20,9 +20,10 @@ import numpy as np
 from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import load_vehicle
 from aerolearn.references import Hover
-from aerolearn.sim.disturbances import FanGust, GroundEffect, OutdoorWind, PayloadDrop
+from aerolearn.sim.disturbances import GroundEffect, PayloadDrop
 from aerolearn.sim.plant import PlantConfig
 from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.wind import FanGust, OutdoorWind
 
 
 @dataclass

@@ -53,6 +53,7 @@ from aerolearn.interfaces import Reference
 from aerolearn.models.params import VehicleParams, resolve_vehicle
 from aerolearn.references.factory import REFERENCE_CLASSES, ReferenceKind, reference_from_config
 from aerolearn.sim import disturbances as dist
+from aerolearn.sim import wind
 from aerolearn.sim.lowlevel import LowLevelConfig
 from aerolearn.sim.plant import PlantConfig
 from aerolearn.sim.profile import (
@@ -171,8 +172,8 @@ class DisturbanceKind(enum.Enum):
 DISTURBANCE_CLASSES: Mapping[DisturbanceKind, type] = {
     DisturbanceKind.PAYLOAD_DROP: dist.PayloadDrop,
     DisturbanceKind.GROUND_EFFECT: dist.GroundEffect,
-    DisturbanceKind.FAN_GUST: dist.FanGust,
-    DisturbanceKind.OUTDOOR_WIND: dist.OutdoorWind,
+    DisturbanceKind.FAN_GUST: wind.FanGust,
+    DisturbanceKind.OUTDOOR_WIND: wind.OutdoorWind,
     DisturbanceKind.COEFFICIENT_DRIFT: dist.CoefficientDrift,
     DisturbanceKind.BATTERY_SAG: dist.BatterySag,
     DisturbanceKind.COMMAND_DELAY: dist.CommandDelay,

@@ -8,7 +8,7 @@ flight's order) and the current rows of their random series (``rows``), returnin
 ``[m, K_F, K_tau, f_x, f_y, f_z, tau_x, tau_y, tau_z]`` that the plant step reads. The
 disturbances accumulate in the flight's order, as :meth:`~aerolearn.sim.disturbances.Disturbance.
 apply` does, so the compiled effects are those of the Python evaluation (bit for bit, except the
-fans' relative velocity: see :func:`~aerolearn.sim.disturbances._world_velocity_sx`).
+fans' relative velocity: see :func:`~aerolearn.sim.disturbances.world_velocity_sx`).
 
 The function depends only on the layout (each disturbance's class, number of parameters and
 table widths), so one compiled library serves every flight of that layout; it is compiled with

@@ -18,8 +18,8 @@ from aerolearn.log import Log
 from aerolearn.ocp.problem import Backend
 from aerolearn.recipes import GpOptions, LabelSettings, LearningOptions, NmheParams, NmpcWeights
 from aerolearn.references.paths import WallSurvey
-from aerolearn.sim.disturbances import OutdoorWind
 from aerolearn.sim.runner import initial_state
+from aerolearn.sim.wind import OutdoorWind
 
 #: Fig. 5.4 (cm): Euclidean mean error of NMPC, NMHE-NMPC, GP-NMPC; per-axis errors
 THESIS_EUCLIDEAN = {"nmpc": 55.29, "nmpc-nmhe": 46.31, "gp-nmpc": 35.63}

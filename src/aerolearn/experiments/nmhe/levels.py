@@ -17,7 +17,8 @@ from aerolearn.experiments.studies import LEVEL_STUDY_POLICY, StudyGroup, level_
 from aerolearn.recipes import LabelSettings, LearningOptions
 from aerolearn.references import Circle, Reference, SinusoidalHover
 from aerolearn.scenarios import Scenario, start_ramp_s
-from aerolearn.sim.disturbances import FanGust, PayloadDrop, WindLevel, thesis_fans
+from aerolearn.sim.disturbances import PayloadDrop
+from aerolearn.sim.wind import FanGust, WindLevel, thesis_fans
 
 
 @dataclass(frozen=True)

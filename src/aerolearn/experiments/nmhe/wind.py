@@ -14,7 +14,7 @@ from aerolearn.parallel import derive_seed
 from aerolearn.recipes import LabelSettings, LearningOptions
 from aerolearn.references import SinusoidalHover, SlantedCircle
 from aerolearn.scenarios import Scenario, start_ramp_s
-from aerolearn.sim.disturbances import FanGust, WindLevel, thesis_fans
+from aerolearn.sim.wind import FanGust, WindLevel, thesis_fans
 
 
 @dataclass(frozen=True)

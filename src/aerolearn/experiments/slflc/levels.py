@@ -18,7 +18,8 @@ from aerolearn.experiments.slflc.wind_hover import WindHoverConfig, _fan_gust, _
 from aerolearn.experiments.studies import LEVEL_STUDY_POLICY, StudyGroup, level_study
 from aerolearn.references import Hover
 from aerolearn.scenarios import Scenario
-from aerolearn.sim.disturbances import PayloadDrop, WindLevel
+from aerolearn.sim.disturbances import PayloadDrop
+from aerolearn.sim.wind import WindLevel
 
 
 def _level_study(
@@ -171,7 +172,7 @@ class WindLevelsConfig(WindHoverConfig):
 
     Attributes
     ----------
-    levels : :class:`~aerolearn.sim.disturbances.WindLevel` values (1, 2, 3)
+    levels : :class:`~aerolearn.sim.wind.WindLevel` values (1, 2, 3)
     repeats : flights per level and controller (thesis: 10)
     sensitivity : must stay false: the level study flies no sensitivity flights (the drag
         area's effect on the headline is shown by ``slflc/wind-hover``)

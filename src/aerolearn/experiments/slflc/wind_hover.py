@@ -32,7 +32,7 @@ from aerolearn.experiments.slflc.aerial import (
 )
 from aerolearn.references import SinusoidalHover
 from aerolearn.scenarios import Scenario
-from aerolearn.sim.disturbances import FanGust, WindLevel, thesis_fans
+from aerolearn.sim.wind import FanGust, WindLevel, thesis_fans
 
 
 @dataclass(frozen=True)
@@ -131,7 +131,7 @@ class WindHoverExperiment(Experiment):
         notes = [
             *_common_notes(cfg, d0),
             "Fans 2.2 m from the origin blowing along -x and +y at 4.2-4.8 m/s (ch. 4); drag "
-            "calibrated by the simulator (aerolearn.sim.disturbances.FanGust). The FLC keeps an "
+            "calibrated by the simulator (aerolearn.sim.wind.FanGust). The FLC keeps an "
             "offset along -x/+y (the thesis's observation).",
         ]
         if cfg.sensitivity and {"flc", "sl-flc"} <= set(runs):
