@@ -280,3 +280,17 @@ def test_shipped_vehicles_keep_their_explicit_max_torque(name, given, derived):
     v = _load(name)
     assert v.max_torque == given and v.max_torque_note == "given"
     assert derived_max_torque(v)[0] == pytest.approx(derived, abs=1e-3)
+
+
+def test_the_variable_step_rk4_is_rk4_at_the_given_step():
+    from aerolearn.models import rk4, rk4_variable_step, translational_ode
+
+    f = translational_ode()
+    x = np.array([0.1, -0.2, 1.0, 0.5, 0.0, -0.3])
+    u = np.array([0.05, -0.02, 0.1, 15.0])
+    p = np.array([1.5, 0.2, -0.1, 0.0])  # mass (kg) and an extra force (N)
+    for h in (0.003, 0.02):
+        want = np.asarray(rk4(f, h)(x, u, p)).ravel()
+        got = np.asarray(rk4_variable_step(f)(x, u, p, h)).ravel()
+        assert np.allclose(got, want, rtol=0, atol=1e-14)
+        assert not np.allclose(got, x)  # it moved

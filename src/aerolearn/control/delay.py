@@ -33,17 +33,7 @@ import numpy as np
 
 from aerolearn.config import require
 from aerolearn.interfaces import EstimateOutput, Estimator
-
-
-def rk4_variable_step(f: ca.Function) -> ca.Function:
-    """One RK4 step of ``f(x, u, p)`` over a step ``h`` given at call time: ``F(x, u, p, h)``."""
-    x, u, p = f.sx_in()
-    h = ca.SX.sym("h")
-    k1 = f(x, u, p)
-    k2 = f(x + h / 2 * k1, u, p)
-    k3 = f(x + h / 2 * k2, u, p)
-    k4 = f(x + h * k3, u, p)
-    return ca.Function("rk4_h", [x, u, p, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+from aerolearn.models import rk4_variable_step
 
 
 class DelayPredictor:
@@ -256,4 +246,4 @@ class AlignedInputs:
         return self.inner.update(t, measurement, u)
 
 
-__all__ = ["AlignedInputs", "DelayPredictor", "rk4_variable_step"]
+__all__ = ["AlignedInputs", "DelayPredictor"]

@@ -33,7 +33,6 @@ from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from aerolearn.config import (
@@ -54,7 +53,7 @@ from aerolearn.interfaces import (
     Reference,
     state_measurement,
 )
-from aerolearn.models import GRAVITY, to_translational, translational_ode
+from aerolearn.models import GRAVITY, rk4_variable_step, to_translational, translational_ode
 from aerolearn.models.dynamics import attitude_from_thrust_vector
 from aerolearn.ocp import Backend, OcpSolver, SolveInfo, SolveStatus, build_solver, tracking_ocp
 from aerolearn.ocp.solver import ClosesSolvers
@@ -222,7 +221,7 @@ class PositionNmpc(ClosesSolvers):
         self.solver: OcpSolver = build_solver(desc, c.backend)
         #: whether the backend enforces ``solve_budget_ms`` itself (else it is only measured)
         self.native_time_limit = self.solver.set_time_limit(c.solve_budget_ms)
-        self._rk4_h = _rk4_variable_step(translational_ode()) if c.delay_s > 0 else None
+        self._rk4_h = rk4_variable_step(translational_ode()) if c.delay_s > 0 else None
         self.reset()
 
     def reset(self) -> None:
@@ -467,14 +466,3 @@ class PositionNmpc(ClosesSolvers):
         return ControlOutput(
             command=np.array(u, dtype=float), kind=CommandKind.ATTITUDE_THRUST, info=record
         )
-
-
-def _rk4_variable_step(f: ca.Function) -> ca.Function:
-    """One RK4 step of ``f(x, u, p)`` over a step ``h`` given at call time: ``F(x, u, p, h)``."""
-    x, u, p = f.sx_in()
-    h = ca.SX.sym("h")
-    k1 = f(x, u, p)
-    k2 = f(x + h / 2 * k1, u, p)
-    k3 = f(x + h / 2 * k2, u, p)
-    k4 = f(x + h * k3, u, p)
-    return ca.Function("rk4_h", [x, u, p, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])

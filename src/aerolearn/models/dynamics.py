@@ -181,6 +181,18 @@ def rk4(f: ca.Function, dt: float, steps: int = 1, name: str = "rk4") -> ca.Func
     return ca.Function(name, [x, u, p], [xk], ["x", "u", "p"], ["xf"])
 
 
+def rk4_variable_step(f: ca.Function) -> ca.Function:
+    """One RK4 step of ``f(x, u, p)`` over a step ``h`` (s) given at call time: ``F(x, u, p, h)``
+    (the delay predictions of the NMPC and the cascade, whose step is the remaining delay)."""
+    x, u, p = f.sx_in()
+    h = ca.SX.sym("h")
+    k1 = f(x, u, p)
+    k2 = f(x + h / 2 * k1, u, p)
+    k3 = f(x + h / 2 * k2, u, p)
+    k4 = f(x + h * k3, u, p)
+    return ca.Function("rk4_h", [x, u, p, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
 def body_to_world_velocity(x12: np.ndarray) -> np.ndarray:
     """World-frame velocity (m/s) of a 12-state ``(12,)`` -> ``(3,)``, or of states ``(n, 12)`` ->
     ``(n, 3)``: ``R_EB(phi, theta, psi) @ [u, v, w]`` (body velocity in m/s, ZYX Euler angles in rad).
