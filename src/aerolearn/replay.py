@@ -55,6 +55,7 @@ from aerolearn.io import load_flight_log
 from aerolearn.io.spans import airborne_span, hover_thrust_ls, resample_log
 from aerolearn.log import Log
 from aerolearn.models.dynamics import rk4, to_translational
+from aerolearn.models.layout import VEL
 from aerolearn.models.params import GRAVITY, resolve_vehicle
 
 
@@ -149,7 +150,7 @@ def velocity_innovations(air: Log, hover: np.ndarray, f_xy: np.ndarray, dt: floa
     ``hover`` (n,) and ``f_xy`` (n, 2) of step ``k``; the last row is NaN-free zero-padded.
     """
     F = rk4(velocity_ode(), dt, steps=2)
-    v = np.array([to_translational(x)[3:6] for x in air.meas])
+    v = np.array([to_translational(x)[VEL] for x in air.meas])
     out = np.zeros((len(air), 3))
     for k in range(len(air) - 1):
         u = np.r_[air.meas[k, 6:9], GRAVITY * air.ctrl["thrust"][k]]

@@ -48,6 +48,7 @@ from aerolearn.errors import BackendUnavailableError
 from aerolearn.learning.gp import MixtureConfig
 from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.models import GRAVITY, rk4, translational_ode
+from aerolearn.models.layout import POS
 from aerolearn.ocp import Backend
 from aerolearn.references.paths import WallSurvey
 from aerolearn.sim.wind import OutdoorWind
@@ -149,7 +150,7 @@ def gp_nmpc_bench(backend: str, duration: float, long_s: float) -> dict:
             gp_ms.append(out.info["gp_time_ms"])
         elif out.info["gp_ready"] > 0.5 and not ready:
             fit.append(dt_ms)
-        err.append(float(np.linalg.norm(x[0:3] - ref.evaluate(t).pos[0])))
+        err.append(float(np.linalg.norm(x[POS] - ref.evaluate(t).pos[0])))
         x = np.asarray(plant(x, u, np.array([MASS_M100, *wind.force(t)]))).ravel()
     gp_med, solve_med = float(np.median(gp_ms)), float(np.median(solve))
     return {

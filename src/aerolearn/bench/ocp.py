@@ -31,6 +31,7 @@ from aerolearn.errors import BackendUnavailableError
 from aerolearn.estimation.nmhe import Nmhe, NmheConfig
 from aerolearn.interfaces import RefSample
 from aerolearn.models import GRAVITY, rk4, rotation_zyx, translational_ode
+from aerolearn.models.layout import POS, VEL
 from aerolearn.ocp import Backend
 
 MASS = 1.442
@@ -84,8 +85,8 @@ def bench_config(backend: Backend) -> PositionNmpcConfig:
 
 def measurement12(x6: np.ndarray, u: np.ndarray) -> np.ndarray:
     """A 12-state measurement of the translational plant (attitude = last commanded attitude)."""
-    vel_b = rotation_zyx(u[0], u[1], u[2]).T @ x6[3:6]
-    return np.concatenate([x6[0:3], vel_b, u[0:3], np.zeros(3)])
+    vel_b = rotation_zyx(u[0], u[1], u[2]).T @ x6[VEL]
+    return np.concatenate([x6[POS], vel_b, u[0:3], np.zeros(3)])
 
 
 def closed_loop(backend: Backend, duration: float) -> dict:
@@ -115,7 +116,7 @@ def closed_loop(backend: Backend, duration: float) -> dict:
         U.append(u.copy())
         x = np.asarray(plant(x, u, p)).ravel()
     Xa, Ua = np.array(X), np.array(U)
-    err = np.linalg.norm(Xa[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
+    err = np.linalg.norm(Xa[:, POS] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
     return (
         _stats(step_ms, fb_ms, wall_ms, err, Ua, ctrl, status)
         | _own_time(step_ms, tot_ms)
@@ -213,7 +214,7 @@ def dompc_closed_loop(duration: float) -> dict:
         U.append(uk.copy())
         xk = np.asarray(plant(xk, uk, np.array([MASS, 0, 0, 0]))).ravel()
     Xa, Ua = np.array(X), np.array(U)
-    err = np.linalg.norm(Xa[:, 0:3] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
+    err = np.linalg.norm(Xa[:, POS] - ref.evaluate(np.arange(n) * 0.01).pos, axis=1)
     return _stats(step_ms, step_ms, step_ms, err, Ua, ctrl, [0] * n)
 
 

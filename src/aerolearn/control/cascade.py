@@ -66,6 +66,7 @@ from aerolearn.models import (
     translational_ode,
 )
 from aerolearn.models.dynamics import rigid_body_from_wrench, rigid_body_ode, wrench_expr
+from aerolearn.models.layout import ATT
 from aerolearn.ocp import (
     Backend,
     HpipmMode,
@@ -390,7 +391,7 @@ class CascadeNmpc(ClosesSolvers):
         self.high.set_reference(np.hstack([pos[:n], vel[:n], u_ref]), np.r_[pos[n], vel[n]])
         kf = self.coeffs[0]
         o3sq, mu = self._last_cmd[2] ** 2, self._last_cmd[3]
-        side = rotation_zyx(*x[6:9]) @ np.array([0.0, -kf * o3sq * math.sin(mu), 0.0])
+        side = rotation_zyx(*x[ATT]) @ np.array([0.0, -kf * o3sq * math.sin(mu), 0.0])
         lp = self._low_plan
         f_low = kf * (lp[:, 0] ** 2 + lp[:, 1] ** 2 + lp[:, 2] ** 2 * np.cos(lp[:, 3]))
         f_low = np.r_[f_low, f_low[-1]]

@@ -62,6 +62,7 @@ from aerolearn.learning.gp import MixtureConfig
 from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.models import GRAVITY, rk4, to_translational, translational_ode
+from aerolearn.models.layout import ATT
 from aerolearn.ocp.solver import ClosesSolvers
 
 #: thesis ch.5 weights (§5.4.2); W_N = 1.5 W_x
@@ -332,7 +333,7 @@ class GpNmpc(ClosesSolvers):
         finite = all(map(math.isfinite, meas.tolist()))
         if finite:
             x6 = to_translational(meas)
-            att = meas[6:9].copy()
+            att = meas[ATT].copy()
             xi = self.target(t, x6, att)
             if xi is not None and np.all(np.isfinite(xi)):
                 self.mixture.add(t, xi)

@@ -44,6 +44,7 @@ from aerolearn.interfaces import (
 )
 from aerolearn.models import GRAVITY, to_translational
 from aerolearn.models.dynamics import attitude_from_thrust_vector
+from aerolearn.models.layout import ATT, POS, RATES, VEL
 
 _POS, _VEL, _ATT, _RATES = (list(FREEZE_GROUPS).index(n) for n in FREEZE_GROUPS)
 
@@ -169,9 +170,9 @@ class FrozenHold:
         self._track_mass(estimate)
         zz = z.copy()
         if groups[_ATT] and self._last_cmd is not None:
-            zz[6:9] = self._last_cmd[:3]
+            zz[ATT] = self._last_cmd[:3]
         if groups[_RATES]:
-            zz[9:12] = 0.0
+            zz[RATES] = 0.0
         out = self.inner.step(t, zz, reference, estimate)
         if np.all(np.isfinite(z)) and not np.any(groups):
             self._history.append((float(t), z.copy()))
@@ -192,7 +193,7 @@ class FrozenHold:
         """The world position and velocity (6,) measured now, with the attitude that is trusted."""
         zz = z.copy()
         if self.detector.frozen_groups[_ATT] and self._last_cmd is not None:
-            zz[6:9] = self._last_cmd[:3]
+            zz[ATT] = self._last_cmd[:3]
         return to_translational(zz)
 
     def _start(self, t: float, z: np.ndarray, groups: np.ndarray) -> None:
@@ -201,8 +202,8 @@ class FrozenHold:
         before = [(ti, zi) for ti, zi in self._history if not math.isfinite(since) or ti < since]
         t0, z0 = before[-1] if before else (self._history[-1] if self._history else (t, z))
         x6 = to_translational(z0)
-        self._v = x6[3:6].copy()
-        self._p = x6[0:3] + self._v * max(0.0, t - t0)
+        self._v = x6[VEL].copy()
+        self._p = x6[POS] + self._v * max(0.0, t - t0)
         self._p_hold = self._p.copy()
         self._psi = float(z0[8])
         self._t = float(t)
@@ -217,11 +218,11 @@ class FrozenHold:
         self._t = float(t)
         fresh = self._fresh_state(t, z) if np.all(np.isfinite(z)) else None
         if fresh is not None and not groups[_VEL]:
-            self._v = fresh[3:6].copy()
+            self._v = fresh[VEL].copy()
         else:
             self._v = self._v + self._acc * dt
         if fresh is not None and not groups[_POS]:
-            self._p = fresh[0:3].copy()
+            self._p = fresh[POS].copy()
         else:
             self._p = self._p + self._v * dt
         a = -c.kp * (self._p - self._p_hold) - c.kd * self._v

@@ -24,6 +24,7 @@ from aerolearn.interfaces import (
     state_measurement,
 )
 from aerolearn.models.dynamics import attitude_from_thrust_vector, body_to_world_velocity
+from aerolearn.models.layout import POS
 from aerolearn.models.params import GRAVITY, VehicleParams
 
 
@@ -140,7 +141,7 @@ class PidController:
                 self._last.copy(), CommandKind.ATTITUDE_THRUST, self._info(t0, 1.0)
             )
         ref = reference.evaluate(t)
-        pos, vel = x[0:3], body_to_world_velocity(x)
+        pos, vel = x[POS], body_to_world_velocity(x)
         e_pos = ref.pos[0] - pos
         v_sp = np.asarray(c.kp_pos) * e_pos + ref.vel[0]
         e_vel = v_sp - vel

@@ -41,6 +41,7 @@ from aerolearn.learning.mixture import DisturbanceMixture
 from aerolearn.learning.prior import GpPrior, residual_force
 from aerolearn.log import Log
 from aerolearn.models import rk4, to_translational, translational_ode
+from aerolearn.models.layout import ATT
 
 AXES = ("x", "y", "z")
 
@@ -93,7 +94,7 @@ def disturbance_targets(
     ts, xs, segs = [], [], []
     for i, seg in enumerate(data.segments):
         x6 = np.array([to_translational(s) for s in seg.state])
-        att = seg.state[:, 6:9]
+        att = seg.state[:, ATT]
         for k in range(len(seg.t) - 1):
             xs.append(
                 residual_force(

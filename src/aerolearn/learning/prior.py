@@ -24,6 +24,7 @@ from aerolearn.learning.gp import (
     MixtureConfig,
 )
 from aerolearn.learning.mixture import DisturbanceMixture
+from aerolearn.models.layout import VEL
 
 __all__ = ["GpPrior", "residual_force"]
 
@@ -48,7 +49,7 @@ def residual_force(
     u = np.array([*(0.5 * (np.asarray(att0) + np.asarray(att1))), fz0])
     p = np.array([mass, 0.0, 0.0, 0.0])
     xp = np.asarray(stepper(x0, u, p)).ravel()
-    return mass * (np.asarray(x1)[3:6] - xp[3:6]) / dt
+    return mass * (np.asarray(x1)[VEL] - xp[VEL]) / dt
 
 
 @dataclass

@@ -23,6 +23,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from aerolearn.models.layout import POS, RATES, VEL
 from aerolearn.models.params import GRAVITY, VehicleKind, VehicleParams
 
 #: names of the 12 states
@@ -103,9 +104,9 @@ def wrench_expr(vehicle: VehicleParams, u, KF, Ktau):
 
 def rigid_body_from_wrench(vehicle: VehicleParams, x, force_b, tau_b, m, f_world, tau_extra):
     """12-state derivative (2.27)-(2.29) for body force ``force_b``/moment ``tau_b`` (CasADi)."""
-    vel_b = x[3:6]
+    vel_b = x[VEL]
     phi, theta, psi = x[6], x[7], x[8]
-    w = x[9:12]
+    w = x[RATES]
     R = rotation_zyx(phi, theta, psi)
     pos_dot = R @ vel_b
     ang_dot = euler_rate_matrix(phi, theta) @ w
@@ -149,7 +150,7 @@ def translational_expr(x, u, p):
     """World-frame translational derivative (CasADi): see the module docstring."""
     R = rotation_zyx(u[0], u[1], u[2])
     acc = R @ ca.vertcat(0, 0, u[3]) / p[0] + p[1:4] / p[0] - ca.vertcat(0, 0, GRAVITY)
-    return ca.vertcat(x[3:6], acc)
+    return ca.vertcat(x[VEL], acc)
 
 
 def translational_ode() -> ca.Function:
@@ -205,13 +206,13 @@ def body_to_world_velocity(x12: np.ndarray) -> np.ndarray:
     """
     x = np.asarray(x12, dtype=float)
     if x.ndim == 1:
-        return rotation_zyx(x[6], x[7], x[8]) @ x[3:6]
-    return np.einsum("ijn,nj->ni", rotation_zyx(x[:, 6], x[:, 7], x[:, 8]), x[:, 3:6])
+        return rotation_zyx(x[6], x[7], x[8]) @ x[VEL]
+    return np.einsum("ijn,nj->ni", rotation_zyx(x[:, 6], x[:, 7], x[:, 8]), x[:, VEL])
 
 
 def to_translational(x12: np.ndarray) -> np.ndarray:
     """The 6-state translational vector ``[pos, world velocity]`` of a 12-state vector."""
-    return np.concatenate([x12[0:3], body_to_world_velocity(x12)])
+    return np.concatenate([x12[POS], body_to_world_velocity(x12)])
 
 
 def attitude_from_thrust_vector(f_world: np.ndarray, yaw: np.ndarray | float):

@@ -15,6 +15,7 @@ import numpy as np
 from aerolearn.errors import SolverError
 from aerolearn.models.allocation import Allocator
 from aerolearn.models.dynamics import nominal_params, rigid_body_ode
+from aerolearn.models.layout import POS
 from aerolearn.models.params import VehicleKind, VehicleParams
 
 
@@ -29,7 +30,7 @@ class Trim:
     def state(self, position=(0.0, 0.0, 1.0)) -> np.ndarray:
         """The 12-state of the equilibrium at ``position`` (m)."""
         x = np.zeros(12)
-        x[0:3] = position
+        x[POS] = position
         x[6], x[7] = self.phi, self.theta
         return x
 

@@ -29,6 +29,7 @@ from aerolearn.interfaces import (
     Reference,
     RefSample,
 )
+from aerolearn.models.layout import POS, STATE
 from aerolearn.models.params import VehicleParams
 from aerolearn.sim.disturbances import Disturbance, Effect, StaticEffect
 from aerolearn.sim.effects import CompiledEffect, run_inputs, time_varying
@@ -240,7 +241,7 @@ class Flight:
             sensor,
         )
         self.z = np.zeros(EXT_SIZE)
-        self.z[0:12] = x
+        self.z[STATE] = x
         hover = np.array([0.0, 0.0, x[8], vehicle.hover_thrust])
         self.applied = np.asarray(
             initial_command if initial_command is not None else hover, dtype=float
@@ -266,7 +267,7 @@ class Flight:
     # ---------------------------------------------------------------------- events
     def physical_exit(self) -> ExitStatus | None:
         """Non-finite state, a crash (impact speed or tilt), or None."""
-        z, x, cfg = self.z, self.z[0:12], self.cfg
+        z, x, cfg = self.z, self.z[STATE], self.cfg
         if not np.all(np.isfinite(z)):
             return ExitStatus.NON_FINITE
         if z[22] > cfg.max_impact_speed or max(abs(x[6]), abs(x[7])) > math.radians(
@@ -291,7 +292,7 @@ class Flight:
         """
         meas = self.sensor.measure(t, x)
         ref = self.reference.evaluate(t)
-        if np.linalg.norm(x[0:3] - ref.pos[0]) > self.cfg.fly_away_m:
+        if np.linalg.norm(x[POS] - ref.pos[0]) > self.cfg.fly_away_m:
             return ExitStatus.FLY_AWAY
         return meas, ref
 
@@ -392,7 +393,7 @@ class Flight:
             if bar is not None and int(k * sch.tick) > bar.n:
                 bar.update(int(k * sch.tick) - bar.n)
             t = k * sch.tick
-            x = self.z[0:12]
+            x = self.z[STATE]
             status = self.physical_exit()
             if status is not None:
                 self.status, self.exit_time = status, t

@@ -43,6 +43,7 @@ from aerolearn.config import require
 from aerolearn.errors import SolverError
 from aerolearn.models.allocation import allocation_matrix
 from aerolearn.models.dynamics import NX, rigid_body_ode
+from aerolearn.models.layout import ATT, RATES, STATE, VEL
 from aerolearn.models.params import VehicleKind, VehicleParams
 from aerolearn.sim.disturbances import AIR_DENSITY, GroundEffect, RotorDrag
 from aerolearn.sim.lowlevel import LowLevelConfig, attitude_pid_expr
@@ -117,7 +118,7 @@ def _drag_ode(f: ca.Function, drag: RotorDrag | None) -> ca.Function:
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", f.size1_in(1))
     p = ca.SX.sym("p", f.size1_in(2))
-    v = x[3:6]  # body-frame velocity: the drag is written in the body frame directly
+    v = x[VEL]  # body-frame velocity: the drag is written in the body frame directly
     a_rotor = -ca.DM(np.asarray(drag.coefficients, dtype=float)) * v
     speed = ca.sqrt(ca.sumsqr(v) + 1e-12)
     a_body = -0.5 * AIR_DENSITY * drag.drag_area_m2 * speed * v / p[0]
@@ -141,15 +142,15 @@ def build_tick_functions(
     z = ca.SX.sym("z", EXT_SIZE)
     cmd = ca.SX.sym("cmd", 4)
     eff = ca.SX.sym("eff", EFFECT_SIZE)
-    x, integ, prev, act, impact = z[0:12], z[12:15], z[15:18], z[18:22], z[22]
+    x, integ, prev, act, impact = z[STATE], z[12:15], z[15:18], z[18:22], z[22]
     dt_ll = cfg.tick
     inertia_diag = np.diag(vehicle.inertia)
     torque, integ_new, err = attitude_pid_expr(
         cfg.low_level,
         inertia_diag,
         vehicle.max_torque,
-        x[6:9],
-        x[9:12],
+        x[ATT],
+        x[RATES],
         cmd[0:3],
         integ,
         prev,
@@ -174,9 +175,9 @@ def build_tick_functions(
             k4 = f(xk + h * k3, ak, p)
             xn = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             below = xn[2] < 0
-            speed = ca.norm_2(xn[3:6])
+            speed = ca.norm_2(xn[VEL])
             imp = ca.if_else(below, ca.fmax(imp, speed), imp)
-            floor = ca.vertcat(xn[0:2], 0, ca.DM.zeros(3), xn[6:9], ca.DM.zeros(3))
+            floor = ca.vertcat(xn[0:2], 0, ca.DM.zeros(3), xn[ATT], ca.DM.zeros(3))
             xk = ca.if_else(below, floor, xn)
         return ca.vertcat(xk, integ_out, err_out, ak, imp)
 

@@ -65,6 +65,7 @@ from aerolearn.interfaces import (
     Reference,
 )
 from aerolearn.log import TRUTH_NAMES, Log
+from aerolearn.models.layout import POS
 from aerolearn.models.params import GRAVITY, VehicleParams
 from aerolearn.progress import progress_bar
 from aerolearn.sim.disturbances import Disturbance, StaticEffect, merge_static
@@ -251,7 +252,7 @@ def tracking_status(figures: Mapping[str, float], cfg: RunnerConfig) -> ExitStat
 def initial_state(position: Sequence[float], yaw: float = 0.0) -> np.ndarray:
     """A 12-state at rest at ``position`` (m) with heading ``yaw`` (rad)."""
     x = np.zeros(12)
-    x[0:3] = position
+    x[POS] = position
     x[8] = yaw
     return x
 

@@ -14,6 +14,7 @@ from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext,
 from aerolearn.experiments.tuning.fine_tune import _sim_session
 from aerolearn.experiments.tuning.sessions import _keep_db, _world_note
 from aerolearn.experiments.tuning.train_model import resolve_model
+from aerolearn.models.layout import POS
 from aerolearn.tuning.episodes import (
     FlightModesConfig,
     fly_model,
@@ -55,7 +56,7 @@ class EvaluateConfig:
 
 def euclidean_mean(state: np.ndarray, ref_pos: np.ndarray) -> float:
     """Mean Euclidean position error of a flight, m."""
-    return float(np.mean(np.linalg.norm(state[:, 0:3] - ref_pos, axis=1)))
+    return float(np.mean(np.linalg.norm(state[:, POS] - ref_pos, axis=1)))
 
 
 @register
@@ -95,9 +96,11 @@ class Evaluate(Experiment):
                 if rank == 0:
                     ax = axes[0 if mode is FlightMode.HOVER else 1]
                     ax.plot(
-                        tp.t, np.linalg.norm(tp.state[:, :3] - tp.ref_pos, axis=1), label="physics"
+                        tp.t, np.linalg.norm(tp.state[:, POS] - tp.ref_pos, axis=1), label="physics"
                     )
-                    ax.plot(td.t, np.linalg.norm(td.state[:, :3] - td.ref_pos, axis=1), label="DNN")
+                    ax.plot(
+                        td.t, np.linalg.norm(td.state[:, POS] - td.ref_pos, axis=1), label="DNN"
+                    )
                     ax.set_title(f"best set, {mode.value}")
                     ax.set_xlabel("t [s]")
                     ax.set_ylabel("Euclidean error [m]")
