@@ -45,6 +45,13 @@ def test_quick_runs_ok_within_bounds(result):
     assert any("cascade-nmhe: mean Euclidean" in r.quantity for r in result.thesis)
 
 
+def test_the_report_says_the_labels_were_told_the_worlds_delays(result):
+    # the flight profile's motion-capture latency, actuator delay and motor lag (sim.profile)
+    told = [n for n in result.notes if "told this world's own loop delays" in n]
+    assert len(told) == 1
+    assert "estimate latency 20 ms, actuator delay 20 ms, motor lag 40 ms" in told[0]
+
+
 def test_learning_helps(result):
     nominal, learned = result.runs["cascade"], result.runs["cascade-nmhe"]
     assert learned["euclidean_error_mean_m"] < nominal["euclidean_error_mean_m"]

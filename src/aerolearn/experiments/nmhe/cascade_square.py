@@ -378,7 +378,20 @@ class CascadeSquareExperiment(Experiment):
         if all(lab in runs for lab in LABELS):
             a, b = (runs[lab]["euclidean_error_mean_m"] for lab in LABELS)
             extra["euclidean_improvement_pct"] = metrics.improvement_pct(a, b)
+        delays = declared_delays(cascade_scenario(cfg).flight.resolve_world(vehicle))
+        told = (
+            [
+                "The cascade labels are told this world's own loop delays and predict the state "
+                f"over them (recipes.declared_delays): estimate latency {delays.measurement_s * 1e3:g}"
+                f" ms, actuator delay {delays.actuator_s * 1e3:g} ms, motor lag "
+                f"{delays.motor_lag_s * 1e3:g} ms, the plant profile's values, known exactly; how "
+                "a wrong declaration fares is in docs/cascade.md."
+            ]
+            if delays.any
+            else []
+        )
         notes = [
+            *told,
             "Actuator command: Omega_i = sqrt(Omega*_i^2 + Omega+_i^2) (thrusts add; a sum of "
             "speeds would give ~2 m g at the references).",
             f"Flown with omega_max = {vehicle.omega_max:g} rad/s (not in Table 3.3; "
