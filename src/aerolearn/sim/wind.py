@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -203,6 +205,34 @@ class FanGust(Disturbance):
 
 
 # --------------------------------------------------------------------------- outdoor wind
+
+
+def wind_shape(
+    t: Any,
+    period: Any,
+    sin: Callable = math.sin,
+    cos: Callable = math.cos,
+    four: Any = 4,
+    three: Any = 3,
+    two: Any = 2,
+) -> Any:
+    """The noise-free shape of the outdoor wind (5.22) at time ``t`` (s) for ``period`` (s):
+    ``0.5 sin^4(4 pi t/T) + cos^3(pi t/T) + sin^2(2 pi t/T) + sin(2 pi t/T)`` (dimensionless; the
+    force is ``f_m`` times it along ``delta``).
+
+    One formula for the three places that evaluate it: scalars (``math.sin``, ``math.cos``, the
+    simulator's Python path), arrays (``numpy.sin``, ``numpy.cos``, the reports) and CasADi
+    symbols (``casadi.sin``, ``casadi.cos``, the compiled plant step, which passes the exponents
+    as parameters: CasADi writes a constant power as products, Python's ``**`` calls ``pow``).
+    """
+    return (
+        0.5 * sin(4 * math.pi * t / period) ** four
+        + cos(math.pi * t / period) ** three
+        + sin(2 * math.pi * t / period) ** two
+        + sin(2 * math.pi * t / period)
+    )
+
+
 @dataclass(frozen=True)
 class OutdoorWind(Disturbance):
     """Outdoor wind force of thesis (5.22)::
@@ -233,13 +263,7 @@ class OutdoorWind(Disturbance):
 
     def _scale(self, t: float) -> float:
         """``f_m * shape(t) + w(t)``, N: the force is ``delta`` times it."""
-        T = self.period
-        shape = (
-            0.5 * math.sin(4 * math.pi * t / T) ** 4
-            + math.cos(math.pi * t / T) ** 3
-            + math.sin(2 * math.pi * t / T) ** 2
-            + math.sin(2 * math.pi * t / T)
-        )
+        shape = wind_shape(t, self.period, math.sin, math.cos)
         noise = self._run["noise"]
         return self.f_m * shape + float(noise[min(int(t / 0.01), len(noise) - 1)])
 
@@ -264,12 +288,7 @@ class OutdoorWind(Disturbance):
         self, t: ca.SX, x: ca.SX, p: ca.SX, rows: list[ca.SX], eff: SymbolicEffect
     ) -> None:
         T, f_m, dx, dy, dz, four, three, two = (p[j] for j in range(8))
-        shape = (
-            0.5 * ca.sin(4 * math.pi * t / T) ** four
-            + ca.cos(math.pi * t / T) ** three
-            + ca.sin(2 * math.pi * t / T) ** two
-            + ca.sin(2 * math.pi * t / T)
-        )
+        shape = wind_shape(t, T, ca.sin, ca.cos, four, three, two)
         s = f_m * shape + rows[0][0]
         f = eff.force
         eff.force = [f[0] + dx * s, f[1] + dy * s, f[2] + dz * s]

@@ -4,7 +4,6 @@ wall-survey path, one set of seeded flights and its GP metrics."""
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +18,7 @@ from aerolearn.ocp.problem import Backend
 from aerolearn.recipes import GpOptions, LabelSettings, LearningOptions, NmheParams, NmpcWeights
 from aerolearn.references.paths import WallSurvey
 from aerolearn.sim.runner import initial_state
-from aerolearn.sim.wind import OutdoorWind
+from aerolearn.sim.wind import OutdoorWind, wind_shape
 
 #: Fig. 5.4 (cm): Euclidean mean error of NMPC, NMHE-NMPC, GP-NMPC; per-axis errors
 THESIS_EUCLIDEAN = {"nmpc": 55.29, "nmpc-nmhe": 46.31, "gp-nmpc": 35.63}
@@ -187,13 +186,7 @@ class WallPath:
 
 def _wind_shape(t: np.ndarray, wind: WindConfig) -> np.ndarray:
     """The noise-free part of (5.22) at times ``t``: (n, 3), N."""
-    T = wind.period
-    s = (
-        0.5 * np.sin(4 * math.pi * t / T) ** 4
-        + np.cos(math.pi * t / T) ** 3
-        + np.sin(2 * math.pi * t / T) ** 2
-        + np.sin(2 * math.pi * t / T)
-    )
+    s = wind_shape(t, wind.period, np.sin, np.cos)
     return np.outer(wind.f_m * s, np.asarray(wind.delta))
 
 
