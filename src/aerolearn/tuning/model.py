@@ -191,6 +191,25 @@ class TrainConfig:
         require(self.max_epochs >= 1 and self.patience >= 1, "max_epochs", "must be >= 1")
 
 
+class ModelProvenanceWarning(UserWarning):
+    """A DNN checkpoint was trained in another world (vehicle or plant profile) than the one it
+    is asked to stand for, or it does not say which."""
+
+
+def provenance_mismatch(provenance: dict[str, str], vehicle: str, profile: str) -> str | None:
+    """Why a checkpoint with ``provenance`` does not stand for ``vehicle`` flown on ``profile``
+    (a plant profile's name), or None when it does. Only flight-trained checkpoints name their
+    world; one trained from a table or logs is the user's to judge (None)."""
+    if not provenance:
+        return "its provenance is not recorded (a checkpoint from before it was)"
+    if provenance.get("source") != "flights":
+        return None
+    got = (provenance.get("vehicle"), provenance.get("profile"))
+    if got != (vehicle, profile):
+        return f"it was trained on {got[0]} in the {got[1]!r} world, not {vehicle} in {profile!r}"
+    return None
+
+
 @dataclass
 class DnnModel:
     """A trained DNN robot model.
@@ -208,6 +227,10 @@ class DnnModel:
         velocities (trapezoidal) instead of using the network's position output; the network's
         small position-increment bias otherwise acts as a phantom velocity that the NMPC, which
         has no integral action, turns into steady-state offsets in closed loop
+    provenance : where the training data came from, as text (``source``: ``flights``, ``csv`` or
+        ``logs``; for flights the ``vehicle``, the plant ``profile``, ``flights``, ``duration_s``
+        and ``seed``; the ``aerolearn`` version that trained it); empty for a checkpoint written
+        before it was recorded
     """
 
     state_dict: dict[str, Any]
@@ -218,6 +241,7 @@ class DnnModel:
     history: dict[str, list[float]] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
     kinematic_position: bool = True
+    provenance: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.numpy = NumpyNetwork(self.state_dict)
@@ -235,7 +259,8 @@ class DnnModel:
         return nxt
 
     def save(self, path: str | Path) -> None:
-        """Write a checkpoint (torch file with the weights, normalization, hash, history)."""
+        """Write a checkpoint (torch file with the weights, normalization, hash, history and
+        provenance)."""
         import torch
 
         with atomic_open(path, "wb") as fh:
@@ -251,6 +276,7 @@ class DnnModel:
                     "history": {k: [float(a) for a in v] for k, v in self.history.items()},
                     "metrics": {k: float(v) for k, v in self.metrics.items()},
                     "kinematic_position": self.kinematic_position,
+                    "provenance": {k: str(v) for k, v in self.provenance.items()},
                 },
                 fh,
             )
@@ -270,6 +296,7 @@ class DnnModel:
             dict(ck["history"]),
             dict(ck["metrics"]),
             bool(ck.get("kinematic_position", True)),
+            {str(k): str(v) for k, v in ck.get("provenance", {}).items()},
         )
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from aerolearn import __version__
 from aerolearn.atomic import write_text
 from aerolearn.config import as_enum, require
 from aerolearn.io.learning import ThrustModel
@@ -63,6 +64,22 @@ class TrainModelConfig:
         require(self.max_thrust_N >= 0, "max_thrust_N", "must be >= 0 (N)")
 
 
+def training_provenance(cfg: TrainModelConfig, seed: int) -> dict[str, str]:
+    """What a checkpoint trained from ``cfg`` records of its data (:attr:`DnnModel.provenance`)."""
+    out = {"aerolearn": __version__, "seed": str(seed)}
+    if cfg.csv:
+        return out | {"source": "csv", "path": str(cfg.csv)}
+    if cfg.logs:
+        return out | {"source": "logs", "paths": ", ".join(str(p) for p in cfg.logs)}
+    return out | {
+        "source": "flights",
+        "vehicle": str(cfg.vehicle),
+        "profile": cfg.profile.value,
+        "flights": str(cfg.n_flights),
+        "duration_s": f"{cfg.duration:g}",
+    }
+
+
 def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -> Any:
     """Collect (or read) the data, train, and write ``dataset.npz`` and ``model.pt`` to ``out_dir``."""
 
@@ -90,6 +107,7 @@ def train_dnn(cfg: TrainModelConfig, out_dir: Path, seed: int, progress: bool) -
         )
     ds.save(out_dir / "dataset.npz")
     model = train_model(ds, replace(cfg.train, seed=seed), progress=progress)
+    model.provenance = training_provenance(cfg, seed)
     model.save(out_dir / "model.pt")
     return model
 

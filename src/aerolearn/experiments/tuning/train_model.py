@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ from aerolearn.experiments.base import Experiment, ExperimentResult, RunContext,
 from aerolearn.parallel import derive_seed
 from aerolearn.sim.profile import PlantProfile
 from aerolearn.tuning.data import training_world
+from aerolearn.tuning.model import DnnModel, ModelProvenanceWarning, provenance_mismatch
 from aerolearn.tuning.training import TrainModelConfig, quick_train_config, train_dnn
 from aerolearn.tuning.tuner import vehicle_of
 
@@ -99,12 +101,24 @@ def resolve_model(
     vehicle: str = "quad-micro",
     profile: PlantProfile = PlantProfile.FLIGHT,
 ) -> Path:
-    """The DNN checkpoint to use: ``path``, else the default train-model output, else train one
-    (its training flights in the world of ``profile``)."""
+    """The DNN checkpoint to use: ``path``, else the default train-model output if it was trained
+    for ``vehicle`` in the world of ``profile``, else train one (its training flights in that
+    world). A given ``path`` whose recorded world differs is used, with a
+    :class:`~aerolearn.tuning.model.ModelProvenanceWarning` that names both worlds."""
     if path:
+        why = provenance_mismatch(DnnModel.load(path).provenance, vehicle, profile.value)
+        if why:
+            warnings.warn(f"model {path}: {why}", ModelProvenanceWarning, stacklevel=2)
         return Path(path)
     if DEFAULT_MODEL.exists():
-        return DEFAULT_MODEL
+        why = provenance_mismatch(DnnModel.load(DEFAULT_MODEL).provenance, vehicle, profile.value)
+        if why is None:
+            return DEFAULT_MODEL
+        warnings.warn(
+            f"the default model {DEFAULT_MODEL} is not used: {why}; training one",
+            ModelProvenanceWarning,
+            stacklevel=2,
+        )
     cfg = TrainModelConfig(vehicle=vehicle, profile=profile)
     if ctx.quick:
         cfg = TrainModel().quick_config(cfg)
