@@ -20,7 +20,8 @@ from aerolearn.experiments.base import RunContext
 from aerolearn.ocp import Backend
 from aerolearn.recipes import build_cascade, declared_delays
 from aerolearn.sim.profile import PlantProfile
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
+from aerolearn.sim.settings import RunnerConfig
 
 
 @pytest.fixture(scope="module")

@@ -36,8 +36,9 @@ def _flight(noise: bool):
     from aerolearn.control.pid import PidConfig, PidController
     from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
     from aerolearn.sim.disturbances import ConstantForce
-    from aerolearn.sim.runner import RunnerConfig, simulate
+    from aerolearn.sim.runner import simulate
     from aerolearn.sim.sensors import SensorConfig
+    from aerolearn.sim.settings import RunnerConfig
 
     v = load_vehicle("quad-micro")
     pts = random_setpoints(10, seed=1, start=(0.0, 0.0, 1.5), min_step=0.3)

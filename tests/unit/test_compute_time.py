@@ -22,7 +22,8 @@ from aerolearn.log import Log
 from aerolearn.models import load_vehicle
 from aerolearn.models.trim import hover_trim
 from aerolearn.references.trajectories import Hover
-from aerolearn.sim.runner import RunnerConfig, compute_timing, simulate, start_flight
+from aerolearn.sim.runner import compute_timing, simulate, start_flight
+from aerolearn.sim.settings import RunnerConfig
 
 V = load_vehicle("tricopter-3dp")
 RATE = 50.0

@@ -26,8 +26,9 @@ from aerolearn.sim.disturbances import (
 )
 from aerolearn.sim.effects import CompiledEffect, compilable, run_inputs
 from aerolearn.sim.plant import EXT_SIZE, ChunkEvents, PlantConfig, PlantModel
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
 from aerolearn.sim.sensors import SensorConfig
+from aerolearn.sim.settings import RunnerConfig
 from aerolearn.sim.wind import Fan, FanGust, OutdoorWind, thesis_fans
 
 V = load_vehicle("tricopter-3dp")

@@ -13,12 +13,8 @@ from aerolearn.interfaces import CommandKind, ControlOutput
 from aerolearn.models import hover_trim, load_vehicle
 from aerolearn.references import Circle, Hover
 from aerolearn.sim.outcome import ExitStatus, max_total_thrust
-from aerolearn.sim.runner import (
-    FeasibilityWarning,
-    RunnerConfig,
-    reference_feasibility,
-    simulate,
-)
+from aerolearn.sim.runner import FeasibilityWarning, reference_feasibility, simulate
+from aerolearn.sim.settings import RunnerConfig
 
 TRI = load_vehicle("tricopter-3dp")
 QUAD = load_vehicle("quad-micro")

@@ -27,7 +27,8 @@ from aerolearn.sim.faults import (
     plant_vehicle,
     solvers_of,
 )
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
+from aerolearn.sim.settings import RunnerConfig
 
 DT = 0.02
 

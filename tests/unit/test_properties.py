@@ -22,8 +22,8 @@ from aerolearn.models import load_vehicle
 from aerolearn.models.params import GRAVITY
 from aerolearn.references import Circle, Hover
 from aerolearn.sim.disturbances import PayloadDrop
-from aerolearn.sim.runner import RunnerConfig
 from aerolearn.sim.sensors import SensorConfig
+from aerolearn.sim.settings import RunnerConfig
 
 FAST = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True

@@ -25,8 +25,9 @@ from aerolearn.sim.disturbances import (
 )
 from aerolearn.sim.outcome import ExitStatus
 from aerolearn.sim.plant import EXT_SIZE, PlantConfig, PlantModel
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
 from aerolearn.sim.sensors import DropoutMode, SensorConfig
+from aerolearn.sim.settings import RunnerConfig
 from aerolearn.sim.wind import FanGust, OutdoorWind, thesis_fans
 
 V = load_vehicle("tricopter-3dp")

@@ -25,8 +25,9 @@ from aerolearn.sim.profile import (
     resolve_world,
     vehicle_class,
 )
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
 from aerolearn.sim.sensors import Sensor, SensorConfig
+from aerolearn.sim.settings import RunnerConfig
 
 TRI = load_vehicle("tricopter-3dp")
 

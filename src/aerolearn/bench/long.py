@@ -33,7 +33,8 @@ from aerolearn.models import load_vehicle
 from aerolearn.ocp import Backend
 from aerolearn.ocp.solver import ClosesSolvers
 from aerolearn.references import Circle, Reference
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
+from aerolearn.sim.settings import RunnerConfig
 from aerolearn.sim.wind import FanGust
 
 

@@ -22,7 +22,8 @@ from aerolearn.models import load_vehicle
 from aerolearn.references import Hover
 from aerolearn.sim.disturbances import GroundEffect, PayloadDrop
 from aerolearn.sim.plant import PlantConfig
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
+from aerolearn.sim.settings import RunnerConfig
 from aerolearn.sim.wind import FanGust, OutdoorWind
 
 

@@ -22,7 +22,8 @@ from aerolearn.models.params import VehicleParams
 from aerolearn.recipes import KNOWN_LABELS, Built, FlightSetting, LabelSettings, build, check_labels
 from aerolearn.scenarios import FlightConfig, Scenario, mass_range
 from aerolearn.sim.disturbances import Disturbance
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
+from aerolearn.sim.settings import RunnerConfig
 
 T = TypeVar("T")
 

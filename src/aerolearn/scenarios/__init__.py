@@ -63,7 +63,8 @@ from aerolearn.sim.profile import (
     WorldOverrides,
     resolve_world,
 )
-from aerolearn.sim.runner import RunnerConfig, initial_state
+from aerolearn.sim.runner import initial_state
+from aerolearn.sim.settings import RunnerConfig
 
 
 @dataclass(frozen=True)

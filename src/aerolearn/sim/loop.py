@@ -13,7 +13,7 @@ import time
 from collections import deque
 from collections.abc import Generator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -37,9 +37,7 @@ from aerolearn.sim.outcome import ExitStatus
 from aerolearn.sim.plant import EXT_SIZE, ChunkEvents, PlantModel
 from aerolearn.sim.recorder import Recorder
 from aerolearn.sim.sensors import Sensor
-
-if TYPE_CHECKING:  # the flight reads its settings; runner builds flights (no import at run time)
-    from aerolearn.sim.runner import RunnerConfig
+from aerolearn.sim.settings import RunnerConfig
 
 
 def latency_ticks(latency_s: float, tick: float) -> int:

@@ -23,7 +23,7 @@ class ExitStatus(enum.Enum):
     FLY_AWAY = "fly-away"
     CRASH = "crash"
     NON_FINITE = "non-finite"
-    #: flew to the end without tracking (see :class:`RunnerConfig`'s ``diverged_*`` thresholds)
+    #: flew to the end without tracking (see :class:`~aerolearn.sim.settings.RunnerConfig`'s ``diverged_*`` thresholds)
     DIVERGED = "diverged"
 
 

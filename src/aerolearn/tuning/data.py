@@ -45,7 +45,8 @@ from aerolearn.io.tabular import (
 from aerolearn.parallel import derive_seed
 from aerolearn.references.trajectories import SequentialSetpoints, random_setpoints
 from aerolearn.sim.profile import PlantProfile, World, resolve_world
-from aerolearn.sim.runner import FeasibilityWarning, RunnerConfig, simulate
+from aerolearn.sim.runner import FeasibilityWarning, simulate
+from aerolearn.sim.settings import RunnerConfig
 from aerolearn.tuning.exploration import SearchSpace
 from aerolearn.tuning.nmpc import DEFAULT_WEIGHTS, TunedNmpc, WeightSet
 

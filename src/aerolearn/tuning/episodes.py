@@ -37,8 +37,9 @@ from aerolearn.references.trajectories import (
 )
 from aerolearn.sim.disturbances import Disturbance
 from aerolearn.sim.profile import PlantProfile, World, resolve_world
-from aerolearn.sim.runner import RunnerConfig, initial_state, simulate
+from aerolearn.sim.runner import initial_state, simulate
 from aerolearn.sim.sensors import Sensor, SensorConfig
+from aerolearn.sim.settings import RunnerConfig
 from aerolearn.tuning.grading import (
     FlightMode,
     GradingConfig,

@@ -30,7 +30,7 @@ from aerolearn.recipes import (
 from aerolearn.scenarios import mass_range, resolve
 from aerolearn.sim.faults import Fault, FaultKind, inject, low_level_scale
 from aerolearn.sim.profile import PlantProfile
-from aerolearn.sim.runner import RunnerConfig
+from aerolearn.sim.settings import RunnerConfig
 
 
 def draw_fault(

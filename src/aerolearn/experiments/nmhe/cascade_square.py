@@ -42,8 +42,9 @@ from aerolearn.references import Square
 from aerolearn.scenarios import FlightConfig, Scenario
 from aerolearn.sim.disturbances import CoefficientDrift
 from aerolearn.sim.profile import PlantProfile
-from aerolearn.sim.runner import RunnerConfig, simulate
+from aerolearn.sim.runner import simulate
 from aerolearn.sim.sensors import CASCADE_NOISE
+from aerolearn.sim.settings import RunnerConfig
 
 LABELS = CASCADE_LABELS
 #: §3.4.2.3: mean absolute errors x, y, z and mean Euclidean error (m), with NMHE
