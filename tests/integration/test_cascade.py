@@ -126,3 +126,9 @@ def test_default_acados_run_in_a_fresh_process(tmp_path):
     assert learned["euclidean_error_mean_m"] < doc["runs"]["cascade"]["euclidean_error_mean_m"]
     for name in ("KF", "Ktau"):
         assert learned["coefficient_rel_error"][name]["any"]["mean"] < 0.05
+
+
+def test_the_rotor_limit_note_follows_the_drift_amplitude():
+    assert cascade.omega_max_note(1300.0, 0.2).endswith("at K_F - 20 %).")
+    other = cascade.omega_max_note(1300.0, 0.3)
+    assert "this run's drift is +-30 %" in other and "does not hold" in other

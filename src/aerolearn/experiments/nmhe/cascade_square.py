@@ -266,6 +266,22 @@ def cascade_scenario(cfg: CascadeSquareConfig) -> Scenario:
     )
 
 
+def omega_max_note(omega_max: float, drift_amplitude: float) -> str:
+    """The report's sentence on the rotor limit ``omega_max`` (rad/s) flown at the relative
+    ``drift_amplitude`` of K_F and K_tau (the shipped Talon's limit is derived for the thesis's
+    0.2; the module docstring)."""
+    head = (
+        f"Flown with omega_max = {omega_max:g} rad/s (not in Table 3.3; the shipped Talon's value "
+        "is derived for the thesis's +-20 % drift: (3.9)-(3.11) need >= 1154 rad/s at K_F - 20 %)"
+    )
+    if abs(drift_amplitude - 0.2) < 1e-12:
+        return head + "."
+    return (
+        head + f"; this run's drift is +-{drift_amplitude * 100:g} %, for which that derivation "
+        "does not hold."
+    )
+
+
 def fly_cascade(label: str, cfg: CascadeSquareConfig, seed: int, progress: bool = False) -> Log:
     """One seeded flight of run label ``label``."""
     vehicle = flown_vehicle(cfg)
@@ -395,8 +411,7 @@ class CascadeSquareExperiment(Experiment):
             *told,
             "Actuator command: Omega_i = sqrt(Omega*_i^2 + Omega+_i^2) (thrusts add; a sum of "
             "speeds would give ~2 m g at the references).",
-            f"Flown with omega_max = {vehicle.omega_max:g} rad/s (not in Table 3.3; "
-            "(3.9)-(3.11) need >= 1154 rad/s at K_F - 20 %).",
+            omega_max_note(vehicle.omega_max, cfg.drift_amplitude),
             "Timings: this machine, backend "
             + cfg.backend.value
             + "; the thesis's are ACADO C code "
